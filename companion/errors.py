@@ -1,0 +1,37 @@
+"""One error root for the whole project; the CLI turns these into one-line messages, exit 2."""
+
+
+class CompanionError(Exception):
+    """Root of every error the project raises on purpose (bad input, failed protocol, ...)."""
+
+
+class MapError(CompanionError):
+    """A map file is malformed or a map value is inconsistent."""
+
+
+class MissionFileError(CompanionError):
+    """A mission (TOML) or config file is malformed or names impossible values."""
+
+
+class PlanningError(CompanionError):
+    """A planner could not produce a path."""
+
+
+class InvalidEndpointError(PlanningError):
+    """Start or goal is off the map or inside an (inflated) obstacle."""
+
+
+class NoPathError(PlanningError):
+    """The goal cannot be reached from the start (or the planner found no path)."""
+
+
+class LinkError(CompanionError):
+    """A MAVLink link could not be opened or was lost."""
+
+
+class MissionUploadError(CompanionError):
+    """The mission protocol handshake failed (timeout, NACK, mismatch on read-back)."""
+
+
+class LogFileError(CompanionError):
+    """A log file is missing, empty, truncated beyond repair or not an MCAP file."""

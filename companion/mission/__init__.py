@@ -1,0 +1,1 @@
+"""Mission definitions (TOML files), MAVLink mission items, the mission protocol and exports."""

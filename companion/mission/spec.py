@@ -1,0 +1,164 @@
+"""Mission files: one TOML file names the map, where it lies on Earth, start, goal and vehicle.
+
+The same file drives the planner (``companion plan``), the companion (``companion run``) and the
+emulator's world (``companion-sitl --mission``). See README.md for a commented example.
+Paths inside the file (``map``) are relative to the mission file's folder.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from companion.errors import CompanionError, MissionFileError
+from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
+from companion.planning.grid import Cell, GridMap, load_map
+
+ALGORITHMS = ("astar", "apf", "aco", "iaco", "apf-ac")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionSpec:
+    """A parsed mission file. Depths are metres below the surface (positive down)."""
+
+    name: str
+    path: Path
+    map_path: Path
+    cell_size_m: float
+    origin: GeoOrigin
+    start: Cell
+    goal: Cell
+    cruise_depth_m: float
+    cruise_speed_m_s: float
+    vehicle_radius_m: float
+    safety_margin_m: float
+    acceptance_radius_m: float = 0.5
+    algorithm: str = "apf-ac"
+    planner: dict[str, Any] = field(default_factory=dict)
+    rows: int = 0
+    cols: int = 0
+
+    @property
+    def inflation_m(self) -> float:
+        return self.vehicle_radius_m + self.safety_margin_m
+
+    def load_grid(self) -> GridMap:
+        """The mission's map with obstacles inflated by radius + safety margin."""
+        grid = load_map(self.map_path, cell_size_m=self.cell_size_m, inflation_m=self.inflation_m,
+                        origin=self.origin)
+        return grid
+
+    def start_ned(self) -> tuple[float, float]:
+        return cell_to_ned(self.start[0], self.start[1], self.rows, self.cell_size_m)
+
+    def goal_ned(self) -> tuple[float, float]:
+        return cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
+
+
+def _number(table: dict, key: str, where: str, *, default: float | None = None, positive: bool = False,
+            minimum: float | None = None) -> float:
+    if key not in table:
+        if default is None:
+            raise MissionFileError(f"{where}: missing '{key}'")
+        return default
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise MissionFileError(f"{where}: '{key}' must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise MissionFileError(f"{where}: '{key}' must be positive, got {value}")
+    if minimum is not None and value < minimum:
+        raise MissionFileError(f"{where}: '{key}' must be at least {minimum}, got {value}")
+    return float(value)
+
+
+def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size_m: float) -> Cell:
+    if not isinstance(table, dict):
+        raise MissionFileError(f"{where}: [{what}] must be a table with 'cell' or 'north_m'/'east_m'")
+    cell: Cell | None = None
+    if "cell" in table:
+        raw = table["cell"]
+        if (not isinstance(raw, list) or len(raw) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in raw)):
+            raise MissionFileError(f"{where}: {what}.cell must be [row, col] integers, got {raw!r}")
+        cell = (raw[0], raw[1])
+    if "north_m" in table or "east_m" in table:
+        north = _number(table, "north_m", f"{where}: [{what}]")
+        east = _number(table, "east_m", f"{where}: [{what}]")
+        from_ned = ned_to_cell(north, east, rows, cell_size_m)
+        if cell is not None and from_ned != cell:
+            raise MissionFileError(
+                f"{where}: {what}.cell {list(cell)} and {what}.north_m/east_m ({north}, {east}) disagree "
+                f"(those metres lie in cell {list(from_ned)})")
+        cell = from_ned
+    if cell is None:
+        raise MissionFileError(f"{where}: [{what}] needs 'cell = [row, col]' or 'north_m' and 'east_m'")
+    if not (0 <= cell[0] < rows and 0 <= cell[1] < cols):
+        raise MissionFileError(f"{where}: {what} {cell[0]},{cell[1]} is off the map ({rows} rows x {cols} columns)")
+    return cell
+
+
+def load_mission(path: str | Path) -> MissionSpec:
+    """Parse and check a mission TOML file; raises :class:`MissionFileError` naming the problem."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise MissionFileError(f"mission file {p} not found") from None
+    except OSError as exc:
+        raise MissionFileError(f"cannot read mission file {p}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise MissionFileError(f"{p}: not valid TOML: {exc}") from None
+    where = str(p)
+    if "map" not in data or not isinstance(data["map"], str):
+        raise MissionFileError(f"{where}: missing 'map' (path of the map file, relative to the mission file)")
+    map_path = (p.parent / data["map"]).resolve()
+    cell_size = _number(data, "cell_size_m", where, positive=True)
+    origin_t = data.get("origin")
+    if not isinstance(origin_t, dict):
+        raise MissionFileError(f"{where}: missing [origin] table with 'lat' and 'lon' of the map's south-west corner")
+    try:
+        origin = GeoOrigin(lat_deg=_number(origin_t, "lat", f"{where}: [origin]"),
+                           lon_deg=_number(origin_t, "lon", f"{where}: [origin]"))
+    except ValueError as exc:
+        raise MissionFileError(f"{where}: {exc}") from None
+    from companion.planning.grid import load_occupancy
+
+    try:
+        occ = load_occupancy(map_path)
+    except CompanionError as exc:
+        raise MissionFileError(f"{where}: {exc}") from None
+    rows, cols = occ.shape
+    start = _endpoint(data.get("start"), "start", where, rows, cols, cell_size)
+    goal = _endpoint(data.get("goal"), "goal", where, rows, cols, cell_size)
+    vehicle = data.get("vehicle", {})
+    if not isinstance(vehicle, dict):
+        raise MissionFileError(f"{where}: [vehicle] must be a table")
+    planner = data.get("planner", {})
+    if not isinstance(planner, dict):
+        raise MissionFileError(f"{where}: [planner] must be a table")
+    algorithm = planner.get("algorithm", "apf-ac")
+    if algorithm not in ALGORITHMS:
+        raise MissionFileError(f"{where}: planner.algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    return MissionSpec(
+        name=str(data.get("name", p.stem)),
+        path=p,
+        map_path=map_path,
+        cell_size_m=cell_size,
+        origin=origin,
+        start=start,
+        goal=goal,
+        cruise_depth_m=_number(data, "cruise_depth_m", where, minimum=0.0),
+        cruise_speed_m_s=_number(data, "cruise_speed_m_s", where, positive=True),
+        vehicle_radius_m=_number(vehicle, "radius_m", f"{where}: [vehicle]", minimum=0.0),
+        safety_margin_m=_number(vehicle, "safety_margin_m", f"{where}: [vehicle]", default=0.0, minimum=0.0),
+        acceptance_radius_m=_number(data, "acceptance_radius_m", where, default=0.5, positive=True),
+        algorithm=algorithm,
+        planner={k: v for k, v in planner.items() if k != "algorithm"},
+        rows=rows,
+        cols=cols,
+    )

@@ -1,0 +1,123 @@
+"""Conversions between grid cells, the local NED frame and WGS-84 latitude/longitude.
+
+Frames and conventions (used everywhere in the project):
+
+* **Cells** are ``(row, col)`` integer indices; row 0 is the northern row of the map (the first
+  line of a text map file), col 0 the western column.
+* **Local NED** is metres north, east and down of the map's geodetic origin, which is the
+  **south-west corner** of the map at the water surface. A cell's centre is at
+  ``north = (rows - row - 0.5) * cell_size_m`` and ``east = (col + 0.5) * cell_size_m``.
+* **Geodetic** is WGS-84 latitude/longitude in degrees, altitude in metres up from the origin's
+  surface (so altitude = -depth, as ArduSub reports relative altitude under water).
+
+NED <-> geodetic goes through ECEF on the WGS-84 ellipsoid (exact, not a flat-earth
+approximation), so the round trip is far below 1 cm within 5 km of the origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WGS84_A = 6378137.0  # semi-major axis, m
+WGS84_F = 1.0 / 298.257223563
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeoOrigin:
+    """Geodetic origin of the local NED frame (degrees, metres up)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (-90.0 <= self.lat_deg <= 90.0) or not np.isfinite(self.lat_deg):
+            raise ValueError(f"origin latitude {self.lat_deg} is outside -90..90 degrees")
+        if not (-180.0 <= self.lon_deg <= 180.0) or not np.isfinite(self.lon_deg):
+            raise ValueError(f"origin longitude {self.lon_deg} is outside -180..180 degrees")
+
+
+def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):
+    lat = np.radians(lat_deg)
+    lon = np.radians(lon_deg)
+    sin_lat = np.sin(lat)
+    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
+    x = (n + alt_m) * np.cos(lat) * np.cos(lon)
+    y = (n + alt_m) * np.cos(lat) * np.sin(lon)
+    z = (n * (1.0 - WGS84_E2) + alt_m) * sin_lat
+    return x, y, z
+
+
+def _ecef_to_geodetic(x, y, z):
+    lon = np.arctan2(y, x)
+    p = np.hypot(x, y)
+    lat = np.arctan2(z, p * (1.0 - WGS84_E2))
+    # Fixed-point iteration on latitude; 5 rounds converge to well below a micrometre near the
+    # surface, which is all this project needs.
+    for _ in range(5):
+        sin_lat = np.sin(lat)
+        n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
+        alt = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
+    sin_lat = np.sin(lat)
+    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
+    alt = p / np.cos(lat) - n
+    return np.degrees(lat), np.degrees(lon), alt
+
+
+def _rotation_ecef_to_ned(origin: GeoOrigin) -> np.ndarray:
+    lat = np.radians(origin.lat_deg)
+    lon = np.radians(origin.lon_deg)
+    sl, cl = np.sin(lat), np.cos(lat)
+    so, co = np.sin(lon), np.cos(lon)
+    return np.array(
+        [
+            [-sl * co, -sl * so, cl],
+            [-so, co, 0.0],
+            [-cl * co, -cl * so, -sl],
+        ]
+    )
+
+
+def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
+    """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
+    r = _rotation_ecef_to_ned(origin)
+    ned = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (north_m, east_m, down_m))))
+    d = np.tensordot(r.T, ned, axes=1)
+    x0, y0, z0 = _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
+    if np.ndim(lat) == 0:
+        return float(lat), float(lon), float(alt)
+    return lat, lon, alt
+
+
+def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
+    """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
+    x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
+    x0, y0, z0 = _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    d = np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0))
+    ned = np.tensordot(_rotation_ecef_to_ned(origin), d, axes=1)
+    if ned.ndim == 1:
+        return float(ned[0]), float(ned[1]), float(ned[2])
+    return ned[0], ned[1], ned[2]
+
+
+def cell_to_ned(row, col, rows: int, cell_size_m: float):
+    """Cell centre -> (north_m, east_m) in the map's local frame (origin: south-west corner)."""
+    north = (rows - np.asarray(row, float) - 0.5) * cell_size_m
+    east = (np.asarray(col, float) + 0.5) * cell_size_m
+    if np.ndim(north) == 0:
+        return float(north), float(east)
+    return north, east
+
+
+def ned_to_cell(north_m, east_m, rows: int, cell_size_m: float):
+    """(north_m, east_m) -> the (row, col) of the cell containing that point (may be off-map)."""
+    row = rows - 1 - np.floor(np.asarray(north_m, float) / cell_size_m)
+    col = np.floor(np.asarray(east_m, float) / cell_size_m)
+    if np.ndim(row) == 0:
+        return int(row), int(col)
+    return row.astype(int), col.astype(int)
