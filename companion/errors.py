@@ -35,3 +35,15 @@ class MissionUploadError(CompanionError):
 
 class LogFileError(CompanionError):
     """A log file is missing, empty, truncated beyond repair or not an MCAP file."""
+
+
+class ParamFileError(CompanionError):
+    """A parameter (.parm) file cannot be read or holds a malformed line."""
+
+
+class SimulationError(CompanionError):
+    """Emulator physics parameters or inputs are inconsistent (bad preset, wrong thruster count, ...)."""
+
+
+class UsageError(CompanionError):
+    """Command-line arguments that argparse cannot check alone (bad ROW,COL, conflicting options)."""

@@ -1,0 +1,62 @@
+"""The one result type every planner returns (A*, APF, ACO, IACO, APF-AC)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+Cell = tuple[int, int]
+
+
+def _json_float(x: float) -> float | None:
+    """JSON has no infinity: an unreached length (``math.inf``) becomes ``None``."""
+    return float(x) if math.isfinite(x) else None
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanResult:
+    """Outcome of one planner run on a grid.
+
+    Attributes:
+        algorithm: planner name, one of ``"astar" | "apf" | "aco" | "iaco" | "apf-ac"``.
+        path: best path as cells ``(row, col)`` from start to goal; empty when none was found.
+        length: path length in cells (1 per straight step, sqrt 2 per diagonal); ``math.inf``
+            when there is no path.
+        runtime_s: wall time the planner spent, seconds (measured by the caller or planner).
+        success: True when ``path`` reaches the goal.
+        lost_ants: ant planners: ants that died in a dead end over the whole run.
+        convergence_iteration: 1-based iteration where the best length last improved (ant planners).
+        best_length_per_iteration: best-so-far length after each iteration (``inf`` until found).
+        iteration_best_length: best length of each iteration alone (``inf`` if no ant arrived).
+        deadlock_cell: APF only: the cell where the descent got stuck.
+        message: human-readable reason when not ``success``.
+    """
+
+    algorithm: str
+    path: tuple[Cell, ...]
+    length: float
+    runtime_s: float
+    success: bool
+    lost_ants: int = 0
+    convergence_iteration: int | None = None
+    best_length_per_iteration: tuple[float, ...] = ()
+    iteration_best_length: tuple[float, ...] = ()
+    deadlock_cell: Cell | None = None
+    message: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON-able dict; infinite lengths become ``None`` (JSON has no infinity)."""
+        return {
+            "algorithm": self.algorithm,
+            "success": self.success,
+            "path": [[int(r), int(c)] for r, c in self.path],
+            "length": _json_float(self.length),
+            "runtime_s": float(self.runtime_s),
+            "lost_ants": int(self.lost_ants),
+            "convergence_iteration": self.convergence_iteration,
+            "best_length_per_iteration": [_json_float(x) for x in self.best_length_per_iteration],
+            "iteration_best_length": [_json_float(x) for x in self.iteration_best_length],
+            "deadlock_cell": None if self.deadlock_cell is None else [int(v) for v in self.deadlock_cell],
+            "message": self.message,
+        }
