@@ -1,0 +1,89 @@
+"""Sensor models: depth/pressure (Bar30 class), attitude and gyro (ICM-20602 class), position and
+velocity (DVL/USBL-ish). White Gaussian noise from an injected generator, plus a constant depth offset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sitl.environment import SURFACE_PRESSURE_PA
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorParams:
+    """Noise standard deviations (SI units) and the depth sensor's constant offset (m)."""
+
+    depth_noise_m: float = 0.003
+    depth_offset_m: float = 0.01
+    attitude_noise_rad: float = 1e-3
+    gyro_noise_rad_s: float = 7e-4
+    position_noise_m: float = 0.02
+    velocity_noise_m_s: float = 0.005
+    temperature_noise_c: float = 0.01
+
+
+@dataclass(frozen=True, kw_only=True)
+class Measurement:
+    """One noisy sample. Depth positive down (m); pressure absolute (Pa); angles ZYX Euler (rad,
+    yaw wrapped to -pi..pi); gyro body rates (rad/s); position local NED (m); velocity NED (m/s)."""
+
+    depth_m: float
+    pressure_pa: float
+    temperature_c: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    gyro_p_rad_s: float
+    gyro_q_rad_s: float
+    gyro_r_rad_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    velocity_north_m_s: float
+    velocity_east_m_s: float
+    velocity_down_m_s: float
+
+
+class TruthState(Protocol):
+    """What :func:`measure` reads: ground-truth pose and velocities."""
+
+    eta: np.ndarray
+    nu: np.ndarray
+    velocity_ned: np.ndarray
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to -pi..pi (rad)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def measure(sim_state: TruthState, rng: np.random.Generator, params: SensorParams, *,
+            water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
+            water_temperature_c: float = 15.0) -> Measurement:
+    """Sample every sensor once from the true state (one draw of 14 normals from ``rng``)."""
+    n = rng.standard_normal(14)
+    eta, nu, vel = sim_state.eta, sim_state.nu, sim_state.velocity_ned
+    depth = float(eta[2]) + params.depth_offset_m + params.depth_noise_m * n[0]
+    pa, pos, vs = params.attitude_noise_rad, params.position_noise_m, params.velocity_noise_m_s
+    gy = params.gyro_noise_rad_s
+    return Measurement(
+        depth_m=depth,
+        pressure_pa=SURFACE_PRESSURE_PA + water_density_kg_m3 * gravity_m_s2 * max(depth, 0.0),
+        temperature_c=water_temperature_c + params.temperature_noise_c * n[1],
+        roll_rad=float(eta[3]) + pa * n[2],
+        pitch_rad=float(eta[4]) + pa * n[3],
+        yaw_rad=wrap_pi(float(eta[5]) + pa * n[4]),
+        gyro_p_rad_s=float(nu[3]) + gy * n[5],
+        gyro_q_rad_s=float(nu[4]) + gy * n[6],
+        gyro_r_rad_s=float(nu[5]) + gy * n[7],
+        north_m=float(eta[0]) + pos * n[8],
+        east_m=float(eta[1]) + pos * n[9],
+        down_m=float(eta[2]) + pos * n[10],
+        velocity_north_m_s=float(vel[0]) + vs * n[11],
+        velocity_east_m_s=float(vel[1]) + vs * n[12],
+        velocity_down_m_s=float(vel[2]) + vs * n[13],
+    )
