@@ -1,0 +1,335 @@
+"""The shared, vectorised ant-walk engine of the three ant colony planners (ACO, IACO, APF-AC).
+
+All ants of one iteration step together: the state is a few numpy arrays over ants (current cell,
+previous move) plus one flat tabu map ``free[ants * (cells + 1)]`` (1.0 = not yet visited, 0.0 =
+visited; a float so masking is one multiply). Each step gathers the 8 move weights of every ant's
+cell ``[ants, 8]``, multiplies by ``free`` at the 8 targets, and samples one move per ant with a
+single ``rng.random(ants)`` against the cumulative sums (inverse-CDF sampling). The walk costs
+``O(steps)`` numpy calls on ``[ants, 8]`` arrays, independent of the map size; memory is
+``ants x cells`` for the tabu map plus ``ants x steps`` for the move history.
+
+Pheromone lives **per directed edge** ``tau[cell, k]`` (cell = ``row * cols + col``, k = index into
+:data:`~companion.planning.grid.MOVES`): the classic ``tau_ij`` of eq. 1, and it lets the heuristic
+depend on the move (APF-AC's angle to the force, IACO's turning angle) without a second table.
+The planners fold pheromone and heuristic into one weight table per iteration,
+``weights[cell, k] = tau^alpha * eta^beta`` (0 for illegal moves), so the inner loop is the same
+for all three.
+
+Sentinels: cell index ``cells`` ("done") is absorbing, has zero weights and is always visited;
+illegal moves point to it. Move index 8 means "no move": an ant whose 8 weights are all zero
+after the tabu mask (a dead end) samples k = 8 and goes to "done"; an ant on the goal does the
+same (the goal row has zero weights). An ant that did not stand on the goal when it stopped, or
+that used up ``max_steps``, is **lost**.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.errors import NoPathError, PlanningError
+from companion.planning.grid import MOVES, Cell, GridMap
+from companion.planning.result import PlanResult
+
+#: Move index meaning "stopped" (dead end, arrived, or already done).
+STOP = 8
+
+
+@dataclass(frozen=True, eq=False)
+class ColonyGraph:
+    """Flat move graph of one planning problem.
+
+    Attributes:
+        rows, cols: map shape; cells are flattened as ``row * cols + col``.
+        done: the absorbing sentinel cell index (``rows * cols``).
+        neighbour: int64 ``[cells + 1, 9]``: target cell of move k, ``done`` when illegal; column 8
+            (:data:`STOP`) is always ``done``.
+        legal: bool ``[cells + 1, 8]``: move k from the cell is legal (and allowed).
+        target_rc: int64 ``[cells + 1, 8, 2]``: (row, col) of move k's target, clipped to the map
+            (only meaningful where ``legal``).
+        start, goal: flat cell indices.
+    """
+
+    rows: int
+    cols: int
+    done: int
+    neighbour: np.ndarray
+    legal: np.ndarray
+    target_rc: np.ndarray
+    start: int
+    goal: int
+
+    @property
+    def cells(self) -> int:
+        return self.rows * self.cols
+
+    def flat(self, cell: Cell) -> int:
+        return int(cell[0]) * self.cols + int(cell[1])
+
+    def cell(self, index: int) -> Cell:
+        r, c = divmod(int(index), self.cols)
+        return (r, c)
+
+    def per_move(self, values: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        """Look up a per-cell ``[rows, cols]`` array at every move's target: ``[cells + 1, 8]``."""
+        out = values[self.target_rc[..., 0], self.target_rc[..., 1]].astype(float)
+        out[~self.legal] = fill
+        return out
+
+
+def build_graph(grid: GridMap, start: Cell, goal: Cell, enterable: np.ndarray | None = None) -> ColonyGraph:
+    """Flatten ``grid``'s legal moves (no corner cutting) for the ant walk.
+
+    ``enterable`` (bool ``[rows, cols]``), when given, removes moves into cells marked False
+    (APF-AC prunes cells from which the goal is unreachable). Raises
+    :class:`InvalidEndpointError` for bad endpoints.
+    """
+    start = (int(start[0]), int(start[1]))
+    goal = (int(goal[0]), int(goal[1]))
+    grid.check_endpoint(start, "start")
+    grid.check_endpoint(goal, "goal")
+    rows, cols = grid.shape
+    n = rows * cols
+    mask = grid.move_mask().reshape(n, 8).copy()
+    rr, cc = np.divmod(np.arange(n), cols)
+    tr = np.clip(rr[:, None] + MOVES[None, :, 0], 0, rows - 1)
+    tc = np.clip(cc[:, None] + MOVES[None, :, 1], 0, cols - 1)
+    if enterable is not None:
+        mask &= np.asarray(enterable, dtype=bool)[tr, tc]
+    target = tr * cols + tc
+    neighbour = np.full((n + 1, 9), n, dtype=np.int64)
+    neighbour[:n, :8] = np.where(mask, target, n)
+    legal = np.zeros((n + 1, 8), dtype=bool)
+    legal[:n] = mask
+    target_rc = np.zeros((n + 1, 8, 2), dtype=np.int64)
+    target_rc[:n, :, 0] = tr
+    target_rc[:n, :, 1] = tc
+    for a in (neighbour, legal, target_rc):
+        a.setflags(write=False)
+    return ColonyGraph(rows=rows, cols=cols, done=n, neighbour=neighbour, legal=legal,
+                       target_rc=target_rc, start=start[0] * cols + start[1], goal=goal[0] * cols + goal[1])
+
+
+@dataclass(frozen=True, eq=False)
+class Walks:
+    """The walks of one iteration's ants.
+
+    Attributes:
+        moves: int8 ``[ants, T]``: move index per step, :data:`STOP` once stopped.
+        cells: int64 ``[ants, T]``: flat cell each move starts from (``done`` once stopped).
+        steps: int ``[ants]``: moves made.
+        arrived: bool ``[ants]``: the ant reached the goal.
+        lengths: float ``[ants]``: walked length in cells (for lost ants too, eq. 10 uses it).
+    """
+
+    moves: np.ndarray
+    cells: np.ndarray
+    steps: np.ndarray
+    arrived: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def lost(self) -> np.ndarray:
+        return ~self.arrived
+
+    def path(self, graph: ColonyGraph, ant: int) -> tuple[Cell, ...]:
+        """Cells ``(row, col)`` visited by ``ant`` from the start (to the goal if it arrived)."""
+        n = int(self.steps[ant])
+        flat = np.append(self.cells[ant, :n], graph.neighbour[self.cells[ant, n - 1], self.moves[ant, n - 1]]) \
+            if n > 0 else np.array([graph.start])
+        r, c = np.divmod(flat, graph.cols)
+        return tuple((int(a), int(b)) for a, b in zip(r, c))
+
+
+def walk_ants(
+    graph: ColonyGraph,
+    weights: np.ndarray,
+    ants: int,
+    rng: np.random.Generator,
+    max_steps: int,
+    *,
+    turn: np.ndarray | None = None,
+    q0: float = 0.0,
+) -> Walks:
+    """Let ``ants`` ants walk from the start at once, each sampling moves by ``weights``.
+
+    Args:
+        weights: float ``[cells + 1, 8]``, >= 0, zero on illegal moves, on the goal row and on the
+            ``done`` row (eq. 1's numerator ``tau^alpha * eta^beta``).
+        max_steps: bound on moves per ant; an ant still walking then counts as lost.
+        turn: optional ``[9, 8]`` factor by previous move (row 8 = no previous move yet) times
+            candidate move (IACO's turning-angle term).
+        q0: ACS pseudo-random proportional rule: with probability ``q0`` an ant takes its
+            highest-weight move instead of sampling (0 = plain eq. 1 sampling).
+    """
+    n1 = graph.done + 1
+    ar = np.arange(ants)
+    offs = ar * n1
+    offs8 = offs[:, None]
+    ar9 = ar * 9
+    # 1.0 = not yet visited; multiplying by it is cheaper than a boolean-mask assignment
+    free = np.ones(ants * n1)
+    free[offs + graph.done] = 0.0
+    free[offs + graph.start] = 0.0
+    cur = np.full(ants, graph.start, dtype=np.int64)
+    prev = np.full(ants, STOP, dtype=np.int64)
+    history: list[np.ndarray] = []
+    neighbour = graph.neighbour
+    shrink = 1.0 - 1e-12  # keeps u * total strictly below total despite rounding
+    chunk = 64  # uniforms drawn for 64 steps at once: fewer calls, same stream for the same seed
+    uniforms = np.empty((0, ants))
+    greedy_draws: np.ndarray | None = None
+    for t in range(max_steps):
+        if t % chunk == 0:
+            uniforms = rng.random((chunk, ants)) * shrink
+            greedy_draws = rng.random((chunk, ants)) if q0 > 0.0 else None
+        nb = neighbour[cur]
+        w = weights[cur]
+        w *= free[nb[:, :8] + offs8]
+        if turn is not None:
+            w *= turn[prev]
+        cum = w.cumsum(axis=1)
+        r = uniforms[t % chunk] * cum[:, 7]
+        k = (cum <= r[:, None]).sum(axis=1)
+        if greedy_draws is not None:
+            greedy = (greedy_draws[t % chunk] < q0) & (k < STOP)
+            k = np.where(greedy, np.argmax(w, axis=1), k)
+        if k.min() == STOP:
+            break
+        history.append(k)
+        cur = nb.ravel()[ar9 + k]
+        free[offs + cur] = 0.0
+        prev = k
+    used = len(history)
+    moves = np.stack(history, axis=1).astype(np.int8) if used else np.zeros((ants, 0), dtype=np.int8)
+    arrived = free[offs + graph.goal] == 0.0
+    # Rebuild the cells each move starts from (cheaper than recording them in the loop).
+    delta = np.append(MOVES[:, 0] * graph.cols + MOVES[:, 1], 0)
+    after = graph.start + np.cumsum(delta[moves], axis=1)
+    cells = np.empty_like(after)
+    if used:
+        cells[:, 0] = graph.start
+        cells[:, 1:] = after[:, :-1]
+    stopped = moves == STOP
+    cells[stopped] = graph.done
+    steps = (~stopped).sum(axis=1)
+    # straight + sqrt 2 * diagonal: the same path always gets the same float, whatever its order
+    diagonal = (moves % 2 == 1) & ~stopped
+    n_diag = diagonal.sum(axis=1)
+    lengths = (steps - n_diag) + math.sqrt(2.0) * n_diag
+    return Walks(moves=moves, cells=cells, steps=steps, arrived=arrived, lengths=lengths)
+
+
+def edge_amounts(graph: ColonyGraph, walks: Walks, per_ant: np.ndarray) -> np.ndarray:
+    """Sum ``per_ant[a]`` over every edge ant ``a`` walked: float ``[cells + 1, 8]`` (eq. 4)."""
+    moving = walks.moves != STOP
+    amount = np.broadcast_to(np.asarray(per_ant, dtype=float)[:, None], walks.moves.shape)
+    sel = moving & (amount != 0.0)
+    idx = walks.cells[sel] * 8 + walks.moves[sel].astype(np.int64)
+    out = np.bincount(idx, weights=amount[sel], minlength=(graph.done + 1) * 8)
+    return out.reshape(graph.done + 1, 8)
+
+
+def weight_table(graph: ColonyGraph, tau: np.ndarray, eta: np.ndarray, alpha: float, beta: float) -> np.ndarray:
+    """Eq. 1's numerator ``tau^alpha * eta^beta`` with zero on illegal moves and on the goal row."""
+    t = tau if alpha == 1.0 else tau**alpha
+    e = eta if beta == 1.0 else eta**beta
+    w = t * e
+    w[~graph.legal] = 0.0
+    w[graph.goal] = 0.0
+    w[graph.done] = 0.0
+    return w
+
+
+def default_max_steps(grid: GridMap) -> int:
+    """Step bound per ant when the parameters leave it open: 4 x (rows + cols) moves."""
+    return 4 * (grid.rows + grid.cols)
+
+
+def check_common(ants: int, iterations: int, alpha: float, beta: float, rho: float,
+                 max_steps: int | None, what: str) -> None:
+    """Shared parameter checks of the ant planners (raise :class:`PlanningError`)."""
+    for name, v in (("ants", ants), ("iterations", iterations)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise PlanningError(f"{what} {name} must be a positive integer, got {v!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+        raise PlanningError(f"{what} max_steps must be a positive integer, got {max_steps!r}")
+    for name, v in (("alpha", alpha), ("beta", beta)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise PlanningError(f"{what} {name} must be a non-negative number, got {v!r}")
+    if not (isinstance(rho, (int, float)) and 0 < rho < 1):
+        raise PlanningError(f"{what} rho must be in (0, 1), got {rho!r}")
+
+
+def require_reachable(grid: GridMap, start: Cell, goal: Cell) -> np.ndarray:
+    """Exact distance-to-goal field; raise :class:`NoPathError` when the start cannot reach the goal.
+
+    Checking the input is not help for the ants: the traditional ACO still walks blind.
+    """
+    from companion.planning.astar import distance_to_goal
+
+    dist = distance_to_goal(grid, goal)
+    if not math.isfinite(dist[int(start[0]), int(start[1])]):
+        raise NoPathError(f"goal {goal[0]},{goal[1]} is not reachable from start {start[0]},{start[1]}")
+    return dist
+
+
+class ColonyRecord:
+    """Accumulates the run's figures iteration by iteration and builds the :class:`PlanResult`."""
+
+    def __init__(self, graph: ColonyGraph, algorithm: str) -> None:
+        self.graph = graph
+        self.algorithm = algorithm
+        self.best_length = math.inf
+        self.best_path: tuple[Cell, ...] = ()
+        self.best_moves: tuple[np.ndarray, np.ndarray] | None = None
+        self.lost = 0
+        self.convergence: int | None = None
+        self.best_so_far: list[float] = []
+        self.iteration_best: list[float] = []
+
+    def add(self, iteration: int, walks: Walks) -> None:
+        """Record iteration ``iteration`` (1-based)."""
+        self.lost += int(walks.lost.sum())
+        if walks.arrived.any():
+            lengths = np.where(walks.arrived, walks.lengths, math.inf)
+            ant = int(np.argmin(lengths))
+            it_best = float(lengths[ant])
+            # A new best must beat the old one by more than rounding noise of the summed steps.
+            if it_best < self.best_length - 1e-9:
+                self.best_length = it_best
+                self.best_path = walks.path(self.graph, ant)
+                n = int(walks.steps[ant])
+                self.best_moves = (walks.cells[ant, :n].copy(), walks.moves[ant, :n].astype(np.int64))
+                self.convergence = iteration
+        else:
+            it_best = math.inf
+        self.iteration_best.append(it_best)
+        self.best_so_far.append(self.best_length)
+
+    def best_edges(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(cells, moves) of the best-so-far path's edges, or None before any ant arrived."""
+        return self.best_moves
+
+    def result(self, runtime_s: float) -> PlanResult:
+        ok = math.isfinite(self.best_length)
+        return PlanResult(
+            algorithm=self.algorithm,
+            path=self.best_path,
+            length=self.best_length,
+            runtime_s=runtime_s,
+            success=ok,
+            lost_ants=self.lost,
+            convergence_iteration=self.convergence,
+            best_length_per_iteration=tuple(self.best_so_far),
+            iteration_best_length=tuple(self.iteration_best),
+            message="" if ok else f"no ant reached the goal in {len(self.best_so_far)} iterations",
+        )
+
+
+def add_on_edges(table: np.ndarray, edges: tuple[np.ndarray, np.ndarray], amount: float) -> None:
+    """Add ``amount`` to ``table[cell, k]`` along one path's edges (in place; edges are distinct)."""
+    cells, moves = edges
+    table[cells, moves] += amount

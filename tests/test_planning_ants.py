@@ -1,0 +1,244 @@
+"""The three ant planners (ACO, IACO, APF-AC) and their shared vectorised walk engine."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.errors import NoPathError, PlanningError
+from companion.mission.spec import load_mission
+from companion.planning.aco import AcoParams, plan_aco
+from companion.planning.apf import plan_apf
+from companion.planning.apf_ac import ApfAcParams, heuristic_decay, plan_apf_ac
+from companion.planning.astar import plan_astar
+from companion.planning.colony import build_graph, edge_amounts, walk_ants, weight_table
+from companion.planning.grid import load_map, make_grid, path_length, validate_path
+from companion.planning.iaco import IacoParams, plan_iaco
+
+from conftest import MISSIONS
+
+FEW = 12  # iterations in tests: enough to converge on small maps, fast on a loaded machine
+
+PLANNERS = {
+    "aco": lambda g, s, e, seed, **kw: plan_aco(g, s, e, AcoParams(iterations=FEW, **kw), np.random.default_rng(seed)),
+    "iaco": lambda g, s, e, seed, **kw: plan_iaco(g, s, e, IacoParams(iterations=FEW, **kw), np.random.default_rng(seed)),
+    "apf-ac": lambda g, s, e, seed, **kw: plan_apf_ac(g, s, e, ApfAcParams(iterations=FEW, **kw),
+                                                      np.random.default_rng(seed)),
+}
+
+
+@pytest.fixture(scope="module")
+def simple20():
+    m = load_mission(MISSIONS / "simple-20.toml")
+    return m.load_grid(), m.start, m.goal
+
+
+@pytest.fixture(scope="module")
+def complex30():
+    m = load_mission(MISSIONS / "complex-30.toml")
+    return m.load_grid(), m.start, m.goal
+
+
+def _movingai_32(shared):
+    """random-32-32-10 and its longest scenario row (start, goal as (row, col))."""
+    mai = shared / "benchmarks" / "movingai"
+    rows = [ln.split("\t") for ln in (mai / "random-32-32-10-random-1.scen").read_text().splitlines()[1:] if ln]
+    best = max(rows, key=lambda p: float(p[8]))
+    sx, sy, gx, gy = (int(v) for v in best[4:8])
+    return load_map(mai / "random-32-32-10.map"), (sy, sx), (gy, gx), float(best[8])
+
+
+def _pocket_map():
+    """A corridor to the goal with three dead-end pockets opening towards the start.
+
+    The pockets point at the goal, so an ant that follows 1/d greedily walks in and gets stuck.
+    """
+    text = """
+    0000000000000
+    0111011101110
+    0101010101010
+    0101010101010
+    0000000000000
+    """
+    occ = np.array([[ch == "1" for ch in line.strip()] for line in text.strip().splitlines()])
+    return make_grid(occ)
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_valid_path_on_simple20_never_shorter_than_astar(name, simple20):
+    grid, start, goal = simple20
+    r = PLANNERS[name](grid, start, goal, 1)
+    assert r.success and r.algorithm == name
+    validate_path(grid, r.path, start, goal)
+    assert r.length == pytest.approx(path_length(r.path))
+    assert r.length >= plan_astar(grid, start, goal).length - 1e-9
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_valid_path_on_movingai_32(name, shared_dir):
+    grid, start, goal, optimum = _movingai_32(shared_dir)
+    r = PLANNERS[name](grid, start, goal, 2)
+    assert r.success
+    validate_path(grid, r.path, start, goal)
+    assert r.length >= optimum - 1e-6
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_same_seed_repeats_exactly(name, simple20):
+    grid, start, goal = simple20
+    a = PLANNERS[name](grid, start, goal, 7)
+    b = PLANNERS[name](grid, start, goal, 7)
+    assert a.path == b.path
+    assert a.lost_ants == b.lost_ants
+    assert a.best_length_per_iteration == b.best_length_per_iteration
+    assert a.iteration_best_length == b.iteration_best_length
+    assert a.convergence_iteration == b.convergence_iteration
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_other_seeds_stay_valid(name, complex30):
+    grid, start, goal = complex30
+    runs = [PLANNERS[name](grid, start, goal, seed) for seed in (11, 12, 13)]
+    for r in runs:
+        assert r.success
+        validate_path(grid, r.path, start, goal)
+    # the seed matters: three runs do not all draw the same ant walks
+    assert len({(r.lost_ants, r.iteration_best_length) for r in runs}) > 1
+
+
+def test_aco_loses_ants_in_dead_end_pockets():
+    grid = _pocket_map()
+    start, goal = (4, 0), (0, 12)
+    r = plan_aco(grid, start, goal, AcoParams(iterations=5, ants=20), np.random.default_rng(0))
+    assert 0 < r.lost_ants <= 5 * 20
+    assert r.success
+    validate_path(grid, r.path, start, goal)
+
+
+def test_lost_ants_count_every_ant_that_never_arrives(simple20):
+    grid, start, goal = simple20
+    # 3 moves cannot reach a goal ~20 cells away: every ant of every iteration is lost
+    r = plan_aco(grid, start, goal, AcoParams(iterations=4, ants=10, max_steps=3), np.random.default_rng(0))
+    assert r.lost_ants == 40
+    assert not r.success and r.path == () and math.isinf(r.length)
+    assert r.convergence_iteration is None and "no ant" in r.message
+
+
+def test_apf_ac_gets_through_the_trap_where_apf_deadlocks(complex30):
+    grid, start, goal = complex30
+    apf = plan_apf(grid, start, goal)
+    assert not apf.success and apf.deadlock_cell is not None
+    r = plan_apf_ac(grid, start, goal, ApfAcParams(iterations=FEW), np.random.default_rng(3))
+    assert r.success
+    validate_path(grid, r.path, start, goal)
+
+
+def test_apf_ac_literal_potential_distance_also_plans(complex30):
+    grid, start, goal = complex30
+    r = plan_apf_ac(grid, start, goal, ApfAcParams(iterations=FEW, goal_distance="potential"),
+                    np.random.default_rng(4))
+    assert r.success
+    validate_path(grid, r.path, start, goal)
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_convergence_iteration_matches_curve(name, complex30):
+    grid, start, goal = complex30
+    r = PLANNERS[name](grid, start, goal, 5)
+    curve = np.array(r.best_length_per_iteration)
+    assert len(curve) == FEW and len(r.iteration_best_length) == FEW
+    assert np.all(np.diff(curve[np.isfinite(curve)]) <= 0)  # best-so-far never grows
+    k = r.convergence_iteration
+    assert 1 <= k <= FEW
+    assert curve[k - 1] == r.length == min(r.iteration_best_length)
+    assert np.all(curve[k - 1:] == r.length)
+    if k > 1:
+        assert curve[k - 2] > r.length
+
+
+def test_apf_ac_loses_fewer_ants_than_aco(complex30):
+    grid, start, goal = complex30
+    aco = plan_aco(grid, start, goal, AcoParams(iterations=FEW), np.random.default_rng(0))
+    ours = plan_apf_ac(grid, start, goal, ApfAcParams(iterations=FEW), np.random.default_rng(0))
+    assert ours.lost_ants < aco.lost_ants
+
+
+def test_heuristic_decay_knee_follows_xi():
+    n = 100
+    def knee(xi):
+        values = [heuristic_decay(i, n, xi, 0.0) for i in range(1, n + 1)]
+        return next(i for i, v in enumerate(values, start=1) if v < 0.5)
+    assert 20 <= knee(1.3) <= 30
+    assert knee(1.5) > knee(1.3) > knee(1.0)
+    assert heuristic_decay(n, n, 1.3, 0.25) == pytest.approx(0.25, abs=1e-3)
+
+
+def test_walk_engine_obeys_moves_and_tabu():
+    grid = _pocket_map()
+    start, goal = (4, 0), (0, 12)
+    graph = build_graph(grid, start, goal)
+    tau = np.ones((graph.done + 1, 8))
+    w = weight_table(graph, tau, np.ones_like(tau), 1.0, 1.0)
+    walks = walk_ants(graph, w, 30, np.random.default_rng(1), 200)
+    for ant in range(30):
+        path = walks.path(graph, ant)
+        assert len(set(path)) == len(path)  # tabu list: no cell twice
+        if walks.arrived[ant]:
+            validate_path(grid, path, start, goal)
+            assert walks.lengths[ant] == pytest.approx(path_length(path))
+        else:
+            validate_path(grid, path, start, path[-1])  # legal steps up to where it got stuck
+    # a deposit lands only on walked edges, once per ant and edge
+    amounts = edge_amounts(graph, walks, np.ones(30))
+    assert amounts.sum() == pytest.approx(walks.steps.sum())
+    assert np.all(amounts[~graph.legal] == 0)
+
+
+def test_unreachable_goal_raises():
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[:, 2] = True
+    grid = make_grid(occ)
+    for plan, params in ((plan_aco, AcoParams()), (plan_iaco, IacoParams()), (plan_apf_ac, ApfAcParams())):
+        with pytest.raises(NoPathError):
+            plan(grid, (0, 0), (4, 4), params, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("cls,kwargs", [(AcoParams, {"ants": 0}), (IacoParams, {"rho": 1.5}),
+                                        (ApfAcParams, {"iterations": -1}), (ApfAcParams, {"goal_distance": "x"})])
+def test_bad_parameters_are_rejected(cls, kwargs):
+    with pytest.raises(PlanningError):
+        cls(**kwargs)
+
+
+def test_bench_planning_writes_table_and_json(tmp_path, capsys):
+    import json
+
+    from companion.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["bench", "planning", "--runs", "1", "--maps", "simple-20", "--skip-extra", "--out", str(out)]) == 0
+    data = json.loads((out / "planning.json").read_text())
+    row = data["maps"]["simple-20"]["planners"]["apf-ac"]
+    assert row["runs"] == 1 and row["success_rate"] == 1.0
+    assert row["gap_pct"]["mean"] >= 0.0
+    text = (out / "planning.md").read_text()
+    assert "| apf-ac |" in text and "| aco |" in text and "| iaco |" in text
+    assert (out / "paths-simple-20.png").stat().st_size > 0
+    assert (out / "convergence-simple-20.png").stat().st_size > 0
+
+
+def test_bench_planning_rejects_unknown_map(tmp_path, capsys):
+    from companion.cli import main
+
+    assert main(["bench", "planning", "--runs", "1", "--maps", "no-such-map", "--skip-extra",
+                 "--out", str(tmp_path)]) == 2
+    assert "no-such-map" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_start_on_goal_gives_one_cell_path(name):
+    grid = make_grid(np.zeros((4, 4), dtype=bool))
+    r = PLANNERS[name](grid, (1, 2), (1, 2), 0)
+    assert r.success and r.path == ((1, 2),) and r.length == 0.0 and r.lost_ants == 0
