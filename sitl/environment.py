@@ -16,8 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from companion.errors import SimulationError
 from companion.planning.grid import GridMap
@@ -99,6 +97,10 @@ class World:
         s = self.cell_size_m
         self._north = (self.rows - rr - 0.5) * s
         self._east = (cc + 0.5) * s
+        # scipy is imported only for a world with obstacles: it is most of the emulator's start-up time.
+        from scipy import ndimage
+        from scipy.spatial import cKDTree
+
         self._tree = cKDTree(np.column_stack([self._north, self._east]))
         # Distance (m) between cell centres to the nearest obstacle centre; any point of a cell is
         # then at least (that - sqrt 2 * s) from the nearest obstacle square (half a diagonal for

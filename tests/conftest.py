@@ -22,3 +22,55 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         pytest.skip(f"../shared is absent ({SHARED}); benchmark maps and paper tables are not available")
     return SHARED
+
+
+# --- SITL emulator fixtures (tests/test_sitl_*.py) -------------------------------------------------
+def _start_sitl(args, speedup):
+    from sitl_harness import Gcs, SitlProcess
+
+    proc = SitlProcess(*args, speedup=speedup)
+    gcs = Gcs(proc.port, speedup=speedup)
+    if gcs.wait_heartbeat(timeout_s=30.0) is None:
+        gcs.close()
+        proc.stop()
+        pytest.fail(f"emulator sent no HEARTBEAT; stderr: {proc.stderr[-2000:]}")
+    return proc, gcs
+
+
+@pytest.fixture
+def sitl(request):
+    """A fresh emulator process and a connected pymavlink GCS (system 255); stopped afterwards.
+
+    Extra flags: ``@pytest.mark.sitl_args("--no-position", ...)``; speed-up (default 20x):
+    ``@pytest.mark.sitl_speedup(20)``."""
+    marker = request.node.get_closest_marker("sitl_args")
+    speed = request.node.get_closest_marker("sitl_speedup")
+    proc, gcs = _start_sitl(marker.args if marker else (), speed.args[0] if speed else 20.0)
+    try:
+        yield proc, gcs
+    finally:
+        gcs.close()
+        proc.stop()
+
+
+@pytest.fixture(scope="module")
+def _sitl_module():
+    proc, gcs = _start_sitl((), 20.0)
+    try:
+        yield proc, gcs
+    finally:
+        gcs.close()
+        proc.stop()
+
+
+@pytest.fixture
+def sitl_shared(_sitl_module):
+    """One emulator for a whole test module (tests that leave it disarmed in MANUAL); the GCS
+    socket is flushed before each test so no stale telemetry is read."""
+    _sitl_module[1].flush()
+    return _sitl_module
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "sitl_args(*flags): extra command-line flags for the sitl fixture")
+    config.addinivalue_line("markers", "sitl_speedup(n): speed-up of the sitl fixture's emulator")

@@ -1,0 +1,115 @@
+"""``companion bench sitl``: the emulator's real-time factor at ``--speedup max`` and its peak memory.
+
+1. The process: ``python -m sitl --speedup max --duration S`` as a child with default telemetry
+   streaming to a UDP socket this benchmark drains (messages really built, encoded and sent); the
+   vehicle stays disarmed (no GCS arms it). Real-time factor = simulated s / wall s from the
+   emulator's startup line to its exit; peak memory = the child's maximum resident set size.
+2. In process, armed in ALT_HOLD (every controller running), telemetry built and encoded but not
+   sent: the cost of a flying vehicle.
+Targets: >= 100x real time on one core, < 200 MB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+TARGET_RTF = 100.0
+TARGET_MB = 200.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sitl", help="emulator real-time factor at --speedup max and peak memory")
+    p.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
+    p.add_argument("--vehicle", default="bluerov2-heavy")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON line")
+    p.set_defaults(func=run)
+
+
+def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy") -> dict:
+    """Run the emulator once; returns wall time, real-time factor, messages received, peak RSS."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.settimeout(0.2)
+    port = sink.getsockname()[1]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        listen_port = probe.getsockname()[1]
+    received = [0]
+    stop = threading.Event()
+
+    def drain() -> None:
+        while not stop.is_set():
+            try:
+                sink.recv(65535)
+                received[0] += 1
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{listen_port}", "--out", f"127.0.0.1:{port}",
+           "--speedup", "max", "--duration", str(duration_s), "--vehicle", vehicle]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stderr.readline()  # the startup line: the emulator is built, the loop starts now
+    t0 = time.perf_counter()
+    out, err = proc.communicate()
+    wall = time.perf_counter() - t0
+    stop.set()
+    reader.join(timeout=1.0)
+    sink.close()
+    if proc.returncode != 0:
+        raise RuntimeError(f"emulator exited with {proc.returncode}: {err.strip()[-500:]}")
+    summary = json.loads(out.strip().splitlines()[-1])
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # Linux: KiB
+    return {"sim_s": summary["time_s"], "wall_s": round(wall, 3), "real_time_factor": round(summary["time_s"] / wall, 1),
+            "messages_received": received[0], "messages_per_sim_s": round(received[0] / summary["time_s"], 1),
+            "peak_rss_mb": round(peak_mb, 1), "vehicle": vehicle}
+
+
+def measure_armed_in_process(duration_s: float = 120.0, vehicle: str = "bluerov2-heavy") -> dict:
+    """Armed ALT_HOLD in this process: physics + autopilot + telemetry encoding, no socket."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from sitl.autopilot.modes import ALT_HOLD
+    from sitl.emulator import Emulator, EmulatorConfig
+
+    emu = Emulator(EmulatorConfig(vehicle=vehicle))
+    emu.ap.arm(force=True)
+    emu.ap.set_mode(ALT_HOLD)
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    steps = int(duration_s * emu.config.control_hz)
+    encoded = 0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for msg in emu.step():
+            msg.pack(enc)
+            encoded += 1
+    wall = time.perf_counter() - t0
+    return {"sim_s": round(emu.time_s, 3), "wall_s": round(wall, 3), "real_time_factor": round(emu.time_s / wall, 1),
+            "messages_encoded": encoded}
+
+
+def run(args: argparse.Namespace) -> int:
+    r = measure(args.duration, args.vehicle)
+    armed = measure_armed_in_process(min(args.duration, 120.0), args.vehicle)
+    if args.json:
+        print(json.dumps({**r, "armed_in_process": armed}))
+        return 0
+    ok_rtf = "ok" if r["real_time_factor"] >= TARGET_RTF else "BELOW TARGET"
+    ok_mem = "ok" if r["peak_rss_mb"] < TARGET_MB else "ABOVE TARGET"
+    print(f"sitl ({r['vehicle']}): {r['sim_s']:.0f} s simulated in {r['wall_s']:.2f} s wall")
+    print(f"  real-time factor at --speedup max: {r['real_time_factor']:.1f}x (target >= {TARGET_RTF:.0f}x: {ok_rtf})")
+    print(f"  telemetry: {r['messages_received']} messages ({r['messages_per_sim_s']:.1f} per simulated second)")
+    print(f"  peak memory (child RSS): {r['peak_rss_mb']:.1f} MB (target < {TARGET_MB:.0f} MB: {ok_mem})")
+    print(f"  armed ALT_HOLD in process (controllers + encoding, no socket): {armed['real_time_factor']:.1f}x "
+          f"({armed['sim_s']:.0f} s in {armed['wall_s']:.2f} s)")
+    return 0

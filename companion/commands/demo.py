@@ -1,0 +1,214 @@
+"""``companion demo``: emulator + companion in AUTO on the default mission, summary and plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from companion.errors import CompanionError
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_MISSION = REPO / "missions" / "simple-20.toml"
+
+DESCRIPTION = """\
+Start the ArduSub-style emulator as a child process with the mission's world, run the companion
+against it (plan with the mission's planner, upload, verify, AUTO), and print a summary: planner
+figures, mission time (vehicle time), distance, energy, collisions, dangerous passes and minimum
+clearance. A plot of the planned vs flown path goes to --out (default out/).
+
+While it runs, ground stations can watch: QGroundControl listens on UDP 14550 (the companion's
+default --gcs), and MAVProxy can connect with  mavproxy.py --master=udpout:127.0.0.1:14560
+(the demo's --gcs-listen port).
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="fly the default mission against the emulator and summarise it",
+                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--mission", default=str(DEFAULT_MISSION), metavar="FILE", help="mission TOML (default simple-20)")
+    p.add_argument("--execute", choices=("auto", "guided", "adrc"), default="auto", help="how to fly (default auto)")
+    p.add_argument("--speedup", default="2", metavar="N", help="emulator speed-up factor or 'max' (default 2)")
+    p.add_argument("--gcs", default="udpout:127.0.0.1:14550", metavar="CONN", help="ground station link")
+    p.add_argument("--gcs-listen", default="udpin:127.0.0.1:14560", metavar="CONN",
+                   help="ground stations that connect to us (default udpin:127.0.0.1:14560; 'none' to skip)")
+    p.add_argument("--out", default="out", metavar="DIR", help="folder for the plot (default out)")
+    p.add_argument("--log-dir", default="logs", metavar="DIR", help="MCAP log folder (default logs)")
+    p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S s (default 600)")
+    p.add_argument("--seed", type=int, default=1, help="emulator noise/current seed (default 1)")
+    p.set_defaults(func=run)
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Emulator:
+    """The emulator child process (``python -m sitl``); ``stop()`` returns its JSON summary."""
+
+    def __init__(self, *, port: int, mission: str, speedup: str, seed: int, extra: tuple[str, ...] = ()) -> None:
+        cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{port}", "--mission", str(mission),
+               "--speedup", str(speedup), "--seed", str(seed), *extra]
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+        try:
+            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                                         cwd=str(REPO))
+        except OSError as exc:
+            raise CompanionError(f"cannot start the emulator: {exc}") from None
+        self.lines: list[str] = []
+        self.errors: list[str] = []
+        self._out = threading.Thread(target=self._pump, args=(self.proc.stdout, self.lines), daemon=True)
+        self._err = threading.Thread(target=self._pump, args=(self.proc.stderr, self.errors), daemon=True)
+        self._out.start()
+        self._err.start()
+
+    @staticmethod
+    def _pump(stream, sink: list[str]) -> None:
+        for line in stream:
+            sink.append(line.rstrip("\n"))
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout_s: float = 10.0) -> dict | None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._out.join(2)
+        self._err.join(2)
+        for line in reversed(self.lines):
+            line = line.strip()
+            if line.startswith("{"):
+                try:
+                    return json.loads(line)
+                except json.JSONDecodeError:
+                    return None
+        return None
+
+
+def run(args: argparse.Namespace) -> int:
+    from companion.commands.run import open_recorder
+    from companion.mission.spec import load_mission
+    from companion.runtime import Companion, CompanionConfig
+
+    mission = load_mission(args.mission)  # bad mission: exit 2 before anything starts
+    port = free_udp_port()
+    listen = () if args.gcs_listen in ("", "none") else (args.gcs_listen,)
+    config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(args.gcs,), gcs_listen=listen,
+                             mission=args.mission, execute=args.execute, once=True,
+                             mission_timeout_s=args.timeout)
+    companion = Companion(config)
+    emulator = Emulator(port=port, mission=args.mission, speedup=args.speedup, seed=args.seed)
+    recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
+    if recorder is not None:
+        companion.attach_recorder(recorder)
+    print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {args.speedup}), mission {mission.name}, "
+          f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
+    previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
+    t0 = time.monotonic()
+    summary = None
+    try:
+        code = companion.run()
+    except KeyboardInterrupt:
+        companion.stop()
+        code = 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        summary = emulator.stop()
+        if recorder is not None:
+            recorder.close()
+    wall = time.monotonic() - t0
+    report = companion.reports[-1] if companion.reports else None
+    if code == 130:
+        print("demo: interrupted; emulator stopped", file=sys.stderr)
+        return 130
+    if report is None:
+        tail = "; ".join(emulator.errors[-3:])
+        raise CompanionError(f"demo: the companion ended without a mission report{': ' + tail if tail else ''}")
+    print(format_summary(report, summary, wall, recorder))
+    plot_path = Path(args.out) / f"demo-{mission.name}.png"
+    try:
+        plot_demo(mission, report, plot_path)
+        print(f"plot: {plot_path}")
+    except OSError as exc:
+        print(f"demo: cannot write the plot {plot_path}: {exc}", file=sys.stderr)
+    return 0 if report.success else 1
+
+
+def _fmt(v, unit: str = "", digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    return f"{v:.{digits}f}{unit}" if isinstance(v, float) else f"{v}{unit}"
+
+
+def format_summary(report, emu: dict | None, wall_s: float, recorder=None) -> str:
+    p = report.planner
+    emu = emu or {}
+    lines = [
+        f"mission {'SUCCEEDED' if report.success else 'FAILED'}: {report.reason}",
+        f"planner {report.algorithm}: path {_fmt(p.get('length_m'), ' m')}, {p.get('waypoints', 'n/a')} waypoints, "
+        f"{p.get('turns', 'n/a')} turns, runtime {_fmt(p.get('runtime_s'), ' s', 3)}, lost ants {p.get('lost_ants', 'n/a')}, "
+        f"converged at iteration {p.get('convergence_iteration', 'n/a')}",
+        f"mission time {_fmt(report.mission_time_s, ' s', 1)} (vehicle time; {wall_s:.1f} s wall)",
+        f"distance {_fmt(emu.get('distance_m'), ' m')}, energy {_fmt(emu.get('energy_wh'), ' Wh', 3)}, "
+        f"collisions {emu.get('collisions', 'n/a')}, dangerous passes {emu.get('dangerous_passes', 'n/a')}",
+        f"min clearance: planned {_fmt(report.min_clearance_m, ' m')}"
+        + (f", flown {_fmt(emu.get('min_clearance_m'), ' m')}" if 'min_clearance_m' in emu else ""),
+    ]
+    if recorder is not None and getattr(recorder, "path", None):
+        lines.append(f"log: {recorder.path}")
+    if not emu:
+        lines.append("(the emulator printed no JSON summary)")
+    return "\n".join(lines)
+
+
+def plot_demo(mission, report, out: Path) -> None:
+    """PNG of the map (obstacles, inflation), planned waypoints and the flown track (NED metres)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    grid = mission.load_grid()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.5, 6.5 * grid.rows / max(grid.cols, 1) + 0.5))
+    extent = (0.0, grid.cols * grid.cell_size_m, 0.0, grid.rows * grid.cell_size_m)  # east, north
+    img = np.where(grid.occupied, 1.0, np.where(grid.inflated, 0.45, 0.0))
+    ax.imshow(img, cmap="Greys", vmin=0, vmax=1, extent=extent, origin="upper", interpolation="nearest")
+    if report.waypoints_ne:
+        wp = np.array(report.waypoints_ne)
+        ax.plot(wp[:, 1], wp[:, 0], "o--", color="tab:blue", label="planned (waypoints)", lw=1.5)
+    if report.track_ne:
+        tr = np.array(report.track_ne)
+        ax.plot(tr[:, 2], tr[:, 1], "-", color="tab:red", label="flown", lw=1.2)
+    sn, se = mission.start_ned()
+    gn, ge = mission.goal_ned()
+    ax.plot([se], [sn], "g^", ms=9, label="start")
+    ax.plot([ge], [gn], "r*", ms=12, label="goal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title(f"{mission.name}: planned vs flown ({report.mode}, {'ok' if report.success else 'failed'})")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

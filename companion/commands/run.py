@@ -1,0 +1,149 @@
+"""``companion run``: the companion process on the vehicle (router + planner + executor)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from companion.errors import CompanionError, MissionFileError
+
+DESCRIPTION = """\
+Route MAVLink between the autopilot (--master) and ground stations (--gcs, --gcs-listen), announce
+the companion as component 191, and fly planned missions: --mission FILE plans and executes at
+start; a GCS can send MAV_CMD_USER_1 (to component 191: param5 lat, param6 lon, param7 depth in
+metres, positive down, NaN = the mission's cruise depth) for a new goal and MAV_CMD_USER_2 to abort
+and hold position. CONN is a pymavlink connection string: udpin:HOST:PORT, udpout:HOST:PORT,
+tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE:BAUD.
+
+--config FILE (TOML) takes the same keys as the flags (dashes or underscores); flags win.
+Exit codes: 0 (with --once: mission succeeded), 1 (with --once: mission failed), 2 bad input.
+"""
+
+#: flag dest -> (CompanionConfig field, type) for --config TOML files.
+_KEYS: dict[str, tuple[str, type | tuple[type, ...]]] = {
+    "master": ("master", str), "gcs": ("gcs", (str, list)), "gcs_listen": ("gcs_listen", (str, list)),
+    "mission": ("mission", str), "execute": ("execute", str), "log_dir": ("log_dir", str),
+    "no_log": ("no_log", bool), "once": ("once", bool), "set_origin": ("set_origin", bool),
+    "sysid": ("sysid", int), "heartbeat_timeout": ("heartbeat_timeout_s", (int, float)),
+    "setpoint_rate": ("setpoint_rate_hz", (int, float)), "lookahead": ("lookahead_m", (int, float)),
+    "position_timeout": ("position_timeout_s", (int, float)), "mission_timeout": ("mission_timeout_s", (int, float)),
+    "connect_timeout": ("connect_timeout_s", (int, float)),
+}
+
+
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--master", metavar="CONN", help="autopilot link (default udpout:127.0.0.1:14551)")
+    parser.add_argument("--gcs", metavar="CONN", action="append",
+                        help="ground station link, repeatable (default udpout:127.0.0.1:14550)")
+    parser.add_argument("--gcs-listen", metavar="CONN", action="append",
+                        help="listen for ground stations that connect to us, repeatable (e.g. udpin:0.0.0.0:14560)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run the companion: MAVLink router, planner and mission executor",
+                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_link_arguments(p)
+    p.add_argument("--mission", metavar="FILE", help="mission TOML: plan and execute it at start")
+    p.add_argument("--execute", choices=("auto", "guided", "adrc"), help="how to fly the path (default auto)")
+    p.add_argument("--log-dir", metavar="DIR", help="MCAP log folder (default logs)")
+    p.add_argument("--no-log", action="store_true", default=None, help="do not write an MCAP log")
+    p.add_argument("--once", action="store_true", default=None, help="exit when the --mission is done (0 ok, 1 failed)")
+    p.add_argument("--set-origin", action="store_true", default=None,
+                   help="set the EKF origin to the mission's map origin when the autopilot has none")
+    p.add_argument("--sysid", type=int, help="vehicle system id until its heartbeat is heard (default 1)")
+    p.add_argument("--heartbeat-timeout", type=float, metavar="S", help="autopilot heartbeat loss after S s (default 3)")
+    p.add_argument("--setpoint-rate", type=float, metavar="HZ", help="GUIDED setpoint rate (default 10)")
+    p.add_argument("--lookahead", type=float, metavar="M", help="GUIDED look-ahead distance (default 2 m)")
+    p.add_argument("--position-timeout", type=float, metavar="S", help="wait for a position estimate (default 8 s)")
+    p.add_argument("--connect-timeout", type=float, metavar="S", help="wait for the autopilot (default 20 s)")
+    p.add_argument("--mission-timeout", type=float, metavar="S", help="give up a mission after S s (default 900)")
+    p.add_argument("--config", metavar="FILE", help="TOML file with the same keys as the flags")
+    p.set_defaults(func=run)
+
+
+def load_config_file(path: str) -> dict[str, Any]:
+    """TOML config -> {flag dest: value}; paths (mission, log_dir) relative to the file."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MissionFileError(f"config file {p} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(f"cannot read config file {p}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionFileError(f"{p}: not valid TOML: {exc}") from None
+    out: dict[str, Any] = {}
+    for raw_key, value in data.items():
+        key = raw_key.replace("-", "_")
+        if key not in _KEYS:
+            raise MissionFileError(f"{p}: unknown key {raw_key!r} (known: {', '.join(sorted(_KEYS))})")
+        _, typ = _KEYS[key]
+        if isinstance(value, bool) and typ is not bool or not isinstance(value, typ):
+            raise MissionFileError(f"{p}: {raw_key} has the wrong type ({type(value).__name__})")
+        if key in ("gcs", "gcs_listen"):
+            value = [value] if isinstance(value, str) else value
+            if not all(isinstance(v, str) for v in value):
+                raise MissionFileError(f"{p}: {raw_key} must be a connection string or a list of them")
+        if key in ("mission", "log_dir"):
+            value = str((p.parent / value))
+        out[key] = value
+    return out
+
+
+def build_config(args: argparse.Namespace):
+    """Flags over config file over defaults -> (CompanionConfig, log_dir or None)."""
+    from companion.runtime import CompanionConfig
+
+    merged: dict[str, Any] = load_config_file(args.config) if getattr(args, "config", None) else {}
+    for key in _KEYS:
+        v = getattr(args, key, None)
+        if v is not None:
+            merged[key] = v
+    kw: dict[str, Any] = {}
+    for key, value in merged.items():
+        field_name = _KEYS[key][0]
+        if field_name in ("gcs", "gcs_listen"):
+            value = tuple(value)
+        if field_name in ("no_log",):
+            continue
+        if field_name == "log_dir":
+            continue
+        kw[field_name] = value
+    log_dir = None if merged.get("no_log") else merged.get("log_dir", "logs")
+    return CompanionConfig(**kw), log_dir
+
+
+def open_recorder(log_dir: str | None, name: str = "run"):
+    """The MCAP recorder for ``log_dir`` (None: no log)."""
+    if log_dir is None:
+        return None
+    try:
+        from companion.recording.process import ProcessRecorder as Recorder  # MCAP writing off the routing core
+    except ImportError as exc:
+        raise CompanionError(f"logging is not available ({exc}); run with --no-log") from None
+    try:
+        return Recorder(log_dir, name=name)
+    except OSError as exc:
+        raise CompanionError(f"cannot write logs to {log_dir}: {exc.strerror or exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from companion.runtime import Companion
+
+    config, log_dir = build_config(args)
+    companion = Companion(config)  # bad links / missions fail here, before a log file exists
+    recorder = open_recorder(log_dir)
+    try:
+        if recorder is not None:
+            companion.attach_recorder(recorder)
+        previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
+        try:
+            return companion.run()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    finally:
+        if recorder is not None:
+            recorder.close()

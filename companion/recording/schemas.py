@@ -1,0 +1,236 @@
+"""JSON Schemas for the MCAP channels: one per MAVLink message type, plus Foxglove well-known ones.
+
+MAVLink schemas are generated from pymavlink's ardupilotmega (MAVLink 2) definitions: field types,
+units (in each field's description), enum names (an extra ``<field>_enum`` string property, as the
+Foxglove MAVLink bridge does) and a ``_meta`` block (link, direction, ids, sequence number).
+
+JSON encoding rules (the recorder follows them, Foxglove reads JSON in JavaScript):
+- float fields: NaN and +-inf become ``null``;
+- 64-bit integers whose magnitude exceeds 2**53 are written as decimal strings (JavaScript numbers
+  would silently round them); smaller ones stay numbers;
+- char arrays are strings; other arrays are JSON arrays; ``<field>_enum`` is left out when the
+  value has no name in its enum.
+
+Schema shape: Foxglove's JSON Schema reader (``parseJsonSchema`` in its mcap-support package)
+accepts only one string ``type`` per property (boolean, string, number, integer, object with
+``properties``, array with typed ``items``; no arrays of arrays, no ``["number", "null"]``). Every
+schema here keeps to that, so a number field that may hold ``null`` (NaN) is declared ``number``
+and an int64 field that may hold a decimal string is declared ``integer``, both said in the
+field's description. :func:`check_foxglove_compatible` checks a schema against those rules.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+JSON_SCHEMA_DRAFT = "https://json-schema.org/draft/2020-12/schema"
+
+_INT_RANGES = {
+    "int8_t": (-(2**7), 2**7 - 1),
+    "uint8_t": (0, 2**8 - 1),
+    "int16_t": (-(2**15), 2**15 - 1),
+    "uint16_t": (0, 2**16 - 1),
+    "int32_t": (-(2**31), 2**31 - 1),
+    "uint32_t": (0, 2**32 - 1),
+    "int64_t": (-(2**63), 2**63 - 1),
+    "uint64_t": (0, 2**64 - 1),
+}
+FLOAT_TYPES = frozenset({"float", "double"})
+INT64_TYPES = frozenset({"int64_t", "uint64_t"})
+
+META_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "description": "Where and how the frame was seen (not part of the MAVLink payload).",
+    "properties": {
+        "link": {"type": "string", "description": "companion link name (e.g. master, gcs)"},
+        "direction": {"type": "string", "enum": ["in", "out"],
+                      "description": "in: received on the link, out: sent on it"},
+        "sysid": {"type": "integer"},
+        "compid": {"type": "integer"},
+        "msgid": {"type": "integer"},
+        "seq": {"type": "integer", "description": "MAVLink packet sequence number"},
+    },
+}
+
+
+@functools.cache
+def enum_names(enum: str, dialect: str = mavlink.__name__) -> dict[int, str]:
+    """Value -> entry name of a MAVLink enum (without the generated ``*_ENUM_END`` entry).
+
+    ``dialect`` is the pymavlink module name the message class comes from (its ``__module__``).
+    """
+    module = sys.modules.get(dialect, mavlink)
+    entries = getattr(module, "enums", mavlink.enums).get(enum, {})
+    return {int(v): e.name for v, e in entries.items() if not e.name.endswith("_ENUM_END")}
+
+
+def _field_schema(ftype: str, array_len: int, unit: str, enum: str, display: str) -> dict[str, Any]:
+    notes = []
+    if unit:
+        notes.append(f"unit: {unit}")
+    if enum:
+        notes.append(f"enum: {enum}" + (" (bitmask)" if display == "bitmask" else ""))
+    notes.append(f"MAVLink type: {ftype}" + (f"[{array_len}]" if array_len else ""))
+    description = "; ".join(notes)
+    if ftype == "char":
+        return {"type": "string", "description": description}
+    if ftype in FLOAT_TYPES:
+        item: dict[str, Any] = {"type": "number"}
+        description += "; null for NaN/inf"
+    elif ftype in INT64_TYPES:
+        item = {"type": "integer"}
+        description += "; a decimal string when |value| > 2**53"
+    else:
+        lo, hi = _INT_RANGES[ftype]
+        item = {"type": "integer", "minimum": lo, "maximum": hi}
+    if array_len:
+        return {"type": "array", "items": item, "maxItems": array_len, "description": description}
+    return {**item, "description": description}
+
+
+@functools.cache
+def message_schema(msg_cls: type) -> dict[str, Any]:
+    """JSON Schema (dict) of one pymavlink message class (e.g. ``MAVLink_heartbeat_message``)."""
+    lengths = dict(zip(msg_cls.ordered_fieldnames, msg_cls.array_lengths))
+    units = msg_cls.fieldunits_by_name
+    enums = msg_cls.fieldenums_by_name
+    displays = msg_cls.fielddisplays_by_name
+    props: dict[str, Any] = {}
+    for name, ftype in zip(msg_cls.fieldnames, msg_cls.fieldtypes):
+        props[name] = _field_schema(ftype, lengths.get(name, 0), units.get(name, ""), enums.get(name, ""),
+                                    displays.get(name, ""))
+        if name in enums:
+            props[f"{name}_enum"] = {
+                "type": "string",
+                "description": f"name of {name} in {enums[name]}"
+                + (" ('|'-joined flags)" if displays.get(name) == "bitmask" else " (absent if it has no name)"),
+            }
+    props["_meta"] = META_SCHEMA
+    return {
+        "$schema": JSON_SCHEMA_DRAFT,
+        "title": f"mavlink.{msg_cls.msgname}",
+        "description": f"MAVLink message {msg_cls.msgname} (id {msg_cls.id}), ardupilotmega dialect",
+        "type": "object",
+        "properties": props,
+        "required": list(msg_cls.fieldnames),
+    }
+
+
+@functools.cache
+def message_schema_bytes(msg_cls: type) -> bytes:
+    return json.dumps(message_schema(msg_cls), separators=(",", ":")).encode()
+
+
+# --- Foxglove well-known schemas (JSON encoding), trimmed to the fields we write ---------------
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0},
+                                          "nsec": {"type": "integer", "minimum": 0}}}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
+
+
+def _fox(name: str, props: dict[str, Any], description: str) -> dict[str, Any]:
+    return {"$schema": JSON_SCHEMA_DRAFT, "title": f"foxglove.{name}", "description": description,
+            "type": "object", "properties": props}
+
+
+FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.LocationFix": _fox("LocationFix", {
+        "timestamp": _TIME, "frame_id": {"type": "string"},
+        "latitude": {"type": "number", "description": "degrees"},
+        "longitude": {"type": "number", "description": "degrees"},
+        "altitude": {"type": "number", "description": "metres above the WGS-84 ellipsoid / MSL"},
+        "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
+        "position_covariance_type": {"type": "integer", "minimum": 0, "maximum": 3},
+    }, "A navigation satellite fix for any Global Navigation Satellite System"),
+    "foxglove.PoseInFrame": _fox("PoseInFrame", {
+        "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE,
+    }, "A timestamped pose for an object or reference frame in 3D space"),
+    "foxglove.FrameTransform": _fox("FrameTransform", {
+        "timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+        "translation": _VEC3, "rotation": _QUAT,
+    }, "A transform between two reference frames in 3D space"),
+    "foxglove.Log": _fox("Log", {
+        "timestamp": _TIME,
+        "level": {"type": "integer", "description": "0 UNKNOWN, 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL"},
+        "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    }, "A log message"),
+    "foxglove.Grid": _fox("Grid", {
+        "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE,
+        "column_count": {"type": "integer", "minimum": 0},
+        "cell_size": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}},
+        "row_stride": {"type": "integer", "minimum": 0}, "cell_stride": {"type": "integer", "minimum": 0},
+        "fields": {"type": "array", "items": {"type": "object", "properties": {
+            "name": {"type": "string"}, "offset": {"type": "integer"}, "type": {"type": "integer"}}}},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    }, "A 2D grid of data"),
+    "foxglove.SceneUpdate": _fox("SceneUpdate", {
+        "deletions": {"type": "array", "items": {"type": "object", "properties": {
+            "timestamp": _TIME, "type": {"type": "integer"}, "id": {"type": "string"}}}},
+        "entities": {"type": "array", "items": {"type": "object", "properties": {
+            "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
+            "lifetime": _TIME, "frame_locked": {"type": "boolean"},
+            "cubes": {"type": "array", "items": {"type": "object", "properties": {
+                "pose": _POSE, "size": _VEC3, "color": _COLOR}}},
+            "spheres": {"type": "array", "items": {"type": "object", "properties": {
+                "pose": _POSE, "size": _VEC3, "color": _COLOR}}},
+            "lines": {"type": "array", "items": {"type": "object", "properties": {
+                "type": {"type": "integer"}, "pose": _POSE, "thickness": {"type": "number"},
+                "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": _VEC3},
+                "color": _COLOR}}},
+        }}},
+    }, "An update to the entities displayed in a 3D scene"),
+}
+
+
+def generic_schema(title: str, description: str = "", properties: dict[str, Any] | None = None) -> dict[str, Any]:
+    """An object schema for our own channels (planner, control, params, mission, truth); fields not
+    listed in ``properties`` are allowed (Foxglove shows them in Raw Messages)."""
+    schema: dict[str, Any] = {"$schema": JSON_SCHEMA_DRAFT, "title": title, "type": "object",
+                              "properties": dict(properties or {})}
+    if description:
+        schema["description"] = description
+    return schema
+
+
+def free_object(description: str = "") -> dict[str, Any]:
+    """A property holding an object with arbitrary keys (a map): ``properties`` is empty."""
+    out: dict[str, Any] = {"type": "object", "properties": {}}
+    if description:
+        out["description"] = description
+    return out
+
+
+_SCALARS = ("boolean", "string", "number", "integer")
+
+
+def check_foxglove_compatible(schema: dict[str, Any], path: str = "") -> list[str]:
+    """Problems that would make Foxglove's JSON Schema reader reject ``schema`` (empty: none)."""
+    problems: list[str] = []
+    if schema.get("type") != "object" or not isinstance(schema.get("properties"), dict):
+        return [f"{path or '<root>'}: needs type object with properties"]
+    for name, prop in schema["properties"].items():
+        where = f"{path}.{name}" if path else name
+        ptype = prop.get("type")
+        if ptype in _SCALARS:
+            if ptype == "string" and prop.get("contentEncoding") not in (None, "base64"):
+                problems.append(f"{where}: unsupported contentEncoding")
+        elif ptype == "object":
+            problems += check_foxglove_compatible(prop, where)
+        elif ptype == "array":
+            items = prop.get("items") or {}
+            itype = items.get("type")
+            if itype == "object":
+                problems += check_foxglove_compatible(items, where + "[]")
+            elif itype not in _SCALARS or items.get("contentEncoding") is not None:
+                problems.append(f"{where}: array items must be one of {_SCALARS} or object, got {itype!r}")
+        else:
+            problems.append(f"{where}: type must be one string of {_SCALARS + ('object', 'array')}, got {ptype!r}")
+    return problems

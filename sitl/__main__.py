@@ -1,0 +1,140 @@
+"""``companion-sitl`` / ``python -m sitl``: the ArduSub-style emulator on a UDP port.
+
+Prints one startup line to stderr; on Ctrl-C, SIGTERM or after ``--duration`` it prints the JSON
+summary (distance, energy, collisions, dangerous passes, final pose, time) as the last stdout line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+from companion.errors import CompanionError
+
+
+def _speedup(text: str) -> float:
+    if text.strip().lower() == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speedup must be a number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"--speedup must be positive, got {text!r}")
+    return value
+
+
+def _current(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        n, e = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--current must be N,E in m/s (e.g. 0.2,-0.1), got {text!r}") from None
+    if not (math.isfinite(n) and math.isfinite(e)):
+        raise argparse.ArgumentTypeError(f"--current must be finite, got {text!r}")
+    return n, e
+
+
+def _nonneg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from sitl.vehicle import PRESETS
+
+    p = argparse.ArgumentParser(prog="companion-sitl", description="ArduSub-style vehicle emulator (MAVLink over UDP)")
+    p.add_argument("--listen", default="127.0.0.1:14551", help="UDP HOST:PORT to listen on (default 127.0.0.1:14551)")
+    p.add_argument("--out", action="append", default=[], metavar="HOST:PORT", help="also stream to this peer (repeatable)")
+    p.add_argument("--speedup", type=_speedup, default=1.0, help="N times real time, or 'max' (default 1)")
+    p.add_argument("--vehicle", choices=sorted(PRESETS), default="bluerov2-heavy")
+    p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and currents (default 0)")
+    p.add_argument("--current", type=_current, default=(0.0, 0.0), metavar="N,E", help="mean current, m/s north,east")
+    p.add_argument("--current-std", type=_nonneg, default=None, metavar="M_S",
+                   help="Gauss-Markov current standard deviation, m/s (default: the physics default, 0.02)")
+    p.add_argument("--no-position", action="store_true", help="no DVL/USBL: no position estimate")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE", help="load/save parameters (.parm NAME VALUE)")
+    p.add_argument("--mission", type=Path, default=None, metavar="FILE", help="mission TOML: world, start, home")
+    p.add_argument("--heading", type=float, default=None, metavar="DEG",
+                   help="initial heading (default: towards the mission goal, else 185 as ArduSub's autotest)")
+    p.add_argument("--danger-clearance", type=_nonneg, default=0.5, metavar="M",
+                   help="hull-to-obstacle gap below which a pass counts as dangerous (default 0.5 m)")
+    p.add_argument("--duration", type=_nonneg, default=None, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--log-dir", type=Path, default=None, metavar="DIR", help="write the ground-truth log here")
+    return p
+
+
+def _open_recorder(log_dir: Path):
+    """The ground-truth MCAP logger (sitl.truth_log), or None with a note when it is unavailable."""
+    try:
+        from sitl.truth_log import TruthLogger
+    except ImportError as exc:
+        print(f"companion-sitl: ground-truth logging unavailable ({exc}); ignoring --log-dir {log_dir}",
+              file=sys.stderr)
+        return None
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CompanionError(f"cannot create --log-dir {log_dir}: {exc.strerror}") from None
+    return TruthLogger.open(log_dir)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from sitl.emulator import Emulator, EmulatorConfig
+    from sitl.server import ServerConfig, UdpServer, parse_address
+
+    try:
+        listen = parse_address(args.listen, what="--listen")
+        outs = tuple(parse_address(o, what="--out") for o in args.out)
+        config = EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
+                                current_std_m_s=args.current_std, no_position=args.no_position,
+                                params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
+                                danger_clearance_m=args.danger_clearance,
+                                unix_time_at_boot_s=time.time())
+        emulator = Emulator(config)
+        if args.log_dir is not None:
+            emulator.recorder = _open_recorder(args.log_dir)
+        server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,
+                                                  duration_s=args.duration))
+    except CompanionError as exc:
+        print(f"companion-sitl: error: {exc}", file=sys.stderr)
+        return 2
+
+    def _stop(signum, frame):
+        server.stop_requested = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    host, port = server.address
+    home = emulator.home
+    speed = "max" if math.isinf(args.speedup) else f"{args.speedup:g}x"
+    print(f"companion-sitl: {args.vehicle} listening on udp {host}:{port}, speedup {speed}, home "
+          f"{home.lat_deg:.7f},{home.lon_deg:.7f}{', no position' if args.no_position else ''}",
+          file=sys.stderr, flush=True)
+    try:
+        server.run()
+    except CompanionError as exc:
+        print(f"companion-sitl: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        server.close()
+    summary = emulator.summary()
+    if emulator.recorder is not None:
+        emulator.recorder.close(summary)
+    print(json.dumps(summary), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""ArduSub-like PID controllers: the baseline the ADRC work compares against.
+
+Structure follows ArduPilot:
+
+* attitude (AC_AttitudeControl_Sub): angle error (rad) x ATC_ANG_*_P -> body-rate target (rad/s),
+  rate error -> rate PID (ATC_RAT_*) -> normalised roll/pitch/yaw command (-1..1);
+* depth (AC_PosControl_Sub, z): position error (cm) x PSC_POSZ_P -> climb-rate target (cm/s, up
+  positive, clipped to the speed limits), rate error x PSC_VELZ_P -> acceleration target (cm/s^2),
+  x PSC_ACCZ_P / 1000 plus an integrator (PSC_ACCZ_I, PSC_ACCZ_IMAX) -> throttle (-1..1, up positive);
+* horizontal (AC_PosControl, xy): position error (cm) x PSC_POSXY_P -> velocity target (cm/s,
+  clipped to the speed limit, plus a feed-forward) -> velocity PID (PSC_VELXY_*) -> acceleration
+  target (cm/s^2) -> lean angle atan(a/g) -> forward/lateral command = angle / ANGLE_MAX (30 deg), as
+  ArduSub's ``translate_wpnav_rp`` does.
+
+Pure: every controller takes dt (s) from the caller; gains come from a :class:`Params` table.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl.autopilot.params import Params
+
+GRAVITY_CM_S2 = 980.665
+MAX_RATE_RAD_S = math.radians(90.0)
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def clamp(value: float, lo: float, hi: float) -> float:
+    return lo if value < lo else hi if value > hi else value
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotorCommand:
+    """The six mixer inputs, each -1..1: roll/pitch/yaw torque (right-hand body FRD, yaw +1 clockwise),
+    throttle +1 ascend, forward +1 ahead, lateral +1 right."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    throttle: float = 0.0
+    forward: float = 0.0
+    lateral: float = 0.0
+
+
+NEUTRAL = MotorCommand()
+
+
+@dataclass(frozen=True, kw_only=True)
+class PidGains:
+    """AC_PID gains: output = kp*e + ki*integral(e) + kd*de/dt; |I| <= imax; filters in Hz (0 = off)."""
+
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    imax: float = 0.0
+    filt_e_hz: float = 0.0
+    filt_d_hz: float = 0.0
+
+
+def _lowpass_alpha(cutoff_hz: float, dt: float) -> float:
+    if cutoff_hz <= 0.0:
+        return 1.0
+    rc = 1.0 / (2.0 * math.pi * cutoff_hz)
+    return dt / (dt + rc)
+
+
+class Pid:
+    """A step PID like ArduPilot's AC_PID (error filter, D filter, integrator clamp)."""
+
+    def __init__(self, gains: PidGains) -> None:
+        self.gains = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self._error = 0.0
+        self._deriv = 0.0
+        self.integrator = 0.0
+        self._primed = False
+
+    def update(self, error: float, dt: float, *, freeze_integrator: bool = False) -> float:
+        g = self.gains
+        if dt <= 0.0:
+            return g.kp * self._error + self.integrator
+        if not self._primed:
+            self._error = error
+            self._primed = True
+        previous = self._error
+        self._error += _lowpass_alpha(g.filt_e_hz, dt) * (error - self._error)
+        if g.kd:
+            raw_d = (self._error - previous) / dt
+            self._deriv += _lowpass_alpha(g.filt_d_hz, dt) * (raw_d - self._deriv)
+        if g.ki and not freeze_integrator:
+            self.integrator = clamp(self.integrator + g.ki * self._error * dt, -g.imax, g.imax)
+        return g.kp * self._error + self.integrator + g.kd * self._deriv
+
+
+class AttitudeController:
+    """Angle P -> body-rate PID for roll, pitch and yaw. Angles in rad, rates in rad/s (FRD body)."""
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        p = self.params
+        self.ang_p = (p["ATC_ANG_RLL_P"], p["ATC_ANG_PIT_P"], p["ATC_ANG_YAW_P"])
+        self.rate = []
+        for axis, filt in (("RLL", "FLTD"), ("PIT", "FLTD"), ("YAW", "FLTE")):
+            pre = f"ATC_RAT_{axis}_"
+            gains = PidGains(kp=p[pre + "P"], ki=p[pre + "I"], kd=p[pre + "D"], imax=p[pre + "IMAX"],
+                             filt_d_hz=p[pre + filt] if filt == "FLTD" else 0.0,
+                             filt_e_hz=p[pre + filt] if filt == "FLTE" else 0.0)
+            self.rate.append(Pid(gains))
+
+    def reset(self) -> None:
+        for pid in self.rate:
+            pid.reset()
+
+    def update(self, *, roll_target_rad: float, pitch_target_rad: float, yaw_target_rad: float | None,
+               yaw_rate_target_rad_s: float = 0.0, roll_rad: float, pitch_rad: float, yaw_rad: float,
+               p_rad_s: float, q_rad_s: float, r_rad_s: float, dt: float) -> tuple[float, float, float]:
+        """Returns (roll, pitch, yaw) commands -1..1. ``yaw_target_rad=None`` means rate control."""
+        roll_rate_t = clamp(self.ang_p[0] * wrap_pi(roll_target_rad - roll_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+        pitch_rate_t = clamp(self.ang_p[1] * wrap_pi(pitch_target_rad - pitch_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+        if yaw_target_rad is None:
+            yaw_rate_t = yaw_rate_target_rad_s
+        else:
+            yaw_rate_t = self.ang_p[2] * wrap_pi(yaw_target_rad - yaw_rad) + yaw_rate_target_rad_s
+        yaw_rate_t = clamp(yaw_rate_t, -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+        return self.update_rates(roll_rate_t, pitch_rate_t, yaw_rate_t, p_rad_s, q_rad_s, r_rad_s, dt)
+
+    def update_rates(self, p_target: float, q_target: float, r_target: float, p_rad_s: float, q_rad_s: float,
+                     r_rad_s: float, dt: float) -> tuple[float, float, float]:
+        out = (self.rate[0].update(p_target - p_rad_s, dt), self.rate[1].update(q_target - q_rad_s, dt),
+               self.rate[2].update(r_target - r_rad_s, dt))
+        return clamp(out[0], -1.0, 1.0), clamp(out[1], -1.0, 1.0), clamp(out[2], -1.0, 1.0)
+
+
+class DepthController:
+    """Depth (m, positive down) -> throttle (-1..1, +1 ascend), ArduSub PSC z in cm, up positive."""
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self.integrator = 0.0
+        self.climb_target_cm_s = 0.0
+
+    def reset(self) -> None:
+        self.integrator = 0.0
+        self.climb_target_cm_s = 0.0
+
+    def update(self, *, target_depth_m: float | None, depth_m: float, down_speed_m_s: float, dt: float,
+               climb_rate_cm_s: float = 0.0, speed_up_cm_s: float | None = None,
+               speed_dn_cm_s: float | None = None) -> float:
+        """Hold ``target_depth_m`` (with ``climb_rate_cm_s`` as feed-forward), or, when it is None,
+        track the climb rate ``climb_rate_cm_s`` (up positive)."""
+        p = self.params
+        up = speed_up_cm_s if speed_up_cm_s is not None else p["PILOT_SPEED_UP"]
+        dn = speed_dn_cm_s if speed_dn_cm_s is not None else (p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"])
+        if target_depth_m is None:
+            climb_t = climb_rate_cm_s
+        else:
+            pos_err_cm = (depth_m - target_depth_m) * 100.0  # altitude error: target alt - alt
+            climb_t = p["PSC_POSZ_P"] * pos_err_cm + climb_rate_cm_s
+        climb_t = clamp(climb_t, -dn, up)
+        self.climb_target_cm_s = climb_t
+        accel_t = p["PSC_VELZ_P"] * (climb_t - (-down_speed_m_s * 100.0))
+        imax = p["PSC_ACCZ_IMAX"] / 1000.0
+        self.integrator = clamp(self.integrator + p["PSC_ACCZ_I"] * accel_t / 1000.0 * dt, -imax, imax)
+        return clamp(p["PSC_ACCZ_P"] * accel_t / 1000.0 + self.integrator, -1.0, 1.0)
+
+
+class HorizontalController:
+    """North/east position (m) -> body forward/lateral commands (-1..1). ArduPilot PSC xy in cm."""
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        p = self.params
+        gains = PidGains(kp=p["PSC_VELXY_P"], ki=p["PSC_VELXY_I"], kd=p["PSC_VELXY_D"], imax=p["PSC_VELXY_IMAX"],
+                         filt_d_hz=5.0)
+        self.vel_n = Pid(gains)
+        self.vel_e = Pid(gains)
+
+    def reset(self) -> None:
+        self.vel_n.reset()
+        self.vel_e.reset()
+
+    def update(self, *, target_ne_m: tuple[float, float] | None, ne_m: tuple[float, float],
+               vel_ne_m_s: tuple[float, float], yaw_rad: float, dt: float,
+               vel_ff_ne_m_s: tuple[float, float] = (0.0, 0.0), speed_max_cm_s: float | None = None
+               ) -> tuple[float, float]:
+        """Returns (forward, lateral). With ``target_ne_m=None`` only the velocity ``vel_ff_ne_m_s`` is tracked."""
+        p = self.params
+        vmax = speed_max_cm_s if speed_max_cm_s is not None else p["WPNAV_SPEED"]
+        vn_t = vel_ff_ne_m_s[0] * 100.0
+        ve_t = vel_ff_ne_m_s[1] * 100.0
+        if target_ne_m is not None:
+            kp = p["PSC_POSXY_P"]
+            vn_t += kp * (target_ne_m[0] - ne_m[0]) * 100.0
+            ve_t += kp * (target_ne_m[1] - ne_m[1]) * 100.0
+        speed = math.hypot(vn_t, ve_t)
+        if speed > vmax > 0.0:
+            vn_t *= vmax / speed
+            ve_t *= vmax / speed
+        an = self.vel_n.update(vn_t - vel_ne_m_s[0] * 100.0, dt)
+        ae = self.vel_e.update(ve_t - vel_ne_m_s[1] * 100.0, dt)
+        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+        a_fwd = an * cy + ae * sy
+        a_lat = -an * sy + ae * cy
+        # Lean-angle conversion as ArduSub's translate_wpnav_rp: command = atan(a/g) / ANGLE_MAX.
+        angle_max_deg = p["ANGLE_MAX"] / 100.0
+        fwd = math.degrees(math.atan(a_fwd / GRAVITY_CM_S2)) / angle_max_deg
+        lat = math.degrees(math.atan(a_lat / GRAVITY_CM_S2)) / angle_max_deg
+        return clamp(fwd, -1.0, 1.0), clamp(lat, -1.0, 1.0)

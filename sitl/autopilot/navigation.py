@@ -1,0 +1,66 @@
+"""Straight-line waypoint navigation (a simplified AC_WPNav): a track point on the segment from the
+previous to the next waypoint, an along-track speed that slows down before the end, and a
+cross-track pull back onto the line. Local NED metres (north, east, depth positive down), m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, kw_only=True)
+class NavTarget:
+    """What the position controllers should track this step."""
+
+    north_m: float
+    east_m: float
+    depth_m: float
+    vn_ff_m_s: float
+    ve_ff_m_s: float
+    distance_m: float          # 3-D distance from the vehicle to the destination
+    horizontal_distance_m: float
+    bearing_rad: float         # from the vehicle to the destination
+
+
+class WaypointNav:
+    """Segment follower. ``speed_m_s`` horizontal, ``accel_m_s2`` for the stopping profile."""
+
+    def __init__(self) -> None:
+        self.origin_ne = (0.0, 0.0)
+        self.dest = (0.0, 0.0, 0.0)
+        self.speed_m_s = 1.0
+        self.accel_m_s2 = 2.5
+        self.pos_p = 1.0
+        self.active = False
+
+    def set_destination(self, *, origin_ne: tuple[float, float], north_m: float, east_m: float, depth_m: float,
+                        speed_m_s: float, accel_m_s2: float, pos_p: float) -> None:
+        self.origin_ne = origin_ne
+        self.dest = (north_m, east_m, depth_m)
+        self.speed_m_s = max(speed_m_s, 0.05)
+        self.accel_m_s2 = max(accel_m_s2, 0.1)
+        self.pos_p = max(pos_p, 0.1)
+        self.active = True
+
+    def update(self, north_m: float, east_m: float, depth_m: float) -> NavTarget:
+        on, oe = self.origin_ne
+        dn_, de_, dd_ = self.dest
+        sn, se = dn_ - on, de_ - oe
+        length = math.hypot(sn, se)
+        to_n, to_e = dn_ - north_m, de_ - east_m
+        hdist = math.hypot(to_n, to_e)
+        dist = math.sqrt(hdist * hdist + (dd_ - depth_m) ** 2)
+        bearing = math.atan2(to_e, to_n)
+        if length < 1e-6:
+            return NavTarget(north_m=dn_, east_m=de_, depth_m=dd_, vn_ff_m_s=0.0, ve_ff_m_s=0.0,
+                             distance_m=dist, horizontal_distance_m=hdist, bearing_rad=bearing)
+        un, ue = sn / length, se / length
+        along = (north_m - on) * un + (east_m - oe) * ue
+        along = min(max(along, 0.0), length)
+        remaining = length - along
+        # Speed profile: cruise, then the slower of the braking curve and the position-P approach.
+        v = min(self.speed_m_s, math.sqrt(2.0 * self.accel_m_s2 * remaining), self.pos_p * remaining)
+        tn, te = on + un * along, oe + ue * along
+        return NavTarget(north_m=tn, east_m=te, depth_m=dd_, vn_ff_m_s=un * v, ve_ff_m_s=ue * v,
+                         distance_m=dist, horizontal_distance_m=hdist, bearing_rad=bearing)

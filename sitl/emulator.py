@@ -1,0 +1,171 @@
+"""The emulated vehicle without I/O: physics (:class:`sitl.simulation.Simulation`) + autopilot +
+its MAVLink interface, advanced one control period at a time by the caller.
+
+Time is the simulation's: ``time_s`` since boot. The server feeds decoded messages to
+:meth:`Emulator.handle` and sends whatever :meth:`Emulator.handle` and :meth:`Emulator.step` return.
+The local frames: the simulation's is the map's (origin at the map's south-west corner, or at home
+without a mission); the autopilot's is the EKF origin = home at boot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.planning.geo import GeoOrigin, ned_to_geodetic
+from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
+from sitl.autopilot.interface import MavlinkInterface
+from sitl.autopilot.params import Params, read_param_file, write_param_file
+from sitl.environment import EnvironmentParams, World
+from sitl.simulation import Simulation
+from sitl.autopilot.motors import make_mixer
+from sitl.vehicle import preset
+
+#: ArduSub autotest home (Tools/autotest/ardusub.py): lat, lon (deg), altitude 0 m, heading 185 deg.
+DEFAULT_HOME = GeoOrigin(lat_deg=33.810313, lon_deg=-118.393867, alt_m=0.0)
+DEFAULT_HEADING_DEG = 185.0
+FRAME_CONFIG = {"vectored": 1, "vectored_6dof": 2}
+
+
+class TruthRecorder(Protocol):
+    """Hook for a ground-truth logger (``sitl.truth_log.TruthLogger`` fits): offered the simulation
+    after every control period (it samples at its own rate) and closed with the final summary."""
+
+    def maybe_record(self, sim: Simulation) -> bool: ...
+
+    def close(self, summary: dict | None = None) -> None: ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class EmulatorConfig:
+    """How to build the emulated vehicle (units: m/s, degrees, Hz, s)."""
+
+    vehicle: str = "bluerov2-heavy"
+    seed: int = 0
+    current_ne_m_s: tuple[float, float] = (0.0, 0.0)
+    current_std_m_s: float | None = None
+    no_position: bool = False
+    params_file: Path | None = None
+    mission_file: Path | None = None
+    heading_deg: float | None = None
+    physics_hz: float = 400.0
+    control_hz: float = 100.0
+    danger_clearance_m: float = 0.5
+    unix_time_at_boot_s: float = 0.0
+    param_overrides: dict[str, float] = field(default_factory=dict)
+
+
+class Emulator:
+    """Physics + autopilot + MAVLink interface. One :meth:`step` = one control period."""
+
+    def __init__(self, config: EmulatorConfig, *, recorder: TruthRecorder | None = None) -> None:
+        self.config = config
+        self.recorder = recorder
+        vehicle = preset(config.vehicle)
+        env_kwargs: dict[str, Any] = {"current_mean_ned_m_s": (config.current_ne_m_s[0], config.current_ne_m_s[1], 0.0)}
+        if config.current_std_m_s is not None:
+            env_kwargs["current_std_m_s"] = config.current_std_m_s
+        env = EnvironmentParams(**env_kwargs)
+        world = None
+        start_n = start_e = 0.0
+        heading = DEFAULT_HEADING_DEG
+        home = DEFAULT_HOME
+        self.mission_spec = None
+        if config.mission_file is not None:
+            from companion.mission.spec import load_mission
+
+            spec = load_mission(config.mission_file)
+            self.mission_spec = spec
+            world = World(spec.load_grid())
+            start_n, start_e = spec.start_ned()
+            goal_n, goal_e = spec.goal_ned()
+            heading = math.degrees(math.atan2(goal_e - start_e, goal_n - start_n))
+            lat, lon, _ = ned_to_geodetic(start_n, start_e, 0.0, spec.origin)
+            home = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_m=0.0)
+        if config.heading_deg is not None:
+            heading = config.heading_deg
+        self.start_ne = (start_n, start_e)
+        self.home = home
+        self.sim = Simulation(vehicle, env, np.random.default_rng(config.seed), world=world, north_m=start_n,
+                              east_m=start_e, depth_m=0.0, yaw_rad=math.radians(heading),
+                              dt_s=1.0 / config.physics_hz, danger_clearance_m=config.danger_clearance_m)
+        overrides = {"FRAME_CONFIG": FRAME_CONFIG.get(vehicle.frame, 1),
+                     "BATT_CAPACITY": round(vehicle.battery.capacity_ah * 1000)}
+        if config.params_file is not None and Path(config.params_file).exists():
+            overrides.update(read_param_file(config.params_file))
+        overrides.update(config.param_overrides)
+        self.params = Params(overrides={k: v for k, v in overrides.items() if k in Params()})
+        self.frame = vehicle.frame
+        self.ap = Autopilot(self.params, mix=make_mixer(vehicle.frame), home=home,
+                            position_available=not config.no_position, sysid=int(self.params["SYSID_THISMAV"]))
+        self.link = MavlinkInterface(self.ap, frame=vehicle.frame, unix_time_at_boot_s=config.unix_time_at_boot_s,
+                                     on_param_set=self._param_saved if config.params_file else None)
+        self.control_dt = 1.0 / config.control_hz
+        self._steps = 0
+        self._collisions = 0
+        self._dangerous = 0
+        self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
+
+    @property
+    def time_s(self) -> float:
+        return self.sim.time_s
+
+    def _param_saved(self, name: str, value: float) -> None:
+        write_param_file(self.config.params_file, self.params)
+
+    def estimate(self) -> Estimate:
+        """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home)."""
+        s = self.sim.sense()
+        if self.config.no_position:
+            n = e = vn = ve = 0.0
+        else:
+            n, e = s.north_m - self.start_ne[0], s.east_m - self.start_ne[1]
+            vn, ve = s.velocity_north_m_s, s.velocity_east_m_s
+        return Estimate(time_s=self.sim.time_s, depth_m=s.depth_m, roll_rad=s.roll_rad, pitch_rad=s.pitch_rad,
+                        yaw_rad=s.yaw_rad, p_rad_s=s.gyro_p_rad_s, q_rad_s=s.gyro_q_rad_s, r_rad_s=s.gyro_r_rad_s,
+                        north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=s.velocity_down_m_s,
+                        pressure_pa=s.pressure_pa, temperature_c=s.temperature_c,
+                        position_ok=not self.config.no_position)
+
+    def battery_reading(self) -> BatteryReading:
+        b = self.sim.battery
+        return BatteryReading(voltage_v=b.voltage_v, current_a=b.current_a, consumed_mah=b.consumed_mah,
+                              consumed_wh=b.consumed_wh)
+
+    def handle(self, msg) -> list:
+        """One decoded incoming message -> messages to send."""
+        return self.link.handle(msg, self.sim.time_s)
+
+    def step(self) -> list:
+        """Advance one control period: autopilot on the current sensors, physics sub-steps with the
+        PWMs held, then due telemetry. Returns messages to send."""
+        now = self.sim.time_s
+        pwm = self.ap.update(now, self.control_dt, self.estimate(), self.battery_reading())
+        self.sim.advance(pwm, self.control_dt)
+        out = self.link.tick(self.sim.time_s)
+        sim = self.sim
+        if sim.collisions != self._collisions:
+            self._collisions = sim.collisions
+            n, e = sim._eta[0], sim._eta[1]
+            out.append(mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_CRITICAL, f"SIM: collision {sim.collisions} at N{n:.1f} E{e:.1f}".encode()))
+        if sim.dangerous_passes != self._dangerous:
+            self._dangerous = sim.dangerous_passes
+            out.append(mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_WARNING,
+                f"SIM: dangerous pass {sim.dangerous_passes}, gap<{sim.danger_clearance_m:.2f}m".encode()))
+        self._steps += 1
+        if self.recorder is not None:
+            self.recorder.maybe_record(sim)
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        s = self.sim.summary()
+        s["mode"] = self.ap.mode.name
+        s["armed"] = self.ap.armed
+        return s

@@ -1,0 +1,151 @@
+"""Start the real emulator process (``python -m sitl``) on a free loopback port and talk to it with
+pymavlink as a GCS (system 255). Every wait is bounded in wall-clock time; while waiting the client
+sends its GCS heartbeat often enough for the emulator's GCS failsafe at the chosen speed-up."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")  # the GCS speaks MAVLink 2 (mission_type etc. are extensions)
+from pymavlink import mavutil  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class SitlProcess:
+    """The emulator as a child process. ``args`` are extra command-line flags."""
+
+    def __init__(self, *args: str, speedup: float = 10.0, port: int | None = None) -> None:
+        self.port = port or free_udp_port()
+        self.speedup = speedup
+        cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{self.port}", "--speedup", str(speedup), *args]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.stdout = ""
+        self.stderr = ""
+
+    def stop(self, timeout_s: float = 10.0) -> dict | None:
+        """SIGTERM, wait, and return the JSON summary (the last stdout line) if there is one."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate()
+        self.stdout, self.stderr = out, err
+        lines = [line for line in out.splitlines() if line.strip()]
+        if not lines:
+            return None
+        try:
+            return json.loads(lines[-1])
+        except json.JSONDecodeError:
+            return None
+
+
+class Gcs:
+    """A pymavlink GCS connected to the emulator (udpout), with bounded waits."""
+
+    def __init__(self, port: int, *, sysid: int = 255, compid: int = 190, speedup: float = 10.0) -> None:
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
+                                               source_component=compid, dialect="ardupilotmega")
+        self.mav = self.conn.mav
+        assert type(self.mav).__module__.startswith("pymavlink.dialects.v20"), "the test GCS must speak MAVLink 2"
+        # GCS heartbeat often enough for FS_GCS_TIMEOUT (5 s simulated) at this speed-up.
+        self.hb_interval_s = min(0.5, 1.0 / max(speedup, 1.0))
+        self._last_hb = 0.0
+        self.manual = None  # (x, y, z, r) repeated with every heartbeat when set
+
+    def flush(self) -> None:
+        """Drop every datagram already queued on the socket (stale telemetry from earlier tests)."""
+        sock = self.conn.port
+        sock.setblocking(False)
+        try:
+            while True:
+                sock.recv(65535)
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:
+            pass
+        self.heartbeat()
+
+    def heartbeat(self) -> None:
+        self.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        if self.manual is not None:
+            x, y, z, r = self.manual
+            self.mav.manual_control_send(1, x, y, z, r, 0)
+        self._last_hb = time.monotonic()
+
+    def _keepalive(self) -> None:
+        if time.monotonic() - self._last_hb >= self.hb_interval_s:
+            self.heartbeat()
+
+    def recv(self, types, timeout_s: float = 10.0, cond=None):
+        """The next message of ``types`` (str or list) satisfying ``cond``, or None after the timeout."""
+        deadline = time.monotonic() + timeout_s
+        types = [types] if isinstance(types, str) else list(types)
+        while time.monotonic() < deadline:
+            self._keepalive()
+            msg = self.conn.recv_match(type=types, blocking=True, timeout=0.05)
+            if msg is None:
+                continue
+            if msg.get_srcSystem() != 1:
+                continue
+            if cond is None or cond(msg):
+                return msg
+        return None
+
+    def wait_heartbeat(self, timeout_s: float = 20.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if msg is not None and msg.get_srcSystem() == 1:
+                self.conn.target_system, self.conn.target_component = 1, 1
+                return msg
+        return None
+
+    def command(self, command: int, *params: float, timeout_s: float = 10.0):
+        """COMMAND_LONG -> its COMMAND_ACK (None on timeout)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.command_long_send(1, 1, command, 0, *p)
+        return self.recv("COMMAND_ACK", timeout_s, cond=lambda m: m.command == command)
+
+    def arm(self, force: bool = False):
+        return self.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989 if force else 0)
+
+    def disarm(self):
+        return self.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+
+    def set_mode(self, name: str):
+        mode = {v: k for k, v in mavutil.mode_mapping_sub.items()}[name]
+        return self.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+                            mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+    def wait_mode(self, name: str, timeout_s: float = 10.0):
+        mode = {v: k for k, v in mavutil.mode_mapping_sub.items()}[name]
+        return self.recv("HEARTBEAT", timeout_s, cond=lambda m: m.custom_mode == mode)
+
+    def set_param(self, name: str, value: float, timeout_s: float = 10.0):
+        self.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        return self.recv("PARAM_VALUE", timeout_s, cond=lambda m: m.param_id == name)
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def angle_diff(a: float, b: float) -> float:
+    return (a - b + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,443 @@
+"""The companion against the real emulator process over loopback UDP (bounded, sped-up)."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from sitl_harness import REPO, SitlProcess, free_udp_port
+
+from companion.runtime import MODES, Companion, CompanionConfig
+
+M = mavutil.mavlink
+MISSION = str(REPO / "missions" / "simple-20.toml")
+SPEEDUP = 20.0
+
+
+class Running:
+    """A Companion in a background thread, with its log lines captured."""
+
+    def __init__(self, config: CompanionConfig) -> None:
+        self.lines: list[str] = []
+        self.companion = Companion(config, log=self.lines.append)
+        self.code: int | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        self.code = self.companion.run()
+
+    def wait(self, timeout_s: float) -> int | None:
+        self.thread.join(timeout_s)
+        return self.code
+
+    def wait_for(self, cond, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            time.sleep(0.02)
+        return cond()
+
+    def stop(self) -> None:
+        self.companion.stop()
+        self.thread.join(10)
+
+
+@pytest.fixture
+def emulator(request):
+    marker = request.node.get_closest_marker("sitl_args")
+    proc = SitlProcess("--mission", MISSION, "--seed", "1", *(marker.args if marker else ()), speedup=SPEEDUP)
+    yield proc
+    if proc.proc.poll() is None:
+        try:
+            os.kill(proc.proc.pid, signal.SIGCONT)  # a test may have left it stopped
+        except ProcessLookupError:
+            pass
+    proc.stop()
+
+
+def _config(port: int, **kw) -> CompanionConfig:
+    base = dict(master=f"udpout:127.0.0.1:{port}", gcs=(f"udpout:127.0.0.1:{free_udp_port()}",),
+                setpoint_rate_hz=50.0, connect_timeout_s=20.0, mission_timeout_s=60.0)
+    base.update(kw)
+    return CompanionConfig(**base)
+
+
+def _goal_distance(summary: dict) -> float:
+    from companion.mission.spec import load_mission
+
+    gn, ge = load_mission(MISSION).goal_ned()
+    pose = summary["final_pose"]
+    return math.hypot(pose["north_m"] - gn, pose["east_m"] - ge)
+
+
+@pytest.fixture(scope="module", params=["auto", "guided"])
+def flown(request):
+    """One mission flown per mode against a fresh emulator: (mode, Running, emulator summary)."""
+    proc = SitlProcess("--mission", MISSION, "--seed", "1", speedup=SPEEDUP)
+    try:
+        run = Running(_config(proc.port, mission=MISSION, execute=request.param, once=True))
+        code = run.wait(60)
+    finally:
+        summary = proc.stop()
+    assert code == 0, run.lines[-5:]
+    return request.param, run, summary
+
+
+def test_mission_reaches_the_goal(flown):
+    mode, run, summary = flown
+    report = run.companion.reports[-1]
+    assert report.success and report.mode == mode, report.reason
+    assert _goal_distance(summary) < (2.0 if mode == "auto" else 1.5)
+    if mode == "auto":
+        assert any("uploaded and verified" in line for line in run.lines)
+    else:
+        assert run.companion.setpoints_sent > 50
+
+
+def test_mission_is_flown_without_collision(flown):
+    _, _, summary = flown
+    assert summary["collisions"] == 0, summary
+
+
+@pytest.mark.sitl_args("--no-position")
+def test_no_position_estimate_refuses_auto_with_a_reason(emulator):
+    run = Running(_config(emulator.port, mission=MISSION, execute="auto", once=True, position_timeout_s=1.0))
+    assert run.wait(40) == 1
+    assert "no position estimate" in run.companion.reports[-1].reason
+
+
+@pytest.mark.sitl_args("--no-position")
+def test_missing_ekf_origin_is_set_from_the_map_origin_and_logged(emulator):
+    from companion.mission.spec import load_mission
+
+    run = Running(_config(emulator.port, mission=MISSION, execute="guided", once=True, set_origin=True,
+                          position_timeout_s=1.0))
+    assert run.wait(40) == 1
+    origin = load_mission(MISSION).origin
+    assert run.companion.state.origin == pytest.approx((origin.lat_deg, origin.lon_deg, 0.0), abs=1e-7)
+    assert any("SET_GPS_GLOBAL_ORIGIN" in line for line in run.lines)
+
+
+class Gcs:
+    """A pymavlink ground station connected to the companion's --gcs-listen port.
+
+    A background thread heartbeats (the autopilot's GCS failsafe is 5 s of simulated time, 0.25 s
+    wall at 20x) and drains the socket all the time, as a real GCS does: at 20x the telemetry
+    would otherwise fill the socket buffer and the kernel would drop the very answers we wait for.
+    """
+
+    def __init__(self, port: int, sysid: int) -> None:
+        import queue
+
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190)
+        self._lock = threading.RLock()
+        self._closed = threading.Event()
+        self._queue: queue.Queue = queue.Queue()
+        self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        last_hb = 0.0
+        while not self._closed.is_set():
+            if time.monotonic() - last_hb > 0.04:
+                self.send(self.conn.mav.heartbeat_send, M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                last_hb = time.monotonic()
+            m = self.conn.recv_match(blocking=True, timeout=0.02)
+            if m is not None:
+                self._queue.put(m)
+
+    def send(self, fn, *args) -> None:
+        with self._lock:
+            fn(*args)
+
+    def recv(self, mtype, timeout_s: float = 5.0, cond=lambda m: True):
+        """The next queued message of type ``mtype`` satisfying ``cond`` (others are discarded)."""
+        import queue
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                m = self._queue.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if m.get_type() == mtype and cond(m):
+                return m
+        return None
+
+    def close(self) -> None:
+        self._closed.set()
+        self._thread.join(2)
+        self.conn.close()
+
+
+def test_ground_stations_through_the_companion_see_fly_and_read_params(emulator):
+    listen = free_udp_port()
+    run = Running(_config(emulator.port, gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    a, b = Gcs(listen, 255), Gcs(listen, 254)
+    try:
+        for g in (a, b):
+            hb = g.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1)
+            assert hb is not None and hb.type == M.MAV_TYPE_SUBMARINE and hb.get_srcSystem() == 1
+        own = a.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 191)
+        assert own.type == M.MAV_TYPE_ONBOARD_CONTROLLER and own.autopilot == M.MAV_AUTOPILOT_INVALID
+        assert own.get_srcSystem() == 1
+        assert a.recv("GLOBAL_POSITION_INT", 5) is not None and b.recv("ATTITUDE", 5) is not None
+        a.send(a.conn.mav.command_long_send, 1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                     MODES["ALT_HOLD"], 0, 0, 0, 0, 0)
+        ack = a.recv("COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        assert b.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODES["ALT_HOLD"])
+        b.send(b.conn.mav.param_request_read_send, 1, 1, b"WPNAV_SPEED", -1)
+        pv = b.recv("PARAM_VALUE", 5, lambda m: m.param_id == "WPNAV_SPEED")
+        assert pv is not None and pv.param_value == pytest.approx(100.0)
+    finally:
+        run.stop()
+        a.close()
+        b.close()
+
+
+def test_user1_goal_from_a_gcs_is_planned_and_flown(emulator):
+    from companion.mission.spec import load_mission
+    from companion.planning.geo import ned_to_geodetic
+
+    spec = load_mission(MISSION)
+    lat, lon, _ = ned_to_geodetic(2.5, 2.5, 0.0, spec.origin)  # a free cell near the start
+    blocked = ned_to_geodetic(4.5, 2.5, 0.0, spec.origin)  # inside an obstacle
+    listen = free_udp_port()
+    run = Running(_config(emulator.port, mission=MISSION, execute="guided", gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    gcs = Gcs(listen, 255)
+    try:
+        # The startup mission runs first; abort it, then send a new goal.
+        assert run.wait_for(lambda: run.companion.setpoints_sent > 5, 30)
+        gcs.recv("HEARTBEAT", 5)
+        gcs.send(gcs.conn.mav.command_long_send, 1, 191, M.MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert gcs.recv("COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_USER_2).result == M.MAV_RESULT_ACCEPTED
+        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODES["POSHOLD"])
+        assert run.wait_for(lambda: len(run.companion.reports) == 1, 10)
+        assert not run.companion.reports[0].success
+        gcs.send(gcs.conn.mav.command_long_send, 1, 191, M.MAV_CMD_USER_1, 0, 0, 0, 0, 0, blocked[0], blocked[1], 1.5)
+        ack = gcs.recv("COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_USER_1)
+        assert ack is not None and ack.result == M.MAV_RESULT_DENIED
+        gcs.send(gcs.conn.mav.command_long_send, 1, 191, M.MAV_CMD_USER_1, 0, 0, 0, 0, 0, lat, lon, 1.5)
+        ack = gcs.recv("COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_USER_1)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        assert run.wait_for(lambda: len(run.companion.reports) == 2, 40)
+        report = run.companion.reports[1]
+        assert report.success, report.reason
+        st = run.companion.state
+        assert math.hypot(st.north_m - 2.5, st.east_m - 2.5) < 1.0
+        assert abs(st.depth_m - 1.5) < 0.5
+    finally:
+        run.stop()
+        gcs.close()
+
+
+def test_gcs_mode_change_stops_the_companion(emulator):
+    listen = free_udp_port()
+    run = Running(_config(emulator.port, mission=MISSION, execute="guided", gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    gcs = Gcs(listen, 255)
+    try:
+        assert run.wait_for(lambda: run.companion.setpoints_sent > 5, 30)
+        gcs.recv("HEARTBEAT", 5)
+        gcs.send(gcs.conn.mav.command_long_send, 1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                       MODES["ALT_HOLD"], 0, 0, 0, 0, 0)
+        assert run.wait_for(lambda: len(run.companion.reports) == 1, 10)
+        assert "took control" in run.companion.reports[0].reason
+        sent = run.companion.setpoints_sent
+        time.sleep(0.5)
+        assert run.companion.setpoints_sent == sent
+        assert gcs.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODES["ALT_HOLD"])
+        later = []
+        gcs.recv("HEARTBEAT", 0.5, lambda m: m.get_srcComponent() == 1 and later.append(m.custom_mode) and False)
+        assert later and set(later) == {MODES["ALT_HOLD"]}  # the companion did not take the mode back
+    finally:
+        run.stop()
+        gcs.close()
+
+
+def test_autopilot_heartbeat_loss_stops_setpoints_and_recovery_resumes(emulator):
+    gcs_port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+    run = Running(_config(emulator.port, mission=MISSION, execute="guided", heartbeat_timeout_s=1.0,
+                          gcs=(f"udpout:127.0.0.1:{gcs_port}",)))
+    c = run.companion
+    texts: list[str] = []
+    done = threading.Event()
+
+    def read_texts() -> None:  # drain all the time, or the socket buffer fills and drops frames
+        while not done.is_set():
+            m = gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=0.05)
+            if m is not None and m.get_srcComponent() == 191:
+                texts.append(m.text)
+
+    reader = threading.Thread(target=read_texts, daemon=True)
+    reader.start()
+    try:
+        assert run.wait_for(lambda: c.setpoints_sent > 5, 30)
+        os.kill(emulator.proc.pid, signal.SIGSTOP)
+        assert run.wait_for(lambda: not c.monitor.alive, 5)
+        time.sleep(0.2)
+        stalled = c.setpoints_sent
+        time.sleep(0.6)
+        assert c.setpoints_sent == stalled
+        assert any("heartbeat lost" in line for line in run.lines)
+        assert any("heartbeat lost" in t for t in texts), texts  # told the GCS as STATUSTEXT
+        os.kill(emulator.proc.pid, signal.SIGCONT)
+        assert run.wait_for(lambda: c.monitor.alive, 5)
+        assert run.wait_for(lambda: c.setpoints_sent > stalled + 5, 5)
+        assert any("resum" in line for line in run.lines)
+    finally:
+        done.set()
+        reader.join(2)
+        run.stop()
+        gcs.close()
+
+
+# -- the command line: bad input is one line and exit 2 (no emulator needed) -----------------------
+
+def _cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "companion", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout_s)
+
+
+@pytest.mark.parametrize("flags", [["--master", "udpout:nowhere"], ["--gcs", "tcp:localhost:99999"],
+                                   ["--master", "/dev/no-such-tty:57600"], ["--gcs-listen", "bogus"]])
+def test_bad_connection_strings_are_one_line_errors(flags):
+    r = _cli("run", "--no-log", *flags)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("companion: error:"), r.stderr
+
+
+def test_bad_mission_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('map = "nope.txt"\ncell_size_m = 1\n')
+    r = _cli("run", "--no-log", "--mission", str(bad))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_unreachable_goal_is_refused_before_flying(tmp_path):
+    (tmp_path / "m.txt").write_text("000\n111\n000\n")
+    (tmp_path / "m.toml").write_text('map = "m.txt"\ncell_size_m = 1.0\ncruise_depth_m = 1.0\ncruise_speed_m_s = 0.5\n'
+                                     '[origin]\nlat = 33.8\nlon = -118.4\n[start]\ncell = [2, 0]\n[goal]\ncell = [0, 2]\n'
+                                     '[vehicle]\nradius_m = 0.2\n')
+    r = _cli("run", "--no-log", "--mission", str(tmp_path / "m.toml"), "--master", f"udpout:127.0.0.1:{free_udp_port()}")
+    assert r.returncode == 2 and "not reachable" in r.stderr
+
+
+def test_adrc_is_not_available_yet():
+    r = _cli("run", "--no-log", "--execute", "adrc")
+    assert r.returncode == 2 and "not available" in r.stderr
+
+
+def test_config_file_keys_and_flags_win(tmp_path):
+    from companion.cli import build_parser
+    from companion.commands.run import build_config
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('master = "udpout:10.0.0.2:14551"\ngcs = "udpout:10.0.0.3:14550"\nexecute = "guided"\n'
+                   'heartbeat-timeout = 2.5\nlog_dir = "logs"\n')
+    args = build_parser().parse_args(["run", "--config", str(cfg), "--execute", "auto"])
+    config, log_dir = build_config(args)
+    assert config.master == "udpout:10.0.0.2:14551" and config.gcs == ("udpout:10.0.0.3:14550",)
+    assert config.execute == "auto" and config.heartbeat_timeout_s == 2.5
+    assert log_dir == str(tmp_path / "logs")
+    cfg.write_text('mastr = "x"\n')
+    r = _cli("run", "--config", str(cfg))
+    assert r.returncode == 2 and "unknown key 'mastr'" in r.stderr
+
+
+def test_mavproxy_and_a_script_share_the_companion(emulator, tmp_path):
+    import shutil
+
+    exe = shutil.which("mavproxy.py") or str(__import__("pathlib").Path(sys.executable).with_name("mavproxy.py"))
+    if not os.path.exists(exe):
+        pytest.skip("MAVProxy is not installed")
+    listen, behind = free_udp_port(), free_udp_port()
+    run = Running(_config(emulator.port, gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    proxy = subprocess.Popen([sys.executable, exe, f"--master=udpout:127.0.0.1:{listen}",
+                              f"--out=udpout:127.0.0.1:{behind}", "--non-interactive", "--no-state",
+                              "--streamrate=-1"], cwd=tmp_path, stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    script = mavutil.mavlink_connection(f"udpin:127.0.0.1:{behind}", source_system=253, source_component=190)
+    direct = Gcs(listen, 254)
+    try:
+        hb = None
+        deadline = time.monotonic() + 20
+        while hb is None and time.monotonic() < deadline:
+            m = script.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if m is not None and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
+                hb = m
+        assert hb is not None and hb.type == M.MAV_TYPE_SUBMARINE  # vehicle -> companion -> MAVProxy -> script
+        assert direct.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1) is not None
+        assert 255 in run.companion.router.gcs_sysids and 254 in run.companion.router.gcs_sysids
+        script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
+        pv = None
+        deadline = time.monotonic() + 10
+        while pv is None and time.monotonic() < deadline:
+            m = script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if m is not None and m.param_id == "WPNAV_RADIUS":
+                pv = m
+        assert pv is not None and pv.param_value == pytest.approx(200.0)
+    finally:
+        proxy.terminate()
+        try:
+            proxy.wait(10)
+        except subprocess.TimeoutExpired:
+            proxy.kill()
+            proxy.wait(5)
+        script.close()
+        direct.close()
+        run.stop()
+
+
+# -- plan checks (pure) ----------------------------------------------------------------------------
+
+def _grid():
+    import numpy as np
+
+    from companion.planning.grid import make_grid
+
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[1:4, 2] = True
+    return make_grid(occ)
+
+
+def test_path_through_an_obstacle_is_refused():
+    from companion.errors import PlanningError
+    from companion.runtime import check_path
+
+    path = [(2, 0), (2, 1), (2, 2), (2, 3), (2, 4)]
+    with pytest.raises(PlanningError, match="refusing the mission"):
+        check_path(_grid(), path, (2, 0), (2, 4), [path[0], path[-1]])
+
+
+def test_leg_cutting_across_an_obstacle_is_refused():
+    from companion.errors import PlanningError
+    from companion.runtime import check_path
+
+    path = [(2, 1), (1, 1), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3)]
+    check_path(_grid(), path, (2, 1), (2, 3), path)  # the cell path itself is fine
+    with pytest.raises(PlanningError, match="crosses an obstacle"):
+        check_path(_grid(), path, (2, 1), (2, 3), [(2, 1), (2, 3)])
+
+
+def test_demo_prints_a_summary_and_writes_the_plot(tmp_path):
+    r = _cli("demo", "--speedup", "20", "--no-log", "--out", str(tmp_path), "--gcs-listen", "none",
+             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120)
+    assert r.returncode == 0, r.stderr[-500:]
+    for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
+                   "dangerous passes", "min clearance"):
+        assert figure in r.stdout
+    png = tmp_path / "demo-simple-20.png"
+    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,78 @@
+"""Headless MAVProxy drives the emulator: mode change, arm, ``wp load`` of a QGC WPL 110 file."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from test_sitl_missions import download
+
+M = mavlink
+WPL = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t33.810313\t-118.393867\t0.000000\t1
+1\t0\t3\t16\t0\t0\t0\t0\t33.810400\t-118.393867\t-1.500000\t1
+2\t0\t3\t16\t0\t0\t0\t0\t33.810400\t-118.393800\t-2.000000\t1
+3\t0\t3\t178\t1\t0.5\t-1\t0\t0\t0\t0\t1
+"""
+
+
+def _mavproxy() -> str | None:
+    found = shutil.which("mavproxy.py")
+    if found:
+        return found
+    local = Path(sys.executable).with_name("mavproxy.py")
+    return str(local) if local.exists() else None
+
+
+@pytest.mark.sitl_speedup(5)
+def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
+    exe = _mavproxy()
+    if exe is None:
+        pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
+    proc, observer = sitl
+    wpl = tmp_path / "mission.txt"
+    wpl.write_text(WPL)
+    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
+                           "--state-basedir", str(tmp_path / "mavproxy")],
+                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          cwd=tmp_path)
+    try:
+        def say(line: str) -> None:
+            mp.stdin.write(line + "\n")
+            mp.stdin.flush()
+
+        # MAVProxy heartbeats at 1 Hz wall clock = 0.2 Hz simulated at 5x: faster, for the GCS failsafe.
+        say("set heartbeat 10")
+        hb = observer.recv("HEARTBEAT", 15)
+        assert hb is not None
+        time.sleep(3.0)  # let MAVProxy see the vehicle and learn its mode names
+        say("mode ALT_HOLD")
+        assert observer.wait_mode("ALT_HOLD", 15) is not None
+        say("arm throttle")
+        armed = observer.recv("HEARTBEAT", 15, cond=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert armed is not None and mavutil.mode_mapping_sub[armed.custom_mode] == "ALT_HOLD"
+        say(f"wp load {wpl}")
+        deadline = time.monotonic() + 20
+        items = []
+        while time.monotonic() < deadline:
+            observer.recv("HEARTBEAT", 1.0)
+            items = download(observer)
+            if len(items) == 4:
+                break
+        assert len(items) == 4
+        assert [(i.command, i.frame) for i in items[1:]] == [(16, 3), (16, 3), (178, 3)]
+        assert items[1].x == 338104000 and items[2].y == -1183938000 and items[2].z == pytest.approx(-2.0)
+    finally:
+        mp.terminate()
+        try:
+            mp.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            mp.kill()
+            mp.communicate()

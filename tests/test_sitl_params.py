@@ -1,0 +1,121 @@
+"""Parameter protocol and .parm persistence of the emulator (real process, plus the pure table)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl.autopilot.params import Params, read_param_file, write_param_file
+from companion.errors import ParamFileError
+
+M = mavlink
+
+
+def _read_all(gcs, timeout_s=15.0):
+    gcs.mav.param_request_list_send(1, 1)
+    values = {}
+    count = None
+    while True:
+        msg = gcs.recv("PARAM_VALUE", 2.0)
+        if msg is None:
+            break
+        values[msg.param_index] = (msg.param_id, msg.param_value, msg.param_type)
+        count = msg.param_count
+        if len(values) == count:
+            break
+    return count, values
+
+
+def test_param_list_streams_every_index_once_with_ardusub_defaults(sitl_shared):
+    _, gcs = sitl_shared
+    count, values = _read_all(gcs)
+    assert count == len(Params()) and sorted(values) == list(range(count))
+    by_name = {name: (v, t) for name, v, t in values.values()}
+    assert by_name["SYSID_MYGCS"] == (255.0, M.MAV_PARAM_TYPE_INT16)
+    assert by_name["WPNAV_SPEED"][0] == 100.0 and by_name["WPNAV_RADIUS"][0] == 200.0
+    assert by_name["FS_GCS_ENABLE"][0] == 2 and by_name["FS_PILOT_TIMEOUT"][0] == pytest.approx(3.0)
+    assert by_name["ATC_RAT_RLL_P"][0] == pytest.approx(0.135) and by_name["PSC_POSZ_P"][0] == 3.0
+    assert by_name["SR0_EXTRA1"][0] == 10 and by_name["FRAME_CONFIG"][0] == 2  # BlueROV2 Heavy: 6DOF
+
+
+def test_param_list_sends_the_version_banner(sitl_shared):
+    _, gcs = sitl_shared
+    gcs.mav.param_request_list_send(1, 1)
+    banner = gcs.recv("STATUSTEXT", 3, cond=lambda m: m.text.startswith("ArduSub"))
+    frame = gcs.recv("STATUSTEXT", 3, cond=lambda m: m.text.startswith("Frame:"))
+    assert banner.text.startswith("ArduSub V4.5") and frame.text == "Frame: VECTORED_6DOF"
+
+
+def test_param_read_by_name_and_by_index(sitl_shared):
+    _, gcs = sitl_shared
+    gcs.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
+    by_name = gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_RADIUS")
+    gcs.mav.param_request_read_send(1, 1, b"", by_name.param_index)
+    by_index = gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_index == by_name.param_index)
+    assert by_index.param_id == "WPNAV_RADIUS" and by_index.param_value == 200.0
+
+
+def test_param_set_echoes_and_sticks(sitl_shared):
+    _, gcs = sitl_shared
+    echo = gcs.set_param("PILOT_SPEED_UP", 150)
+    assert echo.param_value == 150 and echo.param_index == 65535
+    gcs.mav.param_request_read_send(1, 1, b"PILOT_SPEED_UP", -1)
+    assert gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "PILOT_SPEED_UP").param_value == 150
+    gcs.set_param("PILOT_SPEED_UP", 100)
+
+
+@pytest.mark.parametrize("name,value", [("NO_SUCH_PARAM", 1.0), ("WPNAV_SPEED", math.nan)])
+def test_param_set_unknown_or_nan_gets_no_reply(sitl_shared, name, value):
+    _, gcs = sitl_shared
+    gcs.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+    assert gcs.recv("PARAM_VALUE", 1.5, cond=lambda m: m.param_id == name) is None
+
+
+def test_params_file_round_trip(tmp_path):
+    params = Params()
+    params.set("WPNAV_SPEED", 55.5)
+    params.set("FS_GCS_ENABLE", 3)
+    path = tmp_path / "sub.parm"
+    write_param_file(path, params)
+    loaded = read_param_file(path)
+    assert loaded["WPNAV_SPEED"] == 55.5 and loaded["FS_GCS_ENABLE"] == 3 and len(loaded) == len(params)
+
+
+def test_params_file_bad_line_names_the_line(tmp_path):
+    path = tmp_path / "bad.parm"
+    path.write_text("# comment\nWPNAV_SPEED 100\nWPNAV_RADIUS abc\n")
+    with pytest.raises(ParamFileError, match="bad.parm:3"):
+        read_param_file(path)
+
+
+def test_param_set_is_persisted_to_params_file(tmp_path):
+    from sitl_harness import Gcs, SitlProcess
+
+    path = tmp_path / "sub.parm"
+    path.write_text("WPNAV_SPEED 120\n")
+    proc = SitlProcess("--params", str(path), speedup=10)
+    gcs = Gcs(proc.port)
+    try:
+        assert gcs.wait_heartbeat() is not None
+        gcs.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
+        assert gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_SPEED").param_value == 120
+        assert gcs.set_param("WPNAV_RADIUS", 80).param_value == 80
+    finally:
+        gcs.close()
+        proc.stop()
+    saved = read_param_file(path)
+    assert saved["WPNAV_RADIUS"] == 80 and saved["WPNAV_SPEED"] == 120
+
+
+def test_bad_params_file_is_a_one_line_error(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "bad.parm"
+    path.write_text("JUNK\n")
+    res = subprocess.run([sys.executable, "-m", "sitl", "--params", str(path), "--duration", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0 and "bad.parm:1" in res.stderr
