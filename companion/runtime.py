@@ -750,6 +750,13 @@ class Companion:
                                          acceptance_radius_m=self.mission.acceptance_radius_m))
         depth = wp.waypoints[-1].depth_m
         self.set_mode("GUIDED")
+        # GUIDED position targets are flown at the waypoint speed: set it to the mission's cruise
+        # speed, as the AUTO mission's DO_CHANGE_SPEED item does (WPNAV_SPEED may exceed what the
+        # vehicle can reach, which winds up its velocity loop and overshoots corners).
+        result = self.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, self.mission.cruise_speed_m_s, -1)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            self.log(f"DO_CHANGE_SPEED {self.mission.cruise_speed_m_s:g} m/s: {_result_name(result)}; "
+                     "flying at the autopilot's WPNAV_SPEED", level="warning")
         self.arm()
         self._expected_mode = MODES["GUIDED"]
         period = 1.0 / self.cfg.setpoint_rate_hz

@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial heading (default: towards the mission goal, else 185 as ArduSub's autotest)")
     p.add_argument("--danger-clearance", type=_nonneg, default=0.5, metavar="M",
                    help="hull-to-obstacle gap below which a pass counts as dangerous (default 0.5 m)")
+    p.add_argument("--physics-hz", type=float, default=400.0, metavar="HZ",
+                   help="fixed physics step rate, >= 200 (default 400, as ArduPilot SITL's loop)")
     p.add_argument("--duration", type=_nonneg, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--log-dir", type=Path, default=None, metavar="DIR", help="write the ground-truth log here")
     return p
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         config = EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
                                 current_std_m_s=args.current_std, no_position=args.no_position,
                                 params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
-                                danger_clearance_m=args.danger_clearance,
+                                danger_clearance_m=args.danger_clearance, physics_hz=args.physics_hz,
                                 unix_time_at_boot_s=time.time())
         emulator = Emulator(config)
         if args.log_dir is not None:
@@ -130,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         server.close()
     summary = emulator.summary()
+    summary["wall_s"] = round(server.wall_s, 3)
+    summary["cpu_s"] = round(server.cpu_s, 3)
+    summary["messages_sent"] = server.sent
     if emulator.recorder is not None:
         emulator.recorder.close(summary)
     print(json.dumps(summary), flush=True)

@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.errors import SimulationError
 from companion.planning.geo import GeoOrigin, ned_to_geodetic
 from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
 from sitl.autopilot.interface import MavlinkInterface
@@ -66,6 +67,10 @@ class Emulator:
     def __init__(self, config: EmulatorConfig, *, recorder: TruthRecorder | None = None) -> None:
         self.config = config
         self.recorder = recorder
+        steps = config.physics_hz / config.control_hz
+        if not (config.physics_hz >= 200.0 and abs(steps - round(steps)) < 1e-9 and steps >= 1):
+            raise SimulationError(f"physics rate must be >= 200 Hz and a whole multiple of the {config.control_hz:g} Hz "
+                                  f"control rate, got {config.physics_hz:g} Hz")
         vehicle = preset(config.vehicle)
         env_kwargs: dict[str, Any] = {"current_mean_ned_m_s": (config.current_ne_m_s[0], config.current_ne_m_s[1], 0.0)}
         if config.current_std_m_s is not None:

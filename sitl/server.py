@@ -69,6 +69,8 @@ class UdpServer:
         self.peers: list[Address] = list(config.outs)
         self.sent = 0
         self.received = 0
+        self.wall_s = 0.0   # wall-clock and CPU seconds spent in run()
+        self.cpu_s = 0.0
         try:
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -146,7 +148,16 @@ class UdpServer:
         speedup = cfg.speedup
         paced = math.isfinite(speedup)
         wall0 = self.clock()
+        cpu0 = time.process_time()
         sim0 = emu.time_s
+        try:
+            self._loop(wall0, sim0, speedup, paced)
+        finally:
+            self.wall_s = self.clock() - wall0
+            self.cpu_s = time.process_time() - cpu0
+
+    def _loop(self, wall0: float, sim0: float, speedup: float, paced: bool) -> None:
+        emu, cfg = self.emu, self.config
         while not self.stop_requested:
             if cfg.duration_s is not None and emu.time_s >= cfg.duration_s - 1e-9:
                 break

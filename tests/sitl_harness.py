@@ -16,6 +16,8 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")  # the GCS speaks MAVLink 2 (mission_type etc. are extensions)
 from pymavlink import mavutil  # noqa: E402
 
+from companion.children import die_with_parent_hook  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -33,7 +35,8 @@ class SitlProcess:
         self.speedup = speedup
         cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{self.port}", "--speedup", str(speedup), *args]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                                     preexec_fn=die_with_parent_hook())
         self.stdout = ""
         self.stderr = ""
 

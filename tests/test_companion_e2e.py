@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 from sitl_harness import REPO, SitlProcess, free_udp_port
@@ -17,7 +18,7 @@ from sitl_harness import REPO, SitlProcess, free_udp_port
 from companion.runtime import MODES, Companion, CompanionConfig
 
 M = mavutil.mavlink
-MISSION = str(REPO / "missions" / "simple-20.toml")
+MISSION = str(REPO / "missions" / "scene-2.toml")
 SPEEDUP = 20.0
 
 
@@ -200,6 +201,11 @@ def test_ground_stations_through_the_companion_see_fly_and_read_params(emulator)
         b.send(b.conn.mav.param_request_read_send, 1, 1, b"WPNAV_SPEED", -1)
         pv = b.recv("PARAM_VALUE", 5, lambda m: m.param_id == "WPNAV_SPEED")
         assert pv is not None and pv.param_value == pytest.approx(100.0)
+        # The companion asked for GLOBAL_POSITION_INT at 5 Hz (ArduSub's default stream is 3 Hz).
+        stamps: list[int] = []
+        a.recv("GLOBAL_POSITION_INT", 1.0, lambda m: stamps.append(m.time_boot_ms) and False)
+        rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
+        assert rate_hz == pytest.approx(5.0, rel=0.15)
     finally:
         run.stop()
         a.close()
@@ -210,9 +216,18 @@ def test_user1_goal_from_a_gcs_is_planned_and_flown(emulator):
     from companion.mission.spec import load_mission
     from companion.planning.geo import ned_to_geodetic
 
+    from companion.planning.geo import cell_to_ned
+
     spec = load_mission(MISSION)
-    lat, lon, _ = ned_to_geodetic(2.5, 2.5, 0.0, spec.origin)  # a free cell near the start
-    blocked = ned_to_geodetic(4.5, 2.5, 0.0, spec.origin)  # inside an obstacle
+    grid = spec.load_grid()
+    # A free cell 2 m north of the start, and the raw obstacle cell nearest to the start.
+    goal_cell = (spec.start[0] - round(2.0 / spec.cell_size_m), spec.start[1])
+    assert grid.is_free(goal_cell)
+    goal_n, goal_e = cell_to_ned(*goal_cell, grid.rows, spec.cell_size_m)
+    lat, lon, _ = ned_to_geodetic(goal_n, goal_e, 0.0, spec.origin)
+    occ = np.argwhere(grid.occupied)
+    near = occ[np.argmin(np.hypot(*(occ - np.array(spec.start)).T))]
+    blocked = ned_to_geodetic(*cell_to_ned(int(near[0]), int(near[1]), grid.rows, spec.cell_size_m), 0.0, spec.origin)
     listen = free_udp_port()
     run = Running(_config(emulator.port, mission=MISSION, execute="guided", gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
     gcs = Gcs(listen, 255)
@@ -235,7 +250,7 @@ def test_user1_goal_from_a_gcs_is_planned_and_flown(emulator):
         report = run.companion.reports[1]
         assert report.success, report.reason
         st = run.companion.state
-        assert math.hypot(st.north_m - 2.5, st.east_m - 2.5) < 1.0
+        assert math.hypot(st.north_m - goal_n, st.east_m - goal_e) < 1.0
         assert abs(st.depth_m - 1.5) < 0.5
     finally:
         run.stop()
@@ -439,5 +454,5 @@ def test_demo_prints_a_summary_and_writes_the_plot(tmp_path):
     for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
                    "dangerous passes", "min clearance"):
         assert figure in r.stdout
-    png = tmp_path / "demo-simple-20.png"
+    png = tmp_path / "demo-scene-2.png"
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -71,6 +71,11 @@ def test_unknown_target_system_is_not_forwarded():
     assert d.forward_to == ()
 
 
+def test_gcs_frame_for_an_unheard_vehicle_still_goes_to_master():
+    d = decide(target=(1, 1), candidates=[MASTER], table=RoutingTable(), own=OWN, unknown_to_all=True)
+    assert d.forward_to == (MASTER,)
+
+
 # -- connection strings, heartbeat rules ------------------------------------------------------------
 
 @pytest.mark.parametrize("conn", ["", "udpin:", "udpout:localhost", "tcp:host:99999", "bogus", "udpin:1.2.3.4:x"])
@@ -242,3 +247,30 @@ def test_own_heartbeat_uses_vehicle_sysid_and_component_191(rig):
     hb = wait_for(rig.gcs[0], "HEARTBEAT", 1.0, lambda m: m.get_srcComponent() == 191)
     assert hb is not None
     assert hb.get_srcSystem() == 1 and hb.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+
+
+def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
+    from companion.runtime import Companion, CompanionConfig
+
+    listen = _free_port()
+    lines: list[str] = []
+    c = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{_free_port()}", gcs=(), sysid=1,
+                                  gcs_listen=(f"udpin:127.0.0.1:{listen}",)), log=lines.append)
+    t = threading.Thread(target=c.run, daemon=True)
+    t.start()
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=1, source_component=190)
+    try:
+        gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        deadline = time.time() + 2.5
+        while 1 not in c.router.gcs_sysids and time.time() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.1)
+        while gcs.recv_match(blocking=False):  # drop what was sent before the GCS was heard
+            pass
+        got = wait_for(gcs, "HEARTBEAT", 2.2, lambda m: m.get_srcComponent() == 191)
+        assert got is None
+        assert any("not sending HEARTBEAT" in line for line in lines)
+    finally:
+        c.stop()
+        t.join(5)
+        gcs.close()

@@ -172,3 +172,43 @@ def test_uploading_while_running_restarts_at_item_one():
     seq.start_mission(restart=True)
     seq.replace_items([_wp(), MissionItem(seq=0, frame=2, command=M.MAV_CMD_NAV_DELAY, param1=5)])
     assert seq.running and starts == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_DELAY]
+
+
+def _emulator_at_depth(depth_target_m: float = 3.0):
+    """An in-process emulator, armed, brought to ``depth_target_m`` in ALT_HOLD."""
+    from sitl.emulator import Emulator, EmulatorConfig
+
+    emu = Emulator(EmulatorConfig(seed=2, heading_deg=0.0, current_std_m_s=0.0))
+    emu.ap.arm(force=True)
+    emu.ap.set_mode(modes.ALT_HOLD)
+    emu.ap.mode.depth_target_m = depth_target_m
+    for _ in range(3000):
+        emu.step()
+    assert abs(emu.sim.eta[2] - depth_target_m) < 0.15
+    return emu
+
+
+def _gcs_msg(msg):
+    """Stamp a message as sent by the GCS (system 255) the way the parser would."""
+    enc = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    return M.MAVLink(None).parse_buffer(msg.pack(enc))[0]
+
+
+def test_set_attitude_target_thrust_above_half_climbs_in_guided():
+    emu = _emulator_at_depth(3.0)
+    assert emu.ap.set_mode(modes.GUIDED)
+    start = emu.sim.eta[2]
+    for _ in range(30):  # 3 s, refreshed at 10 Hz (attitude targets level after 1 s)
+        emu.handle(_gcs_msg(M.MAVLink_set_attitude_target_message(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.8)))
+        for _ in range(10):
+            emu.step()
+    assert emu.sim.eta[2] < start - 0.5
+    assert abs(math.degrees(emu.sim.eta[3])) < 3 and abs(math.degrees(emu.sim.eta[4])) < 3
+
+
+def test_surface_mode_climbs_to_the_surface():
+    emu = _emulator_at_depth(3.0)
+    assert emu.ap.set_mode(modes.SURFACE)
+    for _ in range(1500):
+        emu.step()
+    assert emu.sim.eta[2] < 0.4

@@ -93,7 +93,8 @@ def test_set_message_interval_changes_attitude_rate(sitl_shared):
 def test_request_data_stream_zero_stops_a_stream(sitl_shared):
     _, gcs = sitl_shared
     gcs.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA2, 0, 0)
-    gcs.recv("HEARTBEAT", 3)
+    for _ in range(2):  # two heartbeats later everything queued before the request is read
+        gcs.recv("HEARTBEAT", 3)
     assert gcs.recv("VFR_HUD", 1.5) is None
     gcs.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA2, 10, 1)
     assert gcs.recv("VFR_HUD", 3) is not None
@@ -203,3 +204,29 @@ def test_do_set_home_by_command_int_moves_home(sitl):
     home = gcs.recv("HOME_POSITION", 3)
     assert (home.latitude, home.longitude) == (lat, lon)
     assert home.x > 9.0  # about 9.9 m north of the EKF origin
+
+
+def test_duration_run_prints_startup_line_and_json_summary_last():
+    import json
+    import subprocess
+    import sys
+
+    from sitl_harness import REPO, free_udp_port
+
+    res = subprocess.run([sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{free_udp_port()}", "--speedup", "max",
+                          "--duration", "2"], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert res.returncode == 0, res.stderr
+    assert res.stderr.startswith("companion-sitl: bluerov2-heavy listening on udp 127.0.0.1:")
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    assert summary["time_s"] == 2.0 and summary["collisions"] == 0
+    assert {"distance_m", "energy_wh", "dangerous_passes", "final_pose"} <= set(summary)
+
+
+def test_bad_listen_address_is_a_one_line_error():
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "sitl", "--listen", "127.0.0.1:99999", "--duration", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and res.stderr.strip() == \
+        "companion-sitl: error: --listen '127.0.0.1:99999': port 99999 is outside 1..65535"

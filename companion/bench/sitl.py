@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import socket
 import subprocess
@@ -28,11 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sitl", help="emulator real-time factor at --speedup max and peak memory")
     p.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
     p.add_argument("--vehicle", default="bluerov2-heavy")
+    p.add_argument("--physics-hz", type=float, default=400.0, help="emulator physics rate (default 400)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     p.set_defaults(func=run)
 
 
-def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy") -> dict:
+def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_hz: float = 400.0) -> dict:
     """Run the emulator once; returns wall time, real-time factor, messages received, peak RSS."""
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))
@@ -57,7 +59,7 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy") -> dict:
     reader = threading.Thread(target=drain, daemon=True)
     reader.start()
     cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{listen_port}", "--out", f"127.0.0.1:{port}",
-           "--speedup", "max", "--duration", str(duration_s), "--vehicle", vehicle]
+           "--speedup", "max", "--duration", str(duration_s), "--vehicle", vehicle, "--physics-hz", str(physics_hz)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     proc.stderr.readline()  # the startup line: the emulator is built, the loop starts now
     t0 = time.perf_counter()
@@ -70,9 +72,11 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy") -> dict:
         raise RuntimeError(f"emulator exited with {proc.returncode}: {err.strip()[-500:]}")
     summary = json.loads(out.strip().splitlines()[-1])
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # Linux: KiB
+    cpu = summary.get("cpu_s") or wall
     return {"sim_s": summary["time_s"], "wall_s": round(wall, 3), "real_time_factor": round(summary["time_s"] / wall, 1),
+            "cpu_s": cpu, "real_time_factor_per_cpu_s": round(summary["time_s"] / cpu, 1),
             "messages_received": received[0], "messages_per_sim_s": round(received[0] / summary["time_s"], 1),
-            "peak_rss_mb": round(peak_mb, 1), "vehicle": vehicle}
+            "peak_rss_mb": round(peak_mb, 1), "vehicle": vehicle, "physics_hz": physics_hz}
 
 
 def measure_armed_in_process(duration_s: float = 120.0, vehicle: str = "bluerov2-heavy") -> dict:
@@ -99,15 +103,18 @@ def measure_armed_in_process(duration_s: float = 120.0, vehicle: str = "bluerov2
 
 
 def run(args: argparse.Namespace) -> int:
-    r = measure(args.duration, args.vehicle)
+    r = measure(args.duration, args.vehicle, args.physics_hz)
     armed = measure_armed_in_process(min(args.duration, 120.0), args.vehicle)
     if args.json:
         print(json.dumps({**r, "armed_in_process": armed}))
         return 0
     ok_rtf = "ok" if r["real_time_factor"] >= TARGET_RTF else "BELOW TARGET"
+    load = os.getloadavg()[0]
     ok_mem = "ok" if r["peak_rss_mb"] < TARGET_MB else "ABOVE TARGET"
-    print(f"sitl ({r['vehicle']}): {r['sim_s']:.0f} s simulated in {r['wall_s']:.2f} s wall")
-    print(f"  real-time factor at --speedup max: {r['real_time_factor']:.1f}x (target >= {TARGET_RTF:.0f}x: {ok_rtf})")
+    print(f"sitl ({r['vehicle']}, physics {r['physics_hz']:g} Hz, control 100 Hz): {r['sim_s']:.0f} s simulated in {r['wall_s']:.2f} s wall "
+          f"(1-min load average {load:.1f} on {os.cpu_count()} CPUs)")
+    print(f"  real-time factor at --speedup max: {r['real_time_factor']:.1f}x wall clock (target >= {TARGET_RTF:.0f}x: "
+          f"{ok_rtf}); {r['real_time_factor_per_cpu_s']:.1f}x per CPU second of the loop (one free core)")
     print(f"  telemetry: {r['messages_received']} messages ({r['messages_per_sim_s']:.1f} per simulated second)")
     print(f"  peak memory (child RSS): {r['peak_rss_mb']:.1f} MB (target < {TARGET_MB:.0f} MB: {ok_mem})")
     print(f"  armed ALT_HOLD in process (controllers + encoding, no socket): {armed['real_time_factor']:.1f}x "

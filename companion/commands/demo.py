@@ -14,10 +14,11 @@ import threading
 import time
 from pathlib import Path
 
+from companion.children import die_with_parent_hook
 from companion.errors import CompanionError
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT_MISSION = REPO / "missions" / "simple-20.toml"
+DEFAULT_MISSION = REPO / "missions" / "scene-2.toml"
 
 DESCRIPTION = """\
 Start the ArduSub-style emulator as a child process with the mission's world, run the companion
@@ -34,7 +35,7 @@ default --gcs), and MAVProxy can connect with  mavproxy.py --master=udpout:127.0
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="fly the default mission against the emulator and summarise it",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--mission", default=str(DEFAULT_MISSION), metavar="FILE", help="mission TOML (default simple-20)")
+    p.add_argument("--mission", default=str(DEFAULT_MISSION), metavar="FILE", help="mission TOML (default scene-2)")
     p.add_argument("--execute", choices=("auto", "guided", "adrc"), default="auto", help="how to fly (default auto)")
     p.add_argument("--speedup", default="2", metavar="N", help="emulator speed-up factor or 'max' (default 2)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550", metavar="CONN", help="ground station link")
@@ -66,7 +67,7 @@ class Emulator:
         env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
         try:
             self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                         cwd=str(REPO))
+                                         cwd=str(REPO), preexec_fn=die_with_parent_hook())
         except OSError as exc:
             raise CompanionError(f"cannot start the emulator: {exc}") from None
         self.lines: list[str] = []
@@ -170,8 +171,9 @@ def format_summary(report, emu: dict | None, wall_s: float, recorder=None) -> st
         f"mission time {_fmt(report.mission_time_s, ' s', 1)} (vehicle time; {wall_s:.1f} s wall)",
         f"distance {_fmt(emu.get('distance_m'), ' m')}, energy {_fmt(emu.get('energy_wh'), ' Wh', 3)}, "
         f"collisions {emu.get('collisions', 'n/a')}, dangerous passes {emu.get('dangerous_passes', 'n/a')}",
-        f"min clearance: planned {_fmt(report.min_clearance_m, ' m')}"
-        + (f", flown {_fmt(emu.get('min_clearance_m'), ' m')}" if 'min_clearance_m' in emu else ""),
+        f"min clearance: planned {_fmt(report.min_clearance_m, ' m')} (path centre line to obstacles)"
+        + (f", flown {_fmt(emu.get('min_clearance_m'), ' m')} (hull gap, vehicle radius "
+           f"{_fmt(emu.get('collision_radius_m'), ' m')})" if 'min_clearance_m' in emu else ""),
     ]
     if recorder is not None and getattr(recorder, "path", None):
         lines.append(f"log: {recorder.path}")

@@ -5,7 +5,8 @@ Rules (:func:`decide` is the pure decision, testable without sockets):
 * every frame from the autopilot side goes to every GCS peer, every frame from a GCS goes to the
   autopilot side, as the **raw bytes received** (never re-encoded);
 * a frame whose target is set goes only to peers where that system (and component, when known)
-  was heard; target system 0 is broadcast and is never dropped;
+  was heard (a GCS frame for a system heard nowhere still goes to the autopilot side); target
+  system 0 is broadcast and is never dropped;
 * frames targeted at the companion's own component (vehicle sysid, compid 191) are handled
   locally and not forwarded.
 
@@ -68,7 +69,7 @@ def target_of(msg) -> tuple[int, int]:
 
 
 def decide(*, target: tuple[int, int], candidates: Iterable[Peer], table: RoutingTable,
-           own: tuple[int, int]) -> Decision:
+           own: tuple[int, int], unknown_to_all: bool = False) -> Decision:
     """Pure routing decision for one frame.
 
     Args:
@@ -77,6 +78,9 @@ def decide(*, target: tuple[int, int], candidates: Iterable[Peer], table: Routin
             master peers for a GCS frame), already without the source peer.
         table: the routing table (source already learned).
         own: the companion's (sysid, compid).
+        unknown_to_all: a target system heard nowhere goes to every candidate instead of nowhere
+            (GCS -> autopilot: the vehicle side is the only place it can be, e.g. before the
+            autopilot's first heartbeat).
     """
     ts, tc = target
     if (ts, tc) == own:
@@ -86,6 +90,8 @@ def decide(*, target: tuple[int, int], candidates: Iterable[Peer], table: Routin
     if ts == 0:
         return Decision(forward_to=cands, local=local)
     reach = table.peers_for(ts, tc)
+    if not reach and unknown_to_all:
+        return Decision(forward_to=cands, local=local)
     return Decision(forward_to=tuple(p for p in cands if p in reach), local=local)
 
 
@@ -150,7 +156,7 @@ class Router:
             self.on_frame(peer, msg, raw, t, "in")
         candidates = self.gcs_peers() if from_master else self.master.peers
         decision = decide(target=target_of(msg), candidates=(p for p in candidates if p != peer),
-                          table=self.table, own=self.own)
+                          table=self.table, own=self.own, unknown_to_all=not from_master)
         for dest in decision.forward_to:
             self._link_of(dest).send(raw, dest if dest.addr is not None else None)
             if self.on_frame is not None:

@@ -19,6 +19,7 @@ from sitl.autopilot import modes as m
 from sitl.autopilot.controllers import (AttitudeController, DepthController, HorizontalController, MotorCommand,
                                         NEUTRAL, clamp)
 from sitl.autopilot.failsafe import ALT_HOLD, DISARM, NEUTRAL_STICKS, SURFACE, Failsafes
+from sitl.autopilot.mission import NAV_COMMANDS as MISSION_NAV_COMMANDS
 from sitl.autopilot.mission import MissionItem, MissionSequencer
 from sitl.autopilot.navigation import WaypointNav
 from sitl.autopilot.params import Params
@@ -234,6 +235,16 @@ class Autopilot:
             depth = -item.z
         return n, east, depth
 
+    def next_waypoint_ne(self, seq: int) -> tuple[float, float] | None:
+        """(north, east) of the next NAV_WAYPOINT after ``seq`` if only DO items lie between."""
+        for item in self.mission.items[seq + 1:]:
+            if item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+                n, e, _ = self.item_to_ned(item)
+                return n, e
+            if item.command in MISSION_NAV_COMMANDS or item.command == mavlink.MAV_CMD_DO_JUMP:
+                return None
+        return None
+
     def home_item(self) -> MissionItem:
         h = self.home or self._boot_home
         return MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT,
@@ -425,19 +436,19 @@ class Autopilot:
             g.att_override_until_s = self.now_s + 5.0
 
     # -- mission callbacks ----------------------------------------------------------------------------
+    # The sequencer runs only in AUTO (the mode starts it on entry and stops it on exit), so the
+    # callbacks go to the AUTO mode object, also while it is being entered.
     def _start_item(self, item: MissionItem) -> None:
-        if isinstance(self.mode, m.AutoMode):
-            self.mode.start_item(item)
+        self._modes[m.AUTO].start_item(item)
 
     def _verify_item(self, item: MissionItem) -> bool:
-        return self.mode.verify_item(item) if isinstance(self.mode, m.AutoMode) else False
+        return self._modes[m.AUTO].verify_item(item)
 
     def _item_reached(self, seq: int) -> None:
         self.outbox.append(mavlink.MAVLink_mission_item_reached_message(seq))
 
     def _mission_finished(self) -> None:
-        if isinstance(self.mode, m.AutoMode):
-            self.mode.mission_finished()
+        self._modes[m.AUTO].mission_finished()
 
     # -- the loop -------------------------------------------------------------------------------------
     def update(self, now_s: float, dt: float, est: Estimate, battery: BatteryReading) -> list[float]:

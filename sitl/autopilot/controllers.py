@@ -188,10 +188,19 @@ class HorizontalController:
                          filt_d_hz=5.0)
         self.vel_n = Pid(gains)
         self.vel_e = Pid(gains)
+        self.saturated = False
 
     def reset(self) -> None:
         self.vel_n.reset()
         self.vel_e.reset()
+        self.saturated = False
+
+    def rotate_integrator(self, angle_rad: float) -> None:
+        """Turn the velocity integrator (an NE vector) by ``angle_rad`` (at a waypoint corner)."""
+        c, s = math.cos(angle_rad), math.sin(angle_rad)
+        i_n, i_e = self.vel_n.integrator, self.vel_e.integrator
+        self.vel_n.integrator = c * i_n - s * i_e
+        self.vel_e.integrator = s * i_n + c * i_e
 
     def update(self, *, target_ne_m: tuple[float, float] | None, ne_m: tuple[float, float],
                vel_ne_m_s: tuple[float, float], yaw_rad: float, dt: float,
@@ -210,8 +219,11 @@ class HorizontalController:
         if speed > vmax > 0.0:
             vn_t *= vmax / speed
             ve_t *= vmax / speed
-        an = self.vel_n.update(vn_t - vel_ne_m_s[0] * 100.0, dt)
-        ae = self.vel_e.update(ve_t - vel_ne_m_s[1] * 100.0, dt)
+        # Anti-windup as AC_PID_2D's limit flag: while the thrusters were saturated last period the
+        # integrator holds, so a vehicle asked for more than its top speed does not carry a wound-up
+        # push through the next corner.
+        an = self.vel_n.update(vn_t - vel_ne_m_s[0] * 100.0, dt, freeze_integrator=self.saturated)
+        ae = self.vel_e.update(ve_t - vel_ne_m_s[1] * 100.0, dt, freeze_integrator=self.saturated)
         cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
         a_fwd = an * cy + ae * sy
         a_lat = -an * sy + ae * cy
@@ -219,4 +231,5 @@ class HorizontalController:
         angle_max_deg = p["ANGLE_MAX"] / 100.0
         fwd = math.degrees(math.atan(a_fwd / GRAVITY_CM_S2)) / angle_max_deg
         lat = math.degrees(math.atan(a_lat / GRAVITY_CM_S2)) / angle_max_deg
+        self.saturated = abs(fwd) >= 1.0 or abs(lat) >= 1.0
         return clamp(fwd, -1.0, 1.0), clamp(lat, -1.0, 1.0)

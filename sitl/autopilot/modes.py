@@ -207,13 +207,30 @@ class NavMode(Mode):
         if not nav_active:
             self.hold_here()
 
-    def start_waypoint(self, north_m: float, east_m: float, depth_m: float, *, yaw_rad: float | None = None) -> None:
+    def start_waypoint(self, north_m: float, east_m: float, depth_m: float, *, yaw_rad: float | None = None,
+                       from_previous: bool = False, next_ne: tuple[float, float] | None = None) -> None:
+        """Fly a straight segment to the destination; it starts at the previous destination when
+        ``from_previous`` and one was being flown (as AC_WPNav), else at the current position."""
         ap, e = self.ap, self.ap.est
         p = ap.params
-        ap.nav.set_destination(origin_ne=(e.north_m, e.east_m), north_m=north_m, east_m=east_m,
-                               depth_m=ap.clamp_depth(depth_m), speed_m_s=ap.wp_speed_cm_s / 100.0,
-                               accel_m_s2=p["WPNAV_ACCEL"] / 100.0, pos_p=p["PSC_POSXY_P"])
+        origin = (e.north_m, e.east_m)
+        if from_previous and self.nav_active:
+            origin = (ap.nav.dest[0], ap.nav.dest[1])
+        speed = ap.wp_speed_cm_s / 100.0
+        end_speed = 0.0
+        if next_ne is not None:
+            # Corner speed (as AC_WPNav's S-curves slow for a turn): full speed straight on, zero
+            # for a right angle or sharper.
+            a = (north_m - origin[0], east_m - origin[1])
+            b = (next_ne[0] - north_m, next_ne[1] - east_m)
+            la, lb = math.hypot(*a), math.hypot(*b)
+            if la > 1e-6 and lb > 1e-6:
+                end_speed = speed * max(0.0, (a[0] * b[0] + a[1] * b[1]) / (la * lb)) ** 2
+        ap.nav.set_destination(origin_ne=origin, north_m=north_m, east_m=east_m,
+                               depth_m=ap.clamp_depth(depth_m), speed_m_s=speed,
+                               accel_m_s2=p["WPNAV_ACCEL"] / 100.0, pos_p=p["PSC_POSXY_P"], end_speed_m_s=end_speed)
         self.nav_active = True
+        self.last_nav = None  # the previous target's distance must not verify the new one
         self.fixed_yaw = yaw_rad
 
     def hold_here(self) -> None:
@@ -375,7 +392,8 @@ class AutoMode(NavMode):
             self.item_kind = "waypoint"
             self.item_radius_m = item.param2 if item.param2 > 0 else ap.params["WPNAV_RADIUS"] / 100.0
             self.item_hold_s = item.param1
-            self.start_waypoint(n, e, depth)
+            nxt = ap.next_waypoint_ne(item.seq) if item.param1 <= 0 else None
+            self.start_waypoint(n, e, depth, from_previous=True, next_ne=nxt)
         elif cmd in (mavlink.MAV_CMD_NAV_LOITER_UNLIM, mavlink.MAV_CMD_NAV_LOITER_TIME,
                      mavlink.MAV_CMD_NAV_LOITER_TURNS):
             n, e, depth = ap.item_to_ned(item)

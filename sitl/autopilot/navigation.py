@@ -32,11 +32,15 @@ class WaypointNav:
         self.speed_m_s = 1.0
         self.accel_m_s2 = 2.5
         self.pos_p = 1.0
+        self.end_speed_m_s = 0.0
         self.active = False
 
     def set_destination(self, *, origin_ne: tuple[float, float], north_m: float, east_m: float, depth_m: float,
-                        speed_m_s: float, accel_m_s2: float, pos_p: float) -> None:
+                        speed_m_s: float, accel_m_s2: float, pos_p: float, end_speed_m_s: float = 0.0) -> None:
+        """``end_speed_m_s``: speed to pass the destination at (0 = stop there; a corner speed when
+        the next leg is known)."""
         self.origin_ne = origin_ne
+        self.end_speed_m_s = max(0.0, min(end_speed_m_s, speed_m_s))
         self.dest = (north_m, east_m, depth_m)
         self.speed_m_s = max(speed_m_s, 0.05)
         self.accel_m_s2 = max(accel_m_s2, 0.1)
@@ -59,8 +63,11 @@ class WaypointNav:
         along = (north_m - on) * un + (east_m - oe) * ue
         along = min(max(along, 0.0), length)
         remaining = length - along
-        # Speed profile: cruise, then the slower of the braking curve and the position-P approach.
-        v = min(self.speed_m_s, math.sqrt(2.0 * self.accel_m_s2 * remaining), self.pos_p * remaining)
+        # Speed profile: cruise, then the slower of the braking curve (down to the end speed) and
+        # the position-P approach.
+        ve2 = self.end_speed_m_s * self.end_speed_m_s
+        v = min(self.speed_m_s, math.sqrt(ve2 + 2.0 * self.accel_m_s2 * remaining),
+                self.end_speed_m_s + self.pos_p * remaining)
         tn, te = on + un * along, oe + ue * along
         return NavTarget(north_m=tn, east_m=te, depth_m=dd_, vn_ff_m_s=un * v, ve_ff_m_s=ue * v,
                          distance_m=dist, horizontal_distance_m=hdist, bearing_rad=bearing)
