@@ -117,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
                              mission=args.mission, execute=args.execute, once=True,
                              mission_timeout_s=args.timeout)
     companion = Companion(config)
-    emulator = Emulator(port=port, mission=args.mission, speedup=args.speedup, seed=args.seed)
+    # The emulator writes its ground-truth MCAP beside the companion's log (same folder, same clock).
+    truth = () if args.no_log else ("--log-dir", str(args.log_dir))
+    emulator = Emulator(port=port, mission=args.mission, speedup=args.speedup, seed=args.seed, extra=truth)
     recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
     if recorder is not None:
         companion.attach_recorder(recorder)
