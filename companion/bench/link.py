@@ -206,6 +206,35 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(5)
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of one process (Linux /proc; 0 where unavailable)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def _descendants(pid: int) -> list[int]:
+    out: list[int] = []
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for task in Path(f"/proc/{p}/task").iterdir():
+                kids = [int(k) for k in (task / "children").read_text().split()]
+                out += kids
+                todo += kids
+        except (OSError, ValueError):
+            pass
+    return out
+
+
+def _cpu_split(pid: int) -> tuple[float, float]:
+    """(CPU s of the router process itself, CPU s of its children such as the log writer)."""
+    return _cpu_s(pid), sum(_cpu_s(k) for k in _descendants(pid))
+
+
 def measure(kind: str, args, tmp: str) -> dict:
     rig = _Rig()
     master, gcs = f"udpout:127.0.0.1:{rig.ap_port}", f"udpout:127.0.0.1:{rig.gcs_port}"
@@ -219,12 +248,17 @@ def measure(kind: str, args, tmp: str) -> dict:
     proc = _start(cmd, cwd=tmp)
     try:
         rig.handshake()
+        cpu0 = _cpu_split(proc.pid)
+        t0 = time.perf_counter()
         fps = rig.throughput(args.seconds, args.window)
+        frames = fps * (time.perf_counter() - t0)
+        cpu1 = _cpu_split(proc.pid)
         lat = rig.latency_ms(args.latency_samples)
     finally:
         _stop(proc)
         rig.close()
-    return {"fps": fps, "lat": lat}
+    per = (lambda a, b: (b - a) / frames * 1e6 if frames else float("nan"))
+    return {"fps": fps, "lat": lat, "cpu_us": per(cpu0[0], cpu1[0]), "child_cpu_us": per(cpu0[1], cpu1[1])}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -259,9 +293,18 @@ def run(args: argparse.Namespace) -> int:
             print(f"{kind:<15} {r['fps']:>10.0f} {med:>24.3f} {p90:>8.3f}")
         else:
             print(f"{kind:<15} {r['fps']:>10.0f} {'(no frames)':>24}")
+    print(f"{'router':<15} {'CPU us/frame':>13} {'children us/frame':>18}   (routing process; its log writer)")
+    for kind, r in results.items():
+        print(f"{kind:<15} {r['cpu_us']:>13.1f} {r['child_cpu_us']:>18.1f}")
     if "companion" in results and "companion+log" in results and results["companion"]["fps"] > 0:
         loss = 1 - results["companion+log"]["fps"] / results["companion"]["fps"]
-        print(f"logging costs {loss * 100:.1f} % of routing throughput")
+        print(f"logging costs {loss * 100:.1f} % of routing throughput at saturation on this machine "
+              f"({os.cpu_count()} cores shared by the traffic generator, the router and the log writer)")
+        off, on = results["companion"]["cpu_us"], results["companion+log"]["cpu_us"]
+        if off > 0:
+            print(f"logging adds {100 * (on / off - 1):.1f} % to the routing process's CPU per frame "
+                  f"({off:.1f} -> {on:.1f} us); the writer process needs "
+                  f"{results['companion+log']['child_cpu_us']:.1f} us per frame of another core")
     if "companion" in results and "mavproxy" in results and results["mavproxy"]["fps"] > 0:
         print(f"companion / MAVProxy throughput: {results['companion']['fps'] / results['mavproxy']['fps']:.1f}x")
     return 0

@@ -82,7 +82,26 @@ _SEVERITY_TO_LEVEL = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
 
 _MAVLINK_MAP = mavlink.mavlink_map
 
-_encode_json = json.JSONEncoder(separators=(",", ":"), allow_nan=True).encode
+try:
+    # orjson encodes about 4x faster than the standard library and writes NaN as null, which is
+    # what Foxglove's JSON reader needs; the standard encoder stays as the fallback.
+    import orjson
+
+    def _json_default(obj: Any) -> Any:
+        item = getattr(obj, "item", None)  # numpy scalars
+        if item is not None:
+            return item()
+        if isinstance(obj, (tuple, set, frozenset)):
+            return list(obj)
+        raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+    def _encode_json_bytes(obj: Any) -> bytes:
+        return orjson.dumps(obj, default=_json_default, option=orjson.OPT_SERIALIZE_NUMPY)
+except ImportError:  # pragma: no cover - orjson is a core dependency
+    _std_encode = json.JSONEncoder(separators=(",", ":"), allow_nan=True).encode
+
+    def _encode_json_bytes(obj: Any) -> bytes:
+        return _std_encode(obj).encode()
 
 # MCAP Message record header: opcode, record length, channel id, sequence, log time, publish time.
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
@@ -490,7 +509,7 @@ class Recorder:
     def _write_json(self, topic: str, schema_name: str, payload: Mapping[str, Any], t_ns: int,
                     schema: Mapping[str, Any] | None = None) -> None:
         cid = self._json_channel(topic, schema_name, schema)
-        self._write(cid, t_ns, _encode_json(payload).encode())
+        self._write(cid, t_ns, _encode_json_bytes(payload))
 
     # --- recording API ------------------------------------------------------------------------
     def record_frame(self, link: str, direction: str, raw: bytes | bytearray, msg: Any = None,
@@ -554,9 +573,9 @@ class Recorder:
             except (struct.error, UnicodeError):
                 return
         jcid, codec, meta_head = entry
-        body = _encode_json(d)
-        meta = f'{meta_head}"seq":{seq},"link":{_encode_json(link)},"direction":"{direction}"}}}}'
-        self._writer.put(jcid, t_ns, (body[:-1] + meta if len(body) > 2 else "{" + meta[1:]).encode())
+        body = _encode_json_bytes(d)
+        meta = f'{meta_head}"seq":{seq},"link":{json.dumps(link)},"direction":"{direction}"}}}}'.encode()
+        self._writer.put(jcid, t_ns, body[:-1] + meta if len(body) > 2 else b"{" + meta[1:])
         self.messages_written += 1
         self._pending += 1
         if direction == "in":
