@@ -22,7 +22,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(BIN)/companion bench planning --runs 10
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	$(BIN)/companion bench planning --runs 30 --movingai-runs 10
+	$(BIN)/companion bench sitl
+	$(BIN)/companion bench link
+	$(BIN)/companion bench recording
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
