@@ -488,7 +488,16 @@ class MavlinkInterface:
             health = sensors
             if ap.failsafe.battery_low or ap.failsafe.battery_critical:
                 health &= ~M.MAV_SYS_STATUS_SENSOR_BATTERY
-            return M.MAVLink_sys_status_message(sensors, sensors, health, 200, int(b.voltage_v * 1000),
+            # ArduPilot's GCS::update_sensor_status_flags: the pre-arm bit is always present, enabled
+            # while ARMING_CHECK != 0, healthy when armed or the checks pass (MAVSDK's is_armable,
+            # QGC's "Ready To Fly" read it).
+            enabled = sensors
+            present = sensors | M.MAV_SYS_STATUS_PREARM_CHECK
+            if int(ap.params["ARMING_CHECK"]):
+                enabled |= M.MAV_SYS_STATUS_PREARM_CHECK
+                if ap.armed or ap.prearm_failure() is None:
+                    health |= M.MAV_SYS_STATUS_PREARM_CHECK
+            return M.MAVLink_sys_status_message(present, enabled, health, 200, int(b.voltage_v * 1000),
                                                 int(b.current_a * 100), self.battery_remaining(), 0, 0, 0, 0, 0, 0,
                                                 0, 0, 0)
         if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
