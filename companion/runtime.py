@@ -90,9 +90,13 @@ class CompanionConfig:
                      "connect_timeout_s", "mission_timeout_s"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and math.isfinite(v)):
-                raise CompanionError(f"{name.replace('_', '-')} must be a positive number, got {v!r}")
-        if not (isinstance(self.sysid, int) and 1 <= self.sysid <= 254):
-            raise CompanionError(f"sysid must be 1..254, got {self.sysid!r}")
+                flag = name.rsplit("_", 1)[0].replace("_", "-")  # heartbeat_timeout_s -> --heartbeat-timeout
+                raise CompanionError(f"--{flag} must be a positive number, got {v!r}")
+        if isinstance(self.sysid, bool) or not (isinstance(self.sysid, int) and 1 <= self.sysid <= 254):
+            raise CompanionError(f"--sysid must be 1..254, got {self.sysid!r}")
+        if self.once and not self.mission:
+            # Without a mission there is nothing to finish: --once would route forever.
+            raise CompanionError("--once needs --mission FILE (it exits when that mission is done)")
 
 
 @dataclass

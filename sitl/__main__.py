@@ -14,19 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from companion.argtypes import non_negative_float, non_negative_int, positive_float, speedup
 from companion.errors import CompanionError
-
-
-def _speedup(text: str) -> float:
-    if text.strip().lower() == "max":
-        return math.inf
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speedup must be a number or 'max', got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"--speedup must be positive, got {text!r}")
-    return value
 
 
 def _current(text: str) -> tuple[float, float]:
@@ -40,38 +29,28 @@ def _current(text: str) -> tuple[float, float]:
     return n, e
 
 
-def _nonneg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text!r}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     from sitl.vehicle import PRESETS
 
     p = argparse.ArgumentParser(prog="companion-sitl", description="ArduSub-style vehicle emulator (MAVLink over UDP)")
     p.add_argument("--listen", default="127.0.0.1:14551", help="UDP HOST:PORT to listen on (default 127.0.0.1:14551)")
     p.add_argument("--out", action="append", default=[], metavar="HOST:PORT", help="also stream to this peer (repeatable)")
-    p.add_argument("--speedup", type=_speedup, default=1.0, help="N times real time, or 'max' (default 1)")
+    p.add_argument("--speedup", type=speedup, default=1.0, help="N times real time, or 'max' (default 1)")
     p.add_argument("--vehicle", choices=sorted(PRESETS), default="bluerov2-heavy")
-    p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and currents (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed for sensor noise and currents (default 0)")
     p.add_argument("--current", type=_current, default=(0.0, 0.0), metavar="N,E", help="mean current, m/s north,east")
-    p.add_argument("--current-std", type=_nonneg, default=None, metavar="M_S",
+    p.add_argument("--current-std", type=non_negative_float, default=None, metavar="M_S",
                    help="Gauss-Markov current standard deviation, m/s (default: the physics default, 0.02)")
     p.add_argument("--no-position", action="store_true", help="no DVL/USBL: no position estimate")
     p.add_argument("--params", type=Path, default=None, metavar="FILE", help="load/save parameters (.parm NAME VALUE)")
     p.add_argument("--mission", type=Path, default=None, metavar="FILE", help="mission TOML: world, start, home")
     p.add_argument("--heading", type=float, default=None, metavar="DEG",
                    help="initial heading (default: towards the mission goal, else 185 as ArduSub's autotest)")
-    p.add_argument("--danger-clearance", type=_nonneg, default=0.5, metavar="M",
+    p.add_argument("--danger-clearance", type=non_negative_float, default=0.5, metavar="M",
                    help="hull-to-obstacle gap below which a pass counts as dangerous (default 0.5 m)")
-    p.add_argument("--physics-hz", type=float, default=400.0, metavar="HZ",
+    p.add_argument("--physics-hz", type=positive_float, default=400.0, metavar="HZ",
                    help="fixed physics step rate, >= 200 (default 400, as ArduPilot SITL's loop)")
-    p.add_argument("--duration", type=_nonneg, default=None, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--duration", type=non_negative_float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--log-dir", type=Path, default=None, metavar="DIR", help="write the ground-truth log here")
     return p
 

@@ -61,6 +61,9 @@ class EmulatorConfig:
     param_overrides: dict[str, float] = field(default_factory=dict)
 
 
+MAX_PHYSICS_HZ = 10000.0
+
+
 class Emulator:
     """Physics + autopilot + MAVLink interface. One :meth:`step` = one control period."""
 
@@ -68,9 +71,10 @@ class Emulator:
         self.config = config
         self.recorder = recorder
         steps = config.physics_hz / config.control_hz
-        if not (config.physics_hz >= 200.0 and abs(steps - round(steps)) < 1e-9 and steps >= 1):
-            raise SimulationError(f"physics rate must be >= 200 Hz and a whole multiple of the {config.control_hz:g} Hz "
-                                  f"control rate, got {config.physics_hz:g} Hz")
+        # Upper bound: beyond 10 kHz a step gains nothing and a typo (1e12) would stall the loop for hours.
+        if not (200.0 <= config.physics_hz <= MAX_PHYSICS_HZ and abs(steps - round(steps)) < 1e-9 and steps >= 1):
+            raise SimulationError(f"physics rate must be 200..{MAX_PHYSICS_HZ:g} Hz and a whole multiple of the "
+                                  f"{config.control_hz:g} Hz control rate, got {config.physics_hz:g} Hz")
         vehicle = preset(config.vehicle)
         env_kwargs: dict[str, Any] = {"current_mean_ned_m_s": (config.current_ne_m_s[0], config.current_ne_m_s[1], 0.0)}
         if config.current_std_m_s is not None:

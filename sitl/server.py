@@ -44,6 +44,16 @@ def parse_address(text: str, *, what: str = "address") -> Address:
     return host, p
 
 
+def _resolve(addr: Address) -> Address:
+    """An ``--out`` peer as a numeric IPv4 address: checked once at start (an unknown host is an
+    error there, not a crash at the first send) and never looked up again per datagram."""
+    try:
+        info = socket.getaddrinfo(addr[0], addr[1], socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise LinkError(f"--out {addr[0]}:{addr[1]}: unknown host ({exc})") from None
+    return info[0][4][0], addr[1]
+
+
 @dataclass(frozen=True, kw_only=True)
 class ServerConfig:
     """Socket and pacing. ``speedup``: 1 = real time, N = N x faster, inf = as fast as possible.
@@ -66,7 +76,7 @@ class UdpServer:
         self.stop_requested = False
         self.encoder = mavlink.MAVLink(None, srcSystem=emulator.ap.sysid, srcComponent=1)
         self.parsers: dict[Address, mavlink.MAVLink] = {}
-        self.peers: list[Address] = list(config.outs)
+        self.peers: list[Address] = [_resolve(a) for a in config.outs]
         self.sent = 0
         self.received = 0
         self.wall_s = 0.0   # wall-clock and CPU seconds spent in run()

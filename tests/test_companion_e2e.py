@@ -83,7 +83,9 @@ def _goal_distance(summary: dict) -> float:
 @pytest.fixture(scope="module", params=["auto", "guided"])
 def flown(request):
     """One mission flown per mode against a fresh emulator: (mode, Running, emulator summary)."""
-    proc = SitlProcess("--mission", MISSION, "--seed", "1", speedup=SPEEDUP)
+    # GUIDED streams setpoints on the wall clock: at 5x its 50 Hz make the 10 Hz a vehicle gets in real
+    # time (at 20x the vehicle would see 2.5 Hz, sparser than any real companion sends).
+    proc = SitlProcess("--mission", MISSION, "--seed", "1", speedup=5.0 if request.param == "guided" else SPEEDUP)
     try:
         run = Running(_config(proc.port, mission=MISSION, execute=request.param, once=True))
         code = run.wait(60)

@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from companion.argtypes import positive_float, positive_int
 from companion.mavlink.link import mavlink
 
 REPO = Path(__file__).resolve().parents[2]
@@ -34,9 +35,9 @@ ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("link", help="routing throughput and added latency, companion vs MAVProxy")
-    p.add_argument("--seconds", type=float, default=3.0, help="throughput phase length per router (default 3)")
-    p.add_argument("--latency-samples", type=int, default=300, help="frames for the latency phase (default 300)")
-    p.add_argument("--window", type=int, default=64, help="frames in flight per direction (default 64)")
+    p.add_argument("--seconds", type=positive_float, default=3.0, help="throughput phase length per router (default 3)")
+    p.add_argument("--latency-samples", type=positive_int, default=300, help="frames for the latency phase (default 300)")
+    p.add_argument("--window", type=positive_int, default=64, help="frames in flight per direction (default 64)")
     p.add_argument("--no-mavproxy", action="store_true", help="skip the MAVProxy reference")
     p.set_defaults(func=run)
 

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.argtypes import positive_int
+
 
 def synthetic_messages(n: int, seed: int = 1, *, sysid: int = 1, compid: int = 1) -> list[Any]:
     """``n`` pymavlink messages of a telemetry mix (not yet packed); values from a seeded RNG."""
@@ -130,8 +132,8 @@ def run(frames: int = 50_000, repeats: int = 3) -> dict[str, Any]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("recording", help="MCAP recorder throughput (logged messages/s, bytes/message)")
-    parser.add_argument("--frames", type=int, default=50_000, help="frames per run (default 50000)")
-    parser.add_argument("--runs", type=int, default=3, help="runs, best is reported (default 3)")
+    parser.add_argument("--frames", type=positive_int, default=50_000, help="frames per run (default 50000)")
+    parser.add_argument("--runs", type=positive_int, default=3, help="runs, best is reported (default 3)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_main)
 

@@ -21,15 +21,18 @@ import sys
 import threading
 import time
 
+from companion.argtypes import positive_float
+from companion.errors import CompanionError
+
 TARGET_RTF = 100.0
 TARGET_MB = 200.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sitl", help="emulator real-time factor at --speedup max and peak memory")
-    p.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
+    p.add_argument("--duration", type=positive_float, default=300.0, help="simulated seconds (default 300)")
     p.add_argument("--vehicle", default="bluerov2-heavy")
-    p.add_argument("--physics-hz", type=float, default=400.0, help="emulator physics rate (default 400)")
+    p.add_argument("--physics-hz", type=positive_float, default=400.0, help="emulator physics rate (default 400)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     p.set_defaults(func=run)
 
@@ -61,7 +64,7 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_
     cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{listen_port}", "--out", f"127.0.0.1:{port}",
            "--speedup", "max", "--duration", str(duration_s), "--vehicle", vehicle, "--physics-hz", str(physics_hz)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    proc.stderr.readline()  # the startup line: the emulator is built, the loop starts now
+    first = proc.stderr.readline()  # the startup line: the emulator is built, the loop starts now
     t0 = time.perf_counter()
     out, err = proc.communicate()
     wall = time.perf_counter() - t0
@@ -69,7 +72,9 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_
     reader.join(timeout=1.0)
     sink.close()
     if proc.returncode != 0:
-        raise RuntimeError(f"emulator exited with {proc.returncode}: {err.strip()[-500:]}")
+        # e.g. a bad --vehicle or --physics-hz: the emulator's own one-line error (first stderr line)
+        reason = (first + err).strip().splitlines()
+        raise CompanionError(f"emulator exited with {proc.returncode}: {reason[-1] if reason else 'no message'}")
     summary = json.loads(out.strip().splitlines()[-1])
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # Linux: KiB
     cpu = summary.get("cpu_s") or wall

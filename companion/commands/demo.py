@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+from companion.argtypes import non_negative_int, positive_float, speedup, speedup_text
 from companion.children import die_with_parent_hook
 from companion.errors import CompanionError
 
@@ -37,15 +38,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mission", default=str(DEFAULT_MISSION), metavar="FILE", help="mission TOML (default scene-2)")
     p.add_argument("--execute", choices=("auto", "guided", "adrc"), default="auto", help="how to fly (default auto)")
-    p.add_argument("--speedup", default="2", metavar="N", help="emulator speed-up factor or 'max' (default 2)")
+    p.add_argument("--speedup", type=speedup, default=2.0, metavar="N", help="emulator speed-up factor or 'max' (default 2)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550", metavar="CONN", help="ground station link")
     p.add_argument("--gcs-listen", default="udpin:127.0.0.1:14560", metavar="CONN",
                    help="ground stations that connect to us (default udpin:127.0.0.1:14560; 'none' to skip)")
     p.add_argument("--out", default="out", metavar="DIR", help="folder for the plot (default out)")
     p.add_argument("--log-dir", default="logs", metavar="DIR", help="MCAP log folder (default logs)")
     p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
-    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S s (default 600)")
-    p.add_argument("--seed", type=int, default=1, help="emulator noise/current seed (default 1)")
+    p.add_argument("--timeout", type=positive_float, default=600.0, metavar="S", help="give up after S s (default 600)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="emulator noise/current seed (default 1)")
     p.set_defaults(func=run)
 
 
@@ -119,11 +120,11 @@ def run(args: argparse.Namespace) -> int:
     companion = Companion(config)
     # The emulator writes its ground-truth MCAP beside the companion's log (same folder, same clock).
     truth = () if args.no_log else ("--log-dir", str(args.log_dir))
-    emulator = Emulator(port=port, mission=args.mission, speedup=args.speedup, seed=args.seed, extra=truth)
+    emulator = Emulator(port=port, mission=args.mission, speedup=speedup_text(args.speedup), seed=args.seed, extra=truth)
     recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
     if recorder is not None:
         companion.attach_recorder(recorder)
-    print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {args.speedup}), mission {mission.name}, "
+    print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {speedup_text(args.speedup)}), mission {mission.name}, "
           f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
     previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
     t0 = time.monotonic()

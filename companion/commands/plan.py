@@ -10,6 +10,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from companion.argtypes import non_negative_int, positive_int
 from companion.errors import CompanionError, MissionFileError, NoPathError, UsageError
 from companion.planning.grid import Cell, GridMap, inflate_cells, load_map, parse_cell
 from companion.planning.registry import ALGORITHMS
@@ -33,26 +34,6 @@ unreachable goal, bad ROW,COL or options), as one line "companion: error: ...".
 """
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
-    return value
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("plan", help="plan a path for a mission or a bare map",
                             description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -61,14 +42,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     bare.add_argument("--map", dest="map_file", metavar="FILE", help="plain text grid or MovingAI .map file")
     bare.add_argument("--start", metavar="ROW,COL", help="start cell")
     bare.add_argument("--goal", metavar="ROW,COL", help="goal cell")
-    bare.add_argument("--inflate", type=_non_negative_int, default=0, metavar="CELLS",
+    bare.add_argument("--inflate", type=non_negative_int, default=0, metavar="CELLS",
                       help="grow obstacles by this many cells (default 0)")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default=None,
                         help="planner (default: the mission's planner.algorithm, else apf-ac)")
-    parser.add_argument("--seed", type=_non_negative_int, default=None,
+    parser.add_argument("--seed", type=non_negative_int, default=None,
                         help="random seed of the ant planners (default: the mission's, else a fresh one, reported)")
-    parser.add_argument("--iterations", type=_positive_int, default=None, help="ant planner iterations")
-    parser.add_argument("--ants", type=_positive_int, default=None, help="ants per iteration")
+    parser.add_argument("--iterations", type=positive_int, default=None, help="ant planner iterations")
+    parser.add_argument("--ants", type=positive_int, default=None, help="ants per iteration")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     parser.add_argument("--plot", metavar="FILE.png", help="write a picture of the map, path and waypoints")
     # --- export options (another engineer adds --export-waypoints FILE --export-plan FILE here) ---

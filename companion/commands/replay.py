@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
-from companion.errors import LinkError, UsageError
+from companion.argtypes import non_negative_float, positive_float
+from companion.errors import UsageError
+from companion.mavlink.link import open_connection
 from companion.recording.reader import open_log
 from companion.recording.replay import ReplayOptions, plan_replay, run_replay
 
@@ -22,34 +23,14 @@ udpin:0.0.0.0:14551 (wait for a ground station to connect), tcp:HOST:PORT, ...
 """
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text}")
-    return value
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("replay", help="replay a log to a ground station", description=DESCRIPTION,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("file", metavar="FILE", help="MCAP log")
     parser.add_argument("--to", required=True, metavar="CONN", help="connection string of the ground station")
-    parser.add_argument("--speed", type=_positive_float, default=1.0, help="time scale (default 1)")
-    parser.add_argument("--start", type=_seconds, default=0.0, metavar="S", help="start, s from the log start")
-    parser.add_argument("--end", type=_seconds, default=None, metavar="S", help="end, s from the log start")
+    parser.add_argument("--speed", type=positive_float, default=1.0, help="time scale (default 1)")
+    parser.add_argument("--start", type=non_negative_float, default=0.0, metavar="S", help="start, s from the log start")
+    parser.add_argument("--end", type=non_negative_float, default=None, metavar="S", help="end, s from the log start")
     parser.add_argument("--loop", action="store_true", help="start again at the end")
     parser.add_argument("--link", default=None, metavar="NAME", help="replay frames received on this link "
                         "(default master)")
@@ -61,13 +42,10 @@ def _open(conn: str, sysid: int, compid: int):
     import os
 
     os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
-
-    try:
-        return mavutil.mavlink_connection(conn, source_system=sysid, source_component=compid,
-                                          dialect="ardupilotmega", autoreconnect=True)
-    except Exception as exc:  # noqa: BLE001 - pymavlink raises anything from socket/serial errors
-        raise LinkError(f"cannot open {conn}: {exc}") from None
+    # The shared check of every link: malformed strings, unknown hosts and missing serial devices
+    # give one line naming the problem (exit 2), as for `companion run`.
+    return open_connection("ground station", conn, source_system=sysid, source_component=compid,
+                           dialect="ardupilotmega", autoreconnect=True)
 
 
 def _run(args: argparse.Namespace) -> int:

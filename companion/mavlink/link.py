@@ -19,7 +19,7 @@ import re
 import socket
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -96,6 +96,32 @@ def parse_endpoint(conn: str) -> Endpoint:
                     "tcpin:HOST:PORT or DEVICE:BAUD (e.g. /dev/ttyACM0:115200)")
 
 
+def open_connection(name: str, conn: str | Endpoint, **kwargs: Any):
+    """Check ``conn`` (see :func:`parse_endpoint`) and open it with ``mavutil.mavlink_connection``.
+
+    The one place every link of every command is opened (``companion run`` links, ``companion
+    replay --to``): a malformed string, a missing serial device, an unknown host or an OS error
+    raise :class:`LinkError` with one line naming the link and the reason.
+    """
+    ep = conn if isinstance(conn, Endpoint) else parse_endpoint(conn)
+    if ep.kind == "serial" and not os.path.exists(ep.address):
+        raise LinkError(f"cannot open {name} link {ep}: serial device {ep.address} does not exist")
+    if ep.kind in ("udpout", "tcp"):
+        host = ep.address.rsplit(":", 1)[0].strip("[]")
+        try:
+            socket.getaddrinfo(host, None)
+        except socket.gaierror:
+            raise LinkError(f"cannot open {name} link {ep}: unknown host {host!r}") from None
+    if ep.kind == "serial":
+        kwargs.setdefault("baud", ep.baud)
+    try:
+        return mavutil.mavlink_connection(ep.pymavlink_device(), **kwargs)
+    except OSError as exc:
+        raise LinkError(f"cannot open {name} link {ep}: {exc.strerror or exc}") from None
+    except Exception as exc:  # pymavlink raises bare Exception/ValueError for bad devices
+        raise LinkError(f"cannot open {name} link {ep}: {exc}") from None
+
+
 def new_parser() -> mavlink2.MAVLink:
     """A sans-I/O parser: ``parse_buffer(bytes)`` -> messages, each with ``get_msgbuf()`` raw bytes."""
     mav = mavlink2.MAVLink(None, 0, 0)
@@ -122,22 +148,8 @@ class Link:
         self.frames_in = 0
         self.frames_out = 0
         ep = self.endpoint
-        if ep.kind == "serial" and not os.path.exists(ep.address):
-            raise LinkError(f"cannot open {name} link {ep}: serial device {ep.address} does not exist")
-        if ep.kind in ("udpout", "tcp"):
-            host = ep.address.rsplit(":", 1)[0].strip("[]")
-            try:
-                socket.getaddrinfo(host, None)
-            except socket.gaierror:
-                raise LinkError(f"cannot open {name} link {ep}: unknown host {host!r}") from None
-        try:
-            self.conn = mavutil.mavlink_connection(
-                ep.pymavlink_device(), baud=ep.baud, autoreconnect=ep.kind in ("tcp", "serial"),
-                retries=1 if ep.kind == "tcp" else 3, source_system=255, source_component=0)
-        except OSError as exc:
-            raise LinkError(f"cannot open {name} link {ep}: {exc.strerror or exc}") from None
-        except Exception as exc:  # pymavlink raises bare Exception/ValueError for bad devices
-            raise LinkError(f"cannot open {name} link {ep}: {exc}") from None
+        self.conn = open_connection(name, ep, baud=ep.baud, autoreconnect=ep.kind in ("tcp", "serial"),
+                                    retries=1 if ep.kind == "tcp" else 3, source_system=255, source_component=0)
         self._udp_server = ep.kind == "udpin"
         self._udp = ep.kind in ("udpin", "udpout")
         if not self._udp_server:

@@ -58,6 +58,29 @@ class MissionSpec:
         return cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
 
 
+#: The keys each table may hold (see README "Mission files"); a typo such as ``safety_margin = 0.5``
+#: must be an error, not a silently smaller safety margin. ``[planner]`` keys are checked by the
+#: planner registry.
+KNOWN_KEYS: dict[str, frozenset[str]] = {
+    "": frozenset({"name", "map", "cell_size_m", "cruise_depth_m", "cruise_speed_m_s", "acceptance_radius_m",
+                   "origin", "start", "goal", "vehicle", "planner"}),
+    "origin": frozenset({"lat", "lon"}),
+    "start": frozenset({"cell", "north_m", "east_m"}),
+    "goal": frozenset({"cell", "north_m", "east_m"}),
+    "vehicle": frozenset({"radius_m", "safety_margin_m"}),
+}
+
+
+def _check_keys(table: Any, name: str, where: str) -> None:
+    if not isinstance(table, dict):
+        return  # the table's own check reports the wrong type
+    unknown = sorted(set(table) - KNOWN_KEYS[name])
+    if unknown:
+        place = f"[{name}]" if name else "the top level"
+        raise MissionFileError(f"{where}: unknown key {unknown[0]!r} in {place} "
+                               f"(known: {', '.join(sorted(KNOWN_KEYS[name]))})")
+
+
 def _number(table: dict, key: str, where: str, *, default: float | None = None, positive: bool = False,
             minimum: float | None = None) -> float:
     if key not in table:
@@ -87,6 +110,9 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     if "north_m" in table or "east_m" in table:
         north = _number(table, "north_m", f"{where}: [{what}]")
         east = _number(table, "east_m", f"{where}: [{what}]")
+        if not (0 <= north < rows * cell_size_m and 0 <= east < cols * cell_size_m):
+            raise MissionFileError(f"{where}: {what} north_m {north:g}, east_m {east:g} is off the map "
+                                   f"(0..{rows * cell_size_m:g} m north, 0..{cols * cell_size_m:g} m east)")
         from_ned = ned_to_cell(north, east, rows, cell_size_m)
         if cell is not None and from_ned != cell:
             raise MissionFileError(
@@ -114,6 +140,8 @@ def load_mission(path: str | Path) -> MissionSpec:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise MissionFileError(f"{p}: not valid TOML: {exc}") from None
     where = str(p)
+    for name in KNOWN_KEYS:
+        _check_keys(data.get(name) if name else data, name, where)
     if "map" not in data or not isinstance(data["map"], str):
         raise MissionFileError(f"{where}: missing 'map' (path of the map file, relative to the mission file)")
     map_path = (p.parent / data["map"]).resolve()

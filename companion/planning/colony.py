@@ -143,6 +143,20 @@ class Walks:
         return tuple((int(a), int(b)) for a, b in zip(r, c))
 
 
+#: Upper bound on the arrays one iteration's walk allocates (tabu map + move history).
+MAX_WALK_BYTES = 4 << 30
+
+
+def check_walk_memory(ants: int, cells: int, max_steps: int) -> None:
+    """Raise :class:`PlanningError` when ``ants`` walks would need more than :data:`MAX_WALK_BYTES`
+    (8 bytes per ant and cell for the tabu map, 9 per ant and step for the history): a typo such as
+    ``--ants 1000000000`` must be refused at once, not exhaust the vehicle computer's memory."""
+    need = ants * (8 * cells + 9 * max_steps + 1024)  # + the 64-step blocks of uniforms
+    if need > MAX_WALK_BYTES:
+        raise PlanningError(f"{ants} ants on {cells - 1} cells would need {need / 2**30:.1f} GiB per iteration "
+                            f"(limit {MAX_WALK_BYTES / 2**30:g} GiB); use fewer ants")
+
+
 def walk_ants(
     graph: ColonyGraph,
     weights: np.ndarray,
@@ -165,6 +179,7 @@ def walk_ants(
             highest-weight move instead of sampling (0 = plain eq. 1 sampling).
     """
     n1 = graph.done + 1
+    check_walk_memory(ants, n1, max_steps)
     ar = np.arange(ants)
     offs = ar * n1
     offs8 = offs[:, None]

@@ -153,7 +153,10 @@ def make_grid(
     if inflation_m < 0 or not math.isfinite(inflation_m):
         raise MapError(f"inflation must be a non-negative number of metres, got {inflation_m}")
     if inflation_m > 0 and occ.any():
-        inflated = ndimage.binary_dilation(occ, structure=inflation_structure(inflation_m, cell_size_m))
+        # A disk wider than the map's diagonal blocks the same cells as one just that wide; capping
+        # it keeps a huge radius (e.g. --inflate 1000000) from allocating a structure of that size.
+        reach_m = min(inflation_m, (math.hypot(*occ.shape) + 1.0) * cell_size_m)
+        inflated = ndimage.binary_dilation(occ, structure=inflation_structure(reach_m, cell_size_m))
     else:
         inflated = occ.copy()
     return GridMap(occ, inflated, cell_size_m, origin, float(inflation_m), name)
@@ -212,13 +215,16 @@ def parse_movingai(text: str, source: str = "map") -> np.ndarray:
         height, width = int(header["height"]), int(header["width"])
     except (KeyError, ValueError):
         raise MapError(f"{source}: MovingAI header needs integer 'height' and 'width'") from None
+    if height < 1 or width < 1:
+        raise MapError(f"{source}: MovingAI height and width must be positive, got {height} x {width}")
     body = [ln.rstrip("\r") for ln in lines[i : i + height]]
     if len(body) != height:
         raise MapError(f"{source}: expected {height} map rows, found {len(body)}")
-    grid = np.zeros((height, width), dtype=bool)
-    for r, line in enumerate(body):
+    for r, line in enumerate(body):  # before allocating: the header's size may be a typo
         if len(line) != width:
             raise MapError(f"{source}: map row {r} has {len(line)} characters, expected {width}")
+    grid = np.zeros((height, width), dtype=bool)
+    for r, line in enumerate(body):
         for c, ch in enumerate(line):
             if ch in MOVINGAI_BLOCKED:
                 grid[r, c] = True

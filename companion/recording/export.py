@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from companion.errors import LogFileError
-from companion.recording.reader import MAVLINK_PREFIX, LogReader
+from companion.recording.reader import MAVLINK_PREFIX, LogReader, check_output
 
 _FORWARD_WINDOW_NS = 1_000_000_000
 
@@ -40,6 +40,7 @@ def unique_frames(log: LogReader, *, link: str | None = None) -> Iterator[tuple[
 def export_tlog(log: LogReader, out: str | Path, *, link: str | None = None) -> int:
     """Write a tlog of the log's frames (optionally only those on ``link``); returns frames written."""
     out = Path(out)
+    check_output(out, log.path, "tlog output")
     pack = struct.Struct(">Q").pack
     n = 0
     try:

@@ -262,6 +262,13 @@ def _check_file(path: Path) -> None:
         raise LogFileError(f"{path}: not an MCAP file")
 
 
+def check_output(out: Path, source: Path, what: str) -> None:
+    """Refuse to write ``out`` over the log being read (``log repair --out``, ``log export --tlog``):
+    that would truncate the input before it is read, losing the log."""
+    if out.exists() and source.exists() and os.path.samefile(out, source):
+        raise LogFileError(f"{out}: {what} must differ from the input file {source}")
+
+
 def open_log(path: str | Path) -> LogReader:
     """Open and check a log file (raises LogFileError for missing/empty/non-MCAP/unreadable files)."""
     return LogReader(path)
@@ -285,8 +292,7 @@ def repair(path: str | Path, out: str | Path | None = None) -> RepairResult:
     path = Path(path)
     log = LogReader(path)
     out = Path(out) if out is not None else path.with_name(f"{path.stem}-repaired.mcap")
-    if out.exists() and os.path.samefile(out, path):
-        raise LogFileError(f"{out}: repair output must differ from the input file")
+    check_output(out, path, "repair output")
     tmp = out.with_name(out.name + ".part")
     try:
         with open(tmp, "wb") as f:

@@ -195,7 +195,9 @@ def plan_replay(log: LogReader, options: ReplayOptions, *, link: str | None = No
     frames = [(t, raw) for t, _, _, raw in log.raw_frames(link=link, direction="in")]
     picked = select_frames(frames, log_start_ns=log.start_ns, start_s=options.start_s, end_s=options.end_s)
     if not picked:
-        raise LogFileError(f"{log.path}: no frames between {options.start_s} s and {options.end_s} s")
+        end = "the end" if options.end_s is None else f"{options.end_s:g} s"
+        raise LogFileError(f"{log.path}: no frames between {options.start_s:g} s and {end} "
+                           f"(the log lasts {(log.end_ns - log.start_ns) / 1e9:.1f} s)")
     sysid, compid = vehicle_ids(frames)
     responder = RequestResponder(vehicle_params(log), vehicle_mission(log), sysid=sysid, compid=compid)
     sched = schedule(picked, options.speed)

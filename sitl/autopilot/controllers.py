@@ -224,6 +224,12 @@ class HorizontalController:
         # push through the next corner.
         an = self.vel_n.update(vn_t - vel_ne_m_s[0] * 100.0, dt, freeze_integrator=self.saturated)
         ae = self.vel_e.update(ve_t - vel_ne_m_s[1] * 100.0, dt, freeze_integrator=self.saturated)
+        # Velocity feed-forward (AC_PID_2D's FF, PSC_VELXY_FF): the thrust that holds the target speed
+        # against drag turns with the target velocity, instead of living in the NE integrator, which
+        # would keep pushing the old way through every corner.
+        ff = p["PSC_VELXY_FF"]
+        an += ff * vn_t
+        ae += ff * ve_t
         cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
         a_fwd = an * cy + ae * sy
         a_lat = -an * sy + ae * cy

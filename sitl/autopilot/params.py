@@ -91,6 +91,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = tuple([
     _p("PSC_VELXY_I", 1.0, REAL32, 0, 10),
     _p("PSC_VELXY_D", 0.0, REAL32, 0, 1),
     _p("PSC_VELXY_IMAX", 1000, REAL32, 0, 4500),
+    _p("PSC_VELXY_FF", 3.5, REAL32, 0, 10),
     _p("MOT_PWM_MIN", 1100, INT16, 800, 2200),
     _p("MOT_PWM_MAX", 1900, INT16, 800, 2200),
     # Stream rates (Hz) of the one telemetry channel; ArduSub 4.5 names them SRn_* (4.7: MAVn_*).
@@ -168,6 +169,8 @@ def read_param_file(path: str | Path) -> dict[str, float]:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamFileError(f"cannot read parameter file {p}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ParamFileError(f"cannot read parameter file {p}: not a text file (NAME VALUE lines)") from None
     values: dict[str, float] = {}
     for lineno, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
