@@ -42,13 +42,7 @@ class Mode:
     # -- lifecycle ----------------------------------------------------------------------------
     def enter(self) -> bool:
         """Initialise targets from the current state; False refuses the mode change."""
-        est = self.ap.est
-        self.yaw_hold_rad = est.yaw_rad
-        self.depth_target_m = self.ap.clamp_depth(est.depth_m)
-        self.xy_target = (est.north_m, est.east_m)
-        self.ap.att.reset()
-        self.ap.zc.reset()
-        self.ap.xy.reset()
+        self._hold_here()
         return True
 
     def exit(self) -> None:
@@ -56,6 +50,9 @@ class Mode:
 
     def on_arm(self) -> None:
         """Arming: hold the attitude, depth and position of the moment; fresh integrators."""
+        self._hold_here()
+
+    def _hold_here(self) -> None:
         est = self.ap.est
         self.yaw_hold_rad = est.yaw_rad
         self.depth_target_m = self.ap.clamp_depth(est.depth_m)
