@@ -63,16 +63,19 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_
     reader.start()
     cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{listen_port}", "--out", f"127.0.0.1:{port}",
            "--speedup", "max", "--duration", str(duration_s), "--vehicle", vehicle, "--physics-hz", str(physics_hz)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stderr.readline()  # the startup line: the emulator is built, the loop starts now
+    # Unbuffered pipes: readline() on a buffered stderr could swallow the rest of it, which
+    # communicate() (reading the raw descriptors) would then never see.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+    first = proc.stderr.readline().decode(errors="replace")  # the startup line: the loop starts now
     t0 = time.perf_counter()
-    out, err = proc.communicate()
+    out_b, err_b = proc.communicate()
+    out, err = out_b.decode(errors="replace"), err_b.decode(errors="replace")
     wall = time.perf_counter() - t0
     stop.set()
     reader.join(timeout=1.0)
     sink.close()
     if proc.returncode != 0:
-        # e.g. a bad --vehicle or --physics-hz: the emulator's own one-line error (first stderr line)
+        # e.g. a bad --vehicle or --physics-hz: the emulator's own one-line error (last stderr line)
         reason = (first + err).strip().splitlines()
         raise CompanionError(f"emulator exited with {proc.returncode}: {reason[-1] if reason else 'no message'}")
     summary = json.loads(out.strip().splitlines()[-1])
