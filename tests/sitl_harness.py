@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -17,14 +16,9 @@ os.environ.setdefault("MAVLINK20", "1")  # the GCS speaks MAVLink 2 (mission_typ
 from pymavlink import mavutil  # noqa: E402
 
 from companion.children import die_with_parent_hook  # noqa: E402
+from companion.mavlink.link import free_udp_port  # noqa: E402,F401 (tests import it from here)
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class SitlProcess:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import threading
@@ -14,6 +13,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.mavlink.link import free_udp_port
 from companion.recording.reader import open_log
 from companion.recording.recorder import Recorder
 from companion.recording.replay import (ReplayOptions, RequestResponder, frame_ids, plan_replay, run_replay,
@@ -21,12 +21,6 @@ from companion.recording.replay import (ReplayOptions, RequestResponder, frame_i
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _vehicle_log(tmp_path, *, span_s=1.2, n=50, seed=4, extra=()):
@@ -54,7 +48,7 @@ class Listener:
     """A pymavlink UDP listener stamping each frame's arrival (monotonic seconds)."""
 
     def __init__(self) -> None:
-        self.port = _free_port()
+        self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}")
         self.parser = mavlink.MAVLink(None)
         self.frames: list[tuple[float, bytes, object]] = []

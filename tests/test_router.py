@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
@@ -12,7 +11,7 @@ from pymavlink import mavutil
 from companion.errors import LinkError
 from companion.mavlink.heartbeat import (HeartbeatMonitor, Periodic, check_own_sysid, companion_heartbeat,
                                          is_autopilot_heartbeat)
-from companion.mavlink.link import Link, Peer, mavlink, new_parser, parse_endpoint
+from companion.mavlink.link import Link, Peer, free_udp_port, mavlink, new_parser, parse_endpoint
 from companion.mavlink.router import RoutingTable, Router, decide
 
 OWN = (1, 191)
@@ -125,19 +124,11 @@ def test_periodic_fires_at_its_rate_without_bursts():
 
 # -- loopback UDP ------------------------------------------------------------------------------
 
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 class _Rig:
     """Autopilot peer (udpin) <- router master (udpout); router gcs (udpin) <- two GCS peers."""
 
     def __init__(self):
-        ap_port, gcs_port = _free_port(), _free_port()
+        ap_port, gcs_port = free_udp_port(), free_udp_port()
         self.autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ap_port}", source_system=1,
                                                     source_component=1)
         self.router = Router(Link("master", f"udpout:127.0.0.1:{ap_port}"),
@@ -252,9 +243,9 @@ def test_own_heartbeat_uses_vehicle_sysid_and_component_191(rig):
 def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
     from companion.runtime import Companion, CompanionConfig
 
-    listen = _free_port()
+    listen = free_udp_port()
     lines: list[str] = []
-    c = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{_free_port()}", gcs=(), sysid=1,
+    c = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{free_udp_port()}", gcs=(), sysid=1,
                                   gcs_listen=(f"udpin:127.0.0.1:{listen}",)), log=lines.append)
     t = threading.Thread(target=c.run, daemon=True)
     t.start()

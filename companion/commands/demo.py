@@ -7,7 +7,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -17,6 +16,7 @@ from pathlib import Path
 from companion.argtypes import non_negative_int, positive_float, speedup, speedup_text
 from companion.children import die_with_parent_hook
 from companion.errors import CompanionError
+from companion.mavlink.link import free_udp_port
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MISSION = REPO / "missions" / "scene-2.toml"
@@ -48,14 +48,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=positive_float, default=600.0, metavar="S", help="give up after S s (default 600)")
     p.add_argument("--seed", type=non_negative_int, default=1, help="emulator noise/current seed (default 1)")
     p.set_defaults(func=run)
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Emulator:

@@ -35,6 +35,13 @@ _SERIAL = re.compile(r"^(?P<dev>(/dev/|COM)[^:,]+)(?:[:,](?P<baud>\d+))?$")
 UDP_MAX = 65535
 
 
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port on ``host`` that nothing is bound to right now (for a child to listen on)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
 @dataclass(frozen=True)
 class Peer:
     """One remote end of a link: ``link`` name plus the peer's address (None: the link's only peer)."""

@@ -29,6 +29,7 @@ from companion.planning.colony import (
     check_common,
     default_max_steps,
     edge_amounts,
+    inverse_goal_distance,
     require_reachable,
     walk_ants,
     weight_table,
@@ -78,11 +79,7 @@ def plan_aco(grid: GridMap, start: Cell, goal: Cell, params: AcoParams, rng: np.
     t0 = time.perf_counter()
     graph = build_graph(grid, start, goal)
     require_reachable(grid, start, goal)
-    rows, cols = grid.shape
-    rr, cc = np.indices((rows, cols), dtype=float)
-    d_goal = np.maximum(np.hypot(rr - goal[0], cc - goal[1]), 0.1)
-    eta = graph.per_move(1.0 / d_goal)
-    eta_beta = eta ** params.beta
+    eta_beta = inverse_goal_distance(graph, grid.shape, goal) ** params.beta
     tau = np.full((graph.done + 1, 8), float(params.tau0))
     max_steps = params.max_steps or default_max_steps(grid)
     record = ColonyRecord(graph, "aco")

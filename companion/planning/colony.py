@@ -258,6 +258,15 @@ def weight_table(graph: ColonyGraph, tau: np.ndarray, eta: np.ndarray, alpha: fl
     return w
 
 
+def inverse_goal_distance(graph: ColonyGraph, shape: tuple[int, int], goal: Cell) -> np.ndarray:
+    """The classic heuristic eta = 1 / d(next, goal) (paper eq. 2, Euclidean, cells) per move.
+
+    The distance is floored at 0.1 cell so the move onto the goal gets a finite, largest weight.
+    """
+    rr, cc = np.indices(shape, dtype=float)
+    return graph.per_move(1.0 / np.maximum(np.hypot(rr - goal[0], cc - goal[1]), 0.1))
+
+
 def default_max_steps(grid: GridMap) -> int:
     """Step bound per ant when the parameters leave it open: 4 x (rows + cols) moves."""
     return 4 * (grid.rows + grid.cols)

@@ -42,6 +42,7 @@ from companion.planning.colony import (
     check_common,
     default_max_steps,
     edge_amounts,
+    inverse_goal_distance,
     require_reachable,
     walk_ants,
     weight_table,
@@ -130,9 +131,7 @@ def plan_iaco(grid: GridMap, start: Cell, goal: Cell, params: IacoParams, rng: n
     graph = build_graph(grid, start, goal)
     require_reachable(grid, start, goal)
     rows, cols = grid.shape
-    rr, cc = np.indices((rows, cols), dtype=float)
-    d_goal = np.maximum(np.hypot(rr - goal[0], cc - goal[1]), 0.1)
-    eta_beta = graph.per_move(1.0 / d_goal) ** params.beta
+    eta_beta = inverse_goal_distance(graph, (rows, cols), goal) ** params.beta
     band = params.tau0 * (1.0 + params.kappa * np.exp(-((segment_distance((rows, cols), start, goal)
                                                           / params.band_width) ** 2)))
     tau = np.clip(graph.per_move(band, fill=params.tau0), params.tau_min, params.tau_max)
