@@ -54,6 +54,19 @@ def test_another_seed_gives_other_numbers(tiny_one):
     assert [f["energy_wh"] for f in a["flights"]] != [f["energy_wh"] for f in b["flights"]]
 
 
+def test_processes_fly_the_same_flights_with_the_same_outcome(tiny_one):
+    """--processes: every flight as an emulator child over UDP (tolerances: test_campaign_processes)."""
+    over_udp = run_campaign(Settings(**TINY, processes=True), workers=2)
+    pairs = list(zip(public(tiny_one)["flights"], public(over_udp)["flights"]))
+    assert len(pairs) == 5 and over_udp["settings"]["processes"]
+    for a, b in pairs:
+        assert b["spec"] == a["spec"] and a["success"] and b["success"]
+        assert (b["collisions"], b["dangerous_passes"]) == (a["collisions"], a["dangerous_passes"])
+        assert b["mission_time_s"] == pytest.approx(a["mission_time_s"], rel=0.05)
+        if a["spec"]["executor"] == "auto":
+            assert b["energy_wh"] == pytest.approx(a["energy_wh"], rel=0.05)
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
@@ -92,6 +105,13 @@ def test_the_report_numbers_are_the_runs_numbers(quick):
                 and f["spec"]["executor"] == "auto"]
     assert fl["energy_wh"] == pytest.approx(sum(energies) / len(energies))
     assert all(f["sim_s"] > 0 and f["cpu_s"] > 0 for f in res["flights"])
+
+
+def test_a_process_campaign_needs_a_finite_speedup():
+    proc = subprocess.run([sys.executable, "-m", "companion", "bench", "paper", "--processes", "--speedup", "inf"],
+                          capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "--speedup must be a positive number" in proc.stderr
 
 
 def test_bad_numbers_are_one_line_errors():

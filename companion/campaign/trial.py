@@ -241,24 +241,33 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     ls.start(ex)
     ls.run(spec.max_s + 60.0)
     cpu = time.process_time() - cpu0
-    s = emu.summary()
     t_arm = marks.get("armed_t", emu.time_s)
-    mission_time = emu.time_s - t_arm
-    energy = sim.battery.consumed_wh - marks.get("armed_wh", sim.battery.consumed_wh)
+    outcome = ex.outcome
+    return trial_result(spec, route, planned_len, success=bool(outcome and outcome.success),
+                        reason=outcome.reason if outcome else "vehicle-time limit reached",
+                        mission_time_s=emu.time_s - t_arm,
+                        energy_wh=sim.battery.consumed_wh - marks.get("armed_wh", sim.battery.consumed_wh),
+                        track=track, counts=emu.summary(), sim_s=emu.time_s, cpu_s=cpu)
+
+
+def trial_result(spec: TrialSpec, route: Route, planned_len: float, *, success: bool, reason: str,
+                 mission_time_s: float, energy_wh: float, track: list[tuple[float, float]], counts: dict,
+                 sim_s: float, cpu_s: float) -> TrialResult:
+    """The record of a flown trial (either way of running it): ``track`` = true (north, east) at
+    ``spec.track_hz`` from arming to the end; ``counts`` = the emulator's dangerous passes,
+    collisions, distance and minimum hull gap at the end."""
     line = np.array([(n, e) for n, e, _ in route.waypoints_ned], dtype=float)
     if track:
         err = polyline_distance(np.array(track), line)
         rms, mx = float(np.sqrt((err ** 2).mean())), float(err.max())
     else:
         rms = mx = math.nan
-    outcome = ex.outcome
     return TrialResult(
-        spec=spec, success=bool(outcome and outcome.success),
-        reason=outcome.reason if outcome else "vehicle-time limit reached",
-        mission_time_s=round(mission_time, 3), energy_wh=round(energy, 5),
-        avg_power_w=round(energy * 3600.0 / mission_time, 3) if mission_time > 0 else math.nan,
-        dangerous_passes=int(s["dangerous_passes"]), collisions=int(s["collisions"]),
-        tracking_rms_m=round(rms, 4), tracking_max_m=round(mx, 4), distance_m=float(s["distance_m"]),
-        planned_length_m=round(planned_len, 3), min_clearance_m=s["min_clearance_m"],
-        sim_s=round(emu.time_s, 3), cpu_s=round(cpu, 3),
+        spec=spec, success=success, reason=reason,
+        mission_time_s=round(mission_time_s, 3), energy_wh=round(energy_wh, 5),
+        avg_power_w=round(energy_wh * 3600.0 / mission_time_s, 3) if mission_time_s > 0 else math.nan,
+        dangerous_passes=int(counts["dangerous_passes"]), collisions=int(counts["collisions"]),
+        tracking_rms_m=round(rms, 4), tracking_max_m=round(mx, 4), distance_m=float(counts["distance_m"]),
+        planned_length_m=round(planned_len, 3), min_clearance_m=counts["min_clearance_m"],
+        sim_s=round(sim_s, 3), cpu_s=round(cpu_s, 3),
         planned_ne=tuple(map(tuple, line.tolist())), flown_ne=tuple(track[::max(1, len(track) // 400)]))

@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and value < 1:
             raise CompanionError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+    if not (args.speedup > 0 and args.speedup != float("inf")):
+        raise CompanionError(f"--speedup must be a positive number, got {args.speedup:g}")
     if args.seed < 0:
         raise CompanionError(f"--seed must be a non-negative integer, got {args.seed}")
     s = Settings.quick(seed=args.seed) if args.quick else Settings(seed=args.seed)
@@ -41,6 +43,9 @@ def run(args: argparse.Namespace) -> int:
         changes["best_of"] = min(s.best_of, args.runs)
     if args.flight_seeds is not None:
         changes["flight_seeds"] = args.flight_seeds
+    if args.processes:
+        changes["processes"] = True
+        changes["speedup"] = args.speedup
     if changes:
         from dataclasses import replace
 
@@ -54,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['row']:<16} {r['speed_m_s']:>4g} m/s  time {r['mission_time_s'] or 0:6.1f} s  energy "
               f"{r['energy_wh'] or 0:6.3f} Wh  dangerous {r['dangerous_passes_total']}  collisions {r['collisions_total']}")
     rtf = res["trial_real_time_factor"]
-    print(f"in-process trials: {rtf:.0f}x real time per core (target >= 150x: {'met' if rtf >= 150 else 'UNMET'}); "
+    way = "process trials (emulator + companion CPU)" if res["settings"]["processes"] else "in-process trials"
+    print(f"{way}: {rtf:.0f}x real time per core (target >= 150x: {'met' if rtf >= 150 else 'UNMET'}); "
           f"load {res['load_start']} -> {res['load_end']}; wall {res['wall_s']:.0f} s")
     print(f"wrote {report}, {Path(args.out) / 'results.json'} and figures")
     return 0
@@ -71,4 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="first seed of every seeded part (default 0)")
     p.add_argument("--quick", action="store_true",
                    help="3 runs, scenes 1-2, 0.8 m/s only, one flight seed, scaling to 100x100 (a few minutes)")
+    p.add_argument("--processes", action="store_true",
+                   help="fly as real processes: the emulator child over loopback UDP, the companion's run loop here")
+    p.add_argument("--speedup", type=float, default=10.0,
+                   help="--processes: the emulator's speed-up for AUTO flights (default 10; ADRC at most 2)")
     p.set_defaults(func=run)

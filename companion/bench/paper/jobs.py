@@ -35,8 +35,10 @@ SPEEDS = (0.8, 1.5)  # paper Table 5 low / high, m/s
 CURRENT_NE = (0.1, 0.05)  # mean current north/east, m/s (+ the emulator's turbulence)
 SCALING_SIDES = (20, 50, 100, 200)
 SCALING_PLANNERS = ("aco", "apf-ac")
-SCALING_DENSITY = 0.2
-FLIGHT_VEHICLE = "paper-auv"  # the paper's Table 4 AUV  # share of cells blocked on a generated scaling map
+SCALING_DENSITY = 0.2  # share of cells blocked on a generated scaling map
+FLIGHT_VEHICLE = "paper-auv"  # the paper's Table 4 AUV
+#: ADRC closes its loops over the link: in a process trial its latency in vehicle time scales with the speed-up.
+ADRC_SPEEDUP = 2.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,8 @@ class Settings:
     movingai: bool = True
     seed: int = 0
     current_ne_m_s: tuple[float, float] = CURRENT_NE
+    processes: bool = False  # flights as real processes over loopback UDP (companion.campaign.processes)
+    speedup: float = 10.0  # their speed-up (AUTO; ADRC at most ADRC_SPEEDUP)
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Settings":
@@ -166,6 +170,11 @@ def run_job(job: tuple) -> Any:
         return best_path_job(*args)
     if kind == "trial":
         return run_trial(args[0])
+    if kind == "trial-processes":
+        from companion.campaign.processes import run_trial_processes
+
+        spec, speedup = args
+        return run_trial_processes(spec, speedup=min(speedup, ADRC_SPEEDUP) if spec.executor == "adrc" else speedup)
     if kind == "scaling":
         return scaling_job(*args)
     raise ValueError(f"unknown job kind {kind!r}")
@@ -196,7 +205,7 @@ def run_jobs(jobs: list[tuple], workers: int, progress: Callable[[str], None] = 
 
 
 def _label(job: tuple) -> str:
-    if job[0] == "trial":
+    if job[0] in ("trial", "trial-processes"):
         s: TrialSpec = job[1]
         return f"fly {Path(s.mission).stem} {s.planner} {s.executor} {s.speed_m_s} seed {s.seed}"
     return " ".join(str(a) for a in job[:3])
@@ -322,6 +331,8 @@ def run_campaign(settings: Settings, *, workers: int = 1, dask: Any = None,
                     if b["path"] is not None:
                         trial_jobs.append(("trial", TrialSpec(planner="apf-ac", path=b["path"], executor="adrc",
                                                               **common)))
+        if s.processes:
+            trial_jobs = [("trial-processes", spec, s.speedup) for _, spec in trial_jobs]
         trials = run_jobs(trial_jobs, workers, progress, pool)
         scaling = run_jobs(scaling_jobs, workers, progress, pool)
     finally:

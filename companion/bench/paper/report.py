@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.bench.paper.jobs import FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS
+from companion.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS
 
 PAPER_KEY = {"aco": "aco", "iaco": "ref40", "apf-ac": "apf_ac"}
 TABLE = {"simple-20": "table2_simple_20x20", "complex-30": "table3_complex_30x30"}
@@ -122,6 +122,13 @@ def _planning_sentence(label: str, ours: dict[str, float | None]) -> str:
     return f"{label}: **{v}** ({vals}); {why}"
 
 
+def _flown_how(st: dict[str, Any]) -> str:
+    if st.get("processes"):
+        return (f"the emulator as a child process over loopback UDP (speed-up {st['speedup']:g}, ADRC at most"
+                f" {ADRC_SPEEDUP:g}; the companion's run loop on the vehicle's clock)")
+    return "the in-process emulator (lockstep, MAVLink frames encoded and parsed)"
+
+
 def flight_section(res: dict[str, Any], paper: dict[str, Any] | None) -> list[str]:
     t5 = (paper or {}).get("table5_field_trials", {})
     st = res["settings"]
@@ -131,8 +138,8 @@ def flight_section(res: dict[str, Any], paper: dict[str, Any] | None) -> list[st
     out = ["## Flight: Table 5", "",
            f"Scenes {', '.join(st['scenes'])}; each planner's shortest path of {st['best_of']} planner seeds, flown on"
            f" the paper-AUV preset (10 kg, 8 T200; the planner keeps the danger gap from its 0.46 m bounding radius,"
-           " not the BlueROV2's 0.37 m written in the scene files) in AUTO by the companion's AUTO executor against the in-process"
-           f" emulator (lockstep, MAVLink frames encoded and parsed), mean current {st['current_ne_m_s'][0]:g} N /"
+           " not the BlueROV2's 0.37 m written in the scene files) in AUTO by the companion's AUTO executor against"
+           f" {_flown_how(st)}, mean current {st['current_ne_m_s'][0]:g} N /"
            f" {st['current_ne_m_s'][1]:g} E m/s with the emulator's turbulence and sensor noise, emulator seeds"
            f" {st['seed'] + 1}..{st['seed'] + st['flight_seeds']}. `apf-ac + adrc` = the same APF-AC path flown by"
            " the companion's ADRC executor (RC overrides in MANUAL) instead of the autopilot's PID (AUTO)."
@@ -267,11 +274,12 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
 
 def markdown(res: dict[str, Any], paper: dict[str, Any] | None, command: str, figures: list[str]) -> str:
     rtf = res.get("trial_real_time_factor")
+    how = "over UDP, emulator + companion" if res["settings"].get("processes") else "in process"
     lines = ["# The paper, reproduced with our stack", "",
              f"Command: `{command}`  ", f"Machine: {machine()}; load (1/5/15 min) at start {res['load_start']}, at end "
              f"{res['load_end']}; workers {res['workers']}; wall {res['wall_s']:.0f} s.  ",
              f"Trials: {len(res['flights'])} flights, {res['trial_sim_s']:.0f} s of vehicle time in {res['trial_cpu_s']:.1f}"
-             f" CPU s = {_n(rtf, 0)}x real time per core in process (target >= 150x: "
+             f" CPU s = {_n(rtf, 0)}x real time per core {how} (target >= 150x: "
              f"{'met' if rtf and rtf >= 150 else 'UNMET'}).", ""]
     if paper is None:
         lines += ["The paper's tables (../shared/paper/tables.json) are absent: paper columns are empty.", ""]
