@@ -259,14 +259,16 @@ def test_compiled_apf_ac_iteration_matches_its_python_source():
     angle = angle_term(grid, goal, params, graph)
     u = np.random.default_rng(4).random((60, 30))
     outs = []
-    for fn in (kernels.apf_ac_iteration, kernels.apf_ac_iteration.py_func):
+    no_slot = np.zeros(0, dtype=np.int64)
+    for fn in (kernels.apf_ac_ants, kernels.apf_ac_ants.py_func):
         tau = initial_pheromone(grid, start, goal, params, graph)
         s = np.full(graph.done + 1, np.inf)
         moves = np.full((30, 60), STOP, dtype=np.int8)
-        res = fn(graph.neighbour, MOVE_COST, tau, angle, l_field, s, graph.start,
-                 graph.goal, graph.done, u, 1.0, 8.0, 1, 10.0, True, True, 5.0, 1.0, 0.001, 20.0, moves,
-                 np.zeros(graph.done + 1, dtype=np.int64), np.zeros_like(tau), np.zeros_like(tau), 1.0,
-                 np.zeros_like(tau))
+        res = (np.zeros(30, dtype=np.int64), np.zeros(30, dtype=bool), np.zeros(30))
+        fn(graph.neighbour, MOVE_COST, tau, no_slot, no_slot, no_slot, tau[0], 0.0, angle, l_field, s, graph.start,
+           graph.goal, graph.done, u, 1.0, 8.0, 1, 10.0, True, True, 5.0, 1.0, 0.001, 20.0, moves,
+           np.zeros(graph.done + 1, dtype=np.int64), np.zeros_like(tau), np.zeros_like(tau), 1.0,
+           np.zeros_like(tau), 0, *res, np.full((30, 60), graph.done, dtype=np.int64))
         outs.append((res, moves, tau, s))
     (r1, m1, t1, s1), (r2, m2, t2, s2) = outs
     assert np.array_equal(m1, m2) and np.array_equal(r1[0], r2[0]) and np.array_equal(r1[1], r2[1])

@@ -92,7 +92,6 @@ from companion.planning.colony import (
     ColonyGraph,
     ColonyRecord,
     Walks,
-    add_on_edges,
     build_graph,
     check_common,
     check_walk_memory,
@@ -101,6 +100,8 @@ from companion.planning.colony import (
     require_reachable,
 )
 from companion.planning.grid import MOVE_COST, MOVES, Cell, GridMap
+from companion.planning.pheromone import (PHEROMONE_STORES, DensePheromone, SparsePheromone, apply_update,
+                                          initial_capacity)
 from companion.planning.result import PlanResult
 
 
@@ -129,6 +130,8 @@ class ApfAcParams:
         elite: STEP 8's best ant, ``"iteration"`` or ``"so-far"``.
         apf: gains of the improved potential field (eq. 13-16).
         max_steps: moves per ant before it counts as lost; None = 4 x (rows + cols), as for ACO.
+        pheromone: the store, ``"dense"`` or ``"sparse"`` (:mod:`companion.planning.pheromone`);
+            the same plan either way, a memory/time trade.
     """
 
     ants: int = 40
@@ -156,6 +159,7 @@ class ApfAcParams:
     elite: Literal["iteration", "so-far"] = "so-far"
     apf: ApfParams = field(default_factory=lambda: ApfParams(variant="improved"))
     max_steps: int | None = None
+    pheromone: Literal["dense", "sparse"] = "dense"
 
     def __post_init__(self) -> None:
         check_common(self.ants, self.iterations, self.alpha, self.beta, self.rho, self.max_steps, "apf-ac")
@@ -171,7 +175,7 @@ class ApfAcParams:
             raise PlanningError(f"apf-ac beta_floor must be in [0, 1], got {self.beta_floor!r}")
         for name, allowed in (("decay", ("exponent", "printed")), ("goal_distance", ("potential", "euclidean")),
                               ("ranking", ("best", "printed")), ("local_update", ("ant", "iteration")),
-                              ("elite", ("iteration", "so-far"))):
+                              ("elite", ("iteration", "so-far")), ("pheromone", PHEROMONE_STORES)):
             if getattr(self, name) not in allowed:
                 raise PlanningError(f"apf-ac {name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         if not self.tau_min < self.tau_max:
@@ -272,14 +276,18 @@ def distance_term(costs: np.ndarray, allowed: np.ndarray, ranking: str, detour_s
     return out
 
 
-def initial_pheromone(grid: GridMap, start: Cell, goal: Cell, params, graph: ColonyGraph) -> np.ndarray:
-    """STEP 3: per edge, ``tau0 (1 + kappa d(S,G) / (d(S,j) + d(j,G)))`` at the target cell j."""
+def initial_cell_pheromone(grid: GridMap, start: Cell, goal: Cell, params) -> np.ndarray:
+    """STEP 3 per cell j ``[rows, cols]``: ``tau0 (1 + kappa d(S,G) / (d(S,j) + d(j,G)))``."""
     rr, cc = np.indices(grid.shape, dtype=float)
     d_s = np.hypot(rr - start[0], cc - start[1])
     d_g = np.hypot(rr - goal[0], cc - goal[1])
     d_sg = max(math.hypot(goal[0] - start[0], goal[1] - start[1]), 1.0)
-    cell_tau = params.tau0 * (1.0 + params.kappa * d_sg / np.maximum(d_s + d_g, 1e-9))
-    tau = graph.per_move(cell_tau, fill=params.tau0)
+    return params.tau0 * (1.0 + params.kappa * d_sg / np.maximum(d_s + d_g, 1e-9))
+
+
+def initial_pheromone(grid: GridMap, start: Cell, goal: Cell, params, graph: ColonyGraph) -> np.ndarray:
+    """STEP 3: per edge, :func:`initial_cell_pheromone` at the target cell j (tau0 on illegal moves)."""
+    tau = graph.per_move(initial_cell_pheromone(grid, start, goal, params), fill=params.tau0)
     tau[graph.done] = params.tau0
     return np.clip(tau, params.tau_min, params.tau_max)
 
@@ -293,17 +301,10 @@ def learn_distances(s_dist: np.ndarray, walks: Walks) -> None:
         np.minimum.at(s_dist, cells, rest)
 
 
-def global_update(tau: np.ndarray, graph: ColonyGraph, walks: Walks, record: ColonyRecord, params: ApfAcParams,
-                  local_sum: np.ndarray | None, deposit: np.ndarray | None = None) -> None:
-    """Eq. 3/4/11 and STEP 8, in place: evaporation, ``Q / L_k`` (``deposit`` when the kernel summed
-    it already), the batch's local sums, best and worst ant."""
-    tau *= 1.0 - params.rho
-    if deposit is None:
-        lengths = np.maximum(walks.lengths, 1e-9)
-        deposit = edge_amounts(graph, walks, np.where(walks.arrived, params.q / lengths, 0.0))
-    tau += deposit
-    if local_sum is not None:
-        tau += local_sum
+def elite_edges(walks: Walks, record: ColonyRecord, params: ApfAcParams) -> list[tuple[tuple[np.ndarray, np.ndarray], float]]:
+    """STEP 8's paths and amounts: ``+psi / L_best`` on the best ant (``elite``), ``-punish / L_worst``
+    on the iteration's longest arrived ant (when longer than its best)."""
+    out: list[tuple[tuple[np.ndarray, np.ndarray], float]] = []
     arrived = np.flatnonzero(walks.arrived & (walks.steps > 0))
     if arrived.size:
         if params.elite == "so-far":
@@ -315,21 +316,34 @@ def global_update(tau: np.ndarray, graph: ColonyGraph, walks: Walks, record: Col
             best = (walks.cells[ant, :n], walks.moves[ant, :n].astype(np.int64))
             best_len = float(walks.lengths[ant])
         if best is not None and best_len > 0:
-            add_on_edges(tau, best, params.psi / best_len)
+            out.append((best, params.psi / best_len))
         worst = int(arrived[np.argmax(walks.lengths[arrived])])
         if arrived.size > 1 and walks.lengths[worst] > walks.lengths[arrived].min() + 1e-9:
             n = int(walks.steps[worst])
-            add_on_edges(tau, (walks.cells[worst, :n], walks.moves[worst, :n].astype(np.int64)),
-                         -params.punish / float(walks.lengths[worst]))
-    np.clip(tau, params.tau_min, params.tau_max, out=tau)
+            out.append(((walks.cells[worst, :n], walks.moves[worst, :n].astype(np.int64)),
+                        -params.punish / float(walks.lengths[worst])))
+    return out
 
 
-def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng: np.random.Generator) -> PlanResult:
+def global_update(tau: np.ndarray, graph: ColonyGraph, walks: Walks, record: ColonyRecord, params: ApfAcParams,
+                  local_sum: np.ndarray | None, deposit: np.ndarray | None = None) -> None:
+    """Eq. 3/4/11 and STEP 8 on a dense table, in place: evaporation, ``Q / L_k`` (``deposit`` when
+    the kernel summed it already), the batch's local sums, best and worst ant."""
+    if deposit is None:
+        lengths = np.maximum(walks.lengths, 1e-9)
+        deposit = edge_amounts(graph, walks, np.where(walks.arrived, params.q / lengths, 0.0))
+    apply_update(tau, lambda cells: cells, params, deposit, local_sum, elite_edges(walks, record, params))
+
+
+def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng: np.random.Generator, *,
+                store_stats: dict | None = None) -> PlanResult:
     """Plan ``start`` -> ``goal`` (cells ``(row, col)``) with the paper's APF-AC (STEPs 1-9).
 
     Returns ``success=False`` with a message when no ant ever reached the goal. Raises
     :class:`InvalidEndpointError` / :class:`NoPathError` for bad endpoints or an unreachable goal
     (the reachability check is input validation, the ants learn nothing from it).
+    ``params.pheromone`` picks the store (:mod:`companion.planning.pheromone`); the plan is the same.
+    ``store_stats``, when given, receives the store's peak rows and bytes.
     """
     t0 = time.perf_counter()
     graph = build_graph(grid, start, goal)
@@ -339,17 +353,25 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
     check_walk_memory(params.ants, graph.done + 1, max_steps, True)
     l_field = np.append(goal_distance_field(grid, goal, params).ravel(), np.inf)
     angle = angle_term(grid, goal, params, graph)
-    tau = initial_pheromone(grid, start, goal, params, graph)
-    s_dist = np.full(graph.done + 1, np.inf)
-    stamp = np.zeros(graph.done + 1, dtype=np.int64)
     local = params.local_update == "ant"
+    n1 = graph.done + 1
+    store: DensePheromone | SparsePheromone
+    if params.pheromone == "sparse":
+        cell_tau = np.clip(initial_cell_pheromone(grid, start, goal, params), params.tau_min, params.tau_max)
+        store = SparsePheromone(graph.neighbour, graph.done, np.append(cell_tau.ravel(), params.tau0),
+                                float(np.clip(params.tau0, params.tau_min, params.tau_max)), not local,
+                                initial_capacity(max_steps, n1))
+    else:
+        store = DensePheromone(initial_pheromone(grid, start, goal, params, graph), not local)
+    s_dist = np.full(n1, np.inf)
+    stamp = np.zeros(n1, dtype=np.int64)
     ranking = 0 if params.ranking == "printed" else 1
     record = ColonyRecord(graph, "apf-ac", max_steps)
-    n1 = graph.done + 1
-    reward = np.zeros((n1, 8))
-    punish = np.zeros((n1, 8))
-    deposit = np.zeros((n1, 8))
     moves = np.empty((params.ants, max_steps), dtype=np.int8)
+    cells = np.empty((params.ants, max_steps), dtype=np.int64)
+    steps = np.zeros(params.ants, dtype=np.int64)
+    arrived = np.zeros(params.ants, dtype=bool)
+    lengths = np.zeros(params.ants)
     for it in range(1, params.iterations + 1):
         if params.decay == "exponent":
             beta_eff = params.beta * heuristic_decay(it, params.iterations, params.xi, params.beta_floor)
@@ -357,20 +379,26 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
             beta_eff = params.beta  # exp(N_cmax/N_c - 1) scales every candidate alike: cancels in eq. 1
         uniforms = rng.random((max_steps, params.ants))
         moves.fill(STOP)
-        deposit.fill(0.0)
-        if not local:
-            reward.fill(0.0)
-            punish.fill(0.0)
-        steps, arrived, lengths, cells = kernels.apf_ac_iteration(
-            graph.neighbour, MOVE_COST, tau, angle, l_field, s_dist, graph.start, graph.goal, graph.done,
-            uniforms, float(params.alpha), float(beta_eff), ranking, float(params.detour_scale), local,
-            bool(params.learn_distances), float(params.psi), float(params.punish), float(params.tau_min),
-            float(params.tau_max), moves, stamp, reward, punish, float(params.q), deposit)
+        cells.fill(graph.done)
+        store.clear(not local)
+        ant = 0
+        while ant < params.ants:
+            ant = kernels.apf_ac_ants(
+                graph.neighbour, MOVE_COST, store.table, store.slot, store.owner, store.used, store.background,
+                store.fill, angle, l_field, s_dist, graph.start, graph.goal, graph.done, uniforms,
+                float(params.alpha), float(beta_eff), ranking, float(params.detour_scale), local,
+                bool(params.learn_distances), float(params.psi), float(params.punish), float(params.tau_min),
+                float(params.tau_max), moves, stamp, store.reward, store.punish, float(params.q), store.deposit,
+                ant, steps, arrived, lengths, cells)
+            if ant < params.ants:
+                store.grow()
         used = int(steps.max(initial=0))
-        walks = Walks(moves=moves[:, :used].copy(), cells=cells[:, :used], steps=steps, arrived=arrived,
-                      lengths=lengths)
+        walks = Walks(moves=moves[:, :used].copy(), cells=cells[:, :used].copy(), steps=steps.copy(),
+                      arrived=arrived.copy(), lengths=lengths.copy())
         record.add(it, walks)
         if not local and params.learn_distances:
             learn_distances(s_dist, walks)
-        global_update(tau, graph, walks, record, params, None if local else reward - punish, deposit)
+        store.update(params, local, elite_edges(walks, record, params))
+    if store_stats is not None:
+        store_stats.update(store.stats())
     return record.result(time.perf_counter() - t0)

@@ -167,32 +167,73 @@ def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, g
                      uniforms, alpha, beta, ranking, detour_scale, local, learn,
                      psi, punish, tau_min, tau_max,
                      moves, stamp, reward_acc, punish_acc, q, deposit):  # pragma: no cover - compiled
-    """One APF-AC iteration: ants walk one after another (STEP 5), each followed by STEP 6/7.
-
-    STEP 5: per step, candidates j are the legal, not yet visited neighbours (tabu list);
-    ``c_j = l_ij + L_jg`` with ``L_jg = S[j]`` where an ant has recorded an actual distance
-    (STEP 7), else the potential-field distance ``l_field[j]``; weights from :func:`_rank_weights`.
-    STEP 6 (``local``): right after the ant, its edges get ``+psi / L_k`` (arrived, eq. 9) or
-    ``-punish / l_m`` (lost, eq. 10) in ``tau`` (clipped to [tau_min, tau_max]) so the next ant sees
-    it; otherwise the amounts are summed into ``reward_acc``/``punish_acc`` for eq. 11.
-    STEP 7 (``learn``): an arrived ant writes, for each cell it passed, its remaining walked length
-    to the goal into ``s_dist`` (kept when smaller), right after it arrived when ``local``, else
-    after the iteration (done by the caller from the returned walks).
-    ``deposit`` receives eq. 4's ``q / L_k`` of every arrived ant (added by the caller in eq. 11).
-    Returns (steps, arrived, lengths) per ant; ``moves`` [ants, T] and ``cells`` are filled.
-    """
+    """One APF-AC iteration on a dense pheromone table ``tau[cells + 1, 8]`` (see :func:`apf_ac_ants`).
+    Returns (steps, arrived, lengths, cells); ``moves`` [ants, T] is filled."""
     T, ants = uniforms.shape
     steps = np.zeros(ants, dtype=np.int64)
     arrived = np.zeros(ants, dtype=np.bool_)
     lengths = np.zeros(ants)
     cells = np.full((ants, T), done, dtype=np.int64)
+    no_slot = np.zeros(0, dtype=np.int64)
+    apf_ac_ants(neighbour, move_cost, tau, no_slot, no_slot, no_slot, tau[0], 0.0, angle, l_field, s_dist, start,
+                goal, done, uniforms, alpha, beta, ranking, detour_scale, local, learn, psi, punish, tau_min, tau_max,
+                moves, stamp, reward_acc, punish_acc, q, deposit, 0, steps, arrived, lengths, cells)
+    return steps, arrived, lengths, cells
+
+
+@njit(cache=True)
+def _row(c, slot, owner, used, table, neighbour, background, fill, done):  # pragma: no cover - compiled
+    """Row of cell ``c`` in a sparse store (a new row with the background values if it had none)."""
+    r = slot[c]
+    if r < 0:
+        r = used[0]
+        used[0] = r + 1
+        slot[c] = r
+        owner[r] = c
+        for k in range(8):
+            nb = neighbour[c, k]
+            table[r, k] = background[nb] if nb != done else fill
+    return r
+
+
+@njit(cache=True)
+def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill, angle, l_field, s_dist, start,
+                goal, done, uniforms, alpha, beta, ranking, detour_scale, local, learn, psi, punish, tau_min,
+                tau_max, moves, stamp, reward_acc, punish_acc, q, deposit, first_ant, steps, arrived, lengths,
+                cells):  # pragma: no cover - compiled
+    """APF-AC's ants ``first_ant ..`` of one iteration walk one after another (STEP 5), each followed by
+    STEP 6/7. Returns the next ant to run: ``ants`` when all ran, less when a sparse store is full.
+
+    Pheromone: dense when ``slot`` is empty (``table[cell, k]``), else sparse: cell c's edges are
+    ``table[slot[c]]`` when ``slot[c] >= 0``, else the background (``background[j]`` for the edge into
+    cell j, ``fill`` for illegal moves); a cell gets a row (``owner[row] = c``, ``used[0]`` rows in
+    use) when an ant's update touches it. The accumulators (``reward_acc``, ``punish_acc``,
+    ``deposit``) are indexed like ``table``. Before each ant a sparse store must have room for one
+    walk; else this returns that ant's index and the caller grows the store and calls again.
+
+    STEP 5: per step, candidates j are the legal, not yet visited neighbours (tabu list);
+    ``c_j = l_ij + L_jg`` with ``L_jg = S[j]`` where an ant has recorded an actual distance
+    (STEP 7), else the potential-field distance ``l_field[j]``; weights from :func:`_rank_weights`.
+    STEP 6 (``local``): right after the ant, its edges get ``+psi / L_k`` (arrived, eq. 9) or
+    ``-punish / l_m`` (lost, eq. 10) in the pheromone (clipped to [tau_min, tau_max]) so the next ant
+    sees it; otherwise the amounts are summed into ``reward_acc``/``punish_acc`` for eq. 11.
+    STEP 7 (``learn``): an arrived ant writes, for each cell it passed, its remaining walked length
+    to the goal into ``s_dist`` (kept when smaller), right after it arrived when ``local``, else
+    after the iteration (done by the caller from the returned walks).
+    ``deposit`` receives eq. 4's ``q / L_k`` of every arrived ant (added by the caller in eq. 11).
+    Fills ``steps``, ``arrived``, ``lengths`` per ant, ``moves`` and ``cells`` [ants, T].
+    """
+    T, ants = uniforms.shape
+    sparse = slot.shape[0] > 0
     w = np.empty(8)
     cand_cost = np.empty(8)
     cand_angle = np.empty(8)
     cand_tau = np.empty(8)
     cand_ok = np.zeros(8, dtype=np.bool_)
     base = stamp.max() + 1
-    for a in range(ants):
+    for a in range(first_ant, ants):
+        if sparse and used[0] + min(T, slot.shape[0] - used[0]) > table.shape[0]:
+            return a
         mark = base + a
         stamp[start] = mark
         stamp[done] = mark
@@ -202,6 +243,7 @@ def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, g
         for t in range(T):
             if cur == goal:
                 break
+            r = slot[cur] if sparse else cur
             for k in range(8):
                 nb = neighbour[cur, k]
                 ok = nb != done and stamp[nb] != mark
@@ -210,7 +252,7 @@ def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, g
                     lj = s_dist[nb] if learn and s_dist[nb] < l_field[nb] else l_field[nb]
                     cand_cost[k] = move_cost[k] + lj
                     cand_angle[k] = angle[cur, k]
-                    cand_tau[k] = tau[cur, k]
+                    cand_tau[k] = table[r, k] if r >= 0 else background[nb]
             total = _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, ranking, detour_scale, alpha, beta, w)
             if total <= 0.0:
                 break
@@ -233,15 +275,16 @@ def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, g
         for t in range(n):
             c = cells[a, t]
             k = moves[a, t]
+            r = _row(c, slot, owner, used, table, neighbour, background, fill, done) if sparse else c
             if got:
-                deposit[c, k] += q / length
+                deposit[r, k] += q / length
             if local:
-                v = tau[c, k] + amount
-                tau[c, k] = min(max(v, tau_min), tau_max)
+                v = table[r, k] + amount
+                table[r, k] = min(max(v, tau_min), tau_max)
             elif got:
-                reward_acc[c, k] += amount
+                reward_acc[r, k] += amount
             else:
-                punish_acc[c, k] -= amount
+                punish_acc[r, k] -= amount
         if got and learn and local:
             rest = 0.0
             for t in range(n - 1, -1, -1):
@@ -249,7 +292,7 @@ def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, g
                 c = cells[a, t]
                 if rest < s_dist[c]:
                     s_dist[c] = rest
-    return steps, arrived, lengths, cells
+    return ants
 
 
 def warm_up() -> None:
@@ -266,3 +309,9 @@ def warm_up() -> None:
                      1.0, 8.0, 1, 3.0, True, True, 1.0, 1.0, 0.05, 20.0,
                      np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
                      np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)))
+    slot = np.full(5, -1, dtype=np.int64)
+    apf_ac_ants(nb, np.ones(8), np.zeros((5, 8)), slot, np.zeros(5, dtype=np.int64), np.zeros(1, dtype=np.int64),
+                np.ones(5), 1.0, wt, np.zeros(5), np.full(5, np.inf), 0, 1, 4, u, 1.0, 8.0, 1, 3.0, True, True, 1.0,
+                1.0, 0.05, 20.0, np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
+                np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), 0, np.zeros(2, dtype=np.int64),
+                np.zeros(2, dtype=np.bool_), np.zeros(2), np.full((2, 4), 4, dtype=np.int64))

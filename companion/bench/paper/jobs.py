@@ -34,7 +34,7 @@ SCENES = ("scene-1", "scene-2", "scene-3", "scene-4")
 SPEEDS = (0.8, 1.5)  # paper Table 5 low / high, m/s
 CURRENT_NE = (0.1, 0.05)  # mean current north/east, m/s (+ the emulator's turbulence)
 SCALING_SIDES = (20, 50, 100, 200)
-SCALING_PLANNERS = ("aco", "apf-ac")
+SCALING_PLANNERS = ("aco", "apf-ac", "apf-ac sparse")  # the last: the same APF-AC, sparse pheromone store
 SCALING_DENSITY = 0.2  # share of cells blocked on a generated scaling map
 FLIGHT_VEHICLE = "paper-auv"  # the paper's Table 4 AUV
 #: ADRC closes its loops over the link: in a process trial its latency in vehicle time scales with the speed-up.
@@ -130,10 +130,38 @@ def scaling_grid(side: int, seed: int):
     raise RuntimeError(f"no connected {side}x{side} scaling map for seed {seed}")
 
 
+def _scaling_planner(planner: str, stats: dict) -> Callable:
+    from companion.bench.planning import PLANNERS
+    from companion.planning.apf_ac import ApfAcParams, plan_apf_ac
+
+    if planner.startswith("apf-ac"):
+        params = ApfAcParams(pheromone="sparse" if planner.endswith("sparse") else "dense")
+        return lambda g, s, e, rng: plan_apf_ac(g, s, e, params, rng, store_stats=stats)
+    return PLANNERS[planner]
+
+
+def _apf_ac_setup_peak_mb(grid, start, goal) -> float:
+    """Peak traced MB of APF-AC's set-up alone (move graph, field distances, angle term): what any
+    run needs before the first ant walks, whatever the pheromone store."""
+    from companion.planning.apf_ac import ApfAcParams, angle_term, goal_distance_field
+    from companion.planning.colony import build_graph
+
+    params = ApfAcParams()
+    tracemalloc.start()
+    graph = build_graph(grid, start, goal)
+    field_ = goal_distance_field(grid, goal, params)
+    angle = angle_term(grid, goal, params, graph)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    del graph, field_, angle
+    return peak / 1e6
+
+
 def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
     """Run time (wall s, one run) and peak traced memory (MB, a second identical run under
-    tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map."""
-    from companion.bench.planning import PLANNERS, movingai_row
+    tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map; for
+    APF-AC also what its pheromone store held at most (MB allocated, cells with stored edges)."""
+    from companion.bench.planning import movingai_row
     from companion.planning.astar import plan_astar
     from companion.planning.grid import load_map
 
@@ -144,7 +172,8 @@ def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
         optimum = plan_astar(grid, start, goal).length
     else:
         grid, start, goal, optimum = scaling_grid(int(side), seed)
-    func = PLANNERS[planner]
+    stats: dict[str, Any] = {}
+    func = _scaling_planner(planner, stats)
     func(grid, start, goal, np.random.default_rng(seed))  # warm: kernels compiled, caches built
     t0 = time.perf_counter()
     r = func(grid, start, goal, np.random.default_rng(seed))
@@ -153,10 +182,14 @@ def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
     func(grid, start, goal, np.random.default_rng(seed))
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    setup_mb = _apf_ac_setup_peak_mb(grid, start, goal) if planner.startswith("apf-ac") else None
     free = int((~grid.inflated).sum())
+    cells = grid.rows * grid.cols
+    # ACO: one dense table tau[cells + 1, 8] (its weights and deposit tables are as large again)
+    store_mb = stats["peak_bytes"] / 1e6 if stats else (cells + 1) * 8 * 8 / 1e6
     return {"planner": planner, "map": f"random-{side}" if side != "Berlin_1_256" else side,
-            "cells": grid.rows * grid.cols, "free_cells": free, "side": grid.rows, "time_s": wall,
-            "peak_mb": peak / 1e6, "dense_pheromone_mb": (free + 1) * 8 * 8 / 1e6,
+            "cells": cells, "free_cells": free, "side": grid.rows, "time_s": wall,
+            "peak_mb": peak / 1e6, "setup_peak_mb": setup_mb, "pheromone_mb": store_mb, "pheromone_rows": stats.get("peak_rows", cells + 1),
             "success": r.success, "length": r.length if r.success else None, "optimum": optimum,
             "lost_ants": r.lost_ants, "ant_steps": r.ant_steps}
 

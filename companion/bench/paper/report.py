@@ -248,12 +248,17 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
            " MovingAI map (its longest scenario row) when present; 40 ants x 100 iterations, step limit 4 x (rows +"
            " cols); time = one run after a warm-up run (wall s, contended machine); memory = peak traced by"
            " tracemalloc over a third identical run (the planner's own allocations).", "",
-           "| planner | map | cells | time s | peak MB | dense pheromone MB | found | length | A* | lost ants |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "`apf-ac sparse` is the same APF-AC with the sparse pheromone store (companion.planning.pheromone:"
+           " rows only for cells whose edges differ from the evaporated background, released when they return"
+           " to it); it plans the identical path for the same seed. Pheromone MB = what the store allocated at"
+           " most (APF-AC: pheromone + eq. 4/9/10 accumulators; ACO: its one dense table); rows = cells with"
+           " stored edges at most.", "",
+           "| planner | map | cells | time s | peak MB | pheromone MB | rows | found | length | A* | lost ants |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['planner']} | {r['map']} | {r['cells']} | {r['time_s']:.3f} | {r['peak_mb']:.1f} | "
-                   f"{r['dense_pheromone_mb']:.2f} | {'yes' if r['success'] else 'no'} | {_n(r['length'], 1)} | "
-                   f"{_n(r['optimum'], 1)} | {r['lost_ants']} |")
+                   f"{r['pheromone_mb']:.2f} | {r['pheromone_rows']} | {'yes' if r['success'] else 'no'} | "
+                   f"{_n(r['length'], 1)} | {_n(r['optimum'], 1)} | {r['lost_ants']} |")
     out.append("")
     for p, f in fits.items():
         out.append(f"- {p}: run time grows as cells^{_n(f['time_vs_cells'])} and peak memory as cells^"
@@ -261,15 +266,40 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
                    " cells^2 at fixed Nc and m; ours is far below it because an ant's walk is bounded by the step"
                    " limit (4 x the side, i.e. cells^0.5) and each step looks at 8 neighbours, not all n nodes."
                    " Fitted over the runs that found a path (a colony that loses every ant stops its walks early).")
-    big = max((r for r in rows), key=lambda r: r["cells"], default=None)
-    if big is not None:
-        share = big["dense_pheromone_mb"] / big["peak_mb"] if big["peak_mb"] else None
-        out.append(f"- Sparse pheromone store (paper's suggestion), on the largest map ({big['map']}, {big['planner']}):"
-                   f" the dense store is {big['dense_pheromone_mb']:.2f} MB of a {big['peak_mb']:.1f} MB peak "
-                   f"({_n(share * 100 if share is not None else None, 0)} %), so a sparse store could save at most that"
-                   " share; measured as an upper bound, no sparse store was built.")
+    out += sparse_verdict(rows)
     out.append("")
     return out
+
+
+def sparse_verdict(rows: list[dict[str, Any]]) -> list[str]:
+    """The answer to "does a sparse pheromone store save memory on the largest map", from the rows."""
+    by = {(r["planner"], r["map"]): r for r in rows}
+    maps = [r["map"] for r in sorted(rows, key=lambda r: r["cells"]) if (("apf-ac sparse", r["map"]) in by)]
+    if not maps:
+        return []
+    big = maps[-1]
+    d, s = by.get(("apf-ac", big)), by[("apf-ac sparse", big)]
+    if d is None:
+        return []
+    saved = d["peak_mb"] - s["peak_mb"]
+    shrinks = s["pheromone_mb"] < 0.5 * d["pheromone_mb"]
+    verdict = ("**reproduced**" if saved > 0.1 * d["peak_mb"] else "**partly**: the pheromone matrix does become"
+               " sparse, but the peak memory hardly drops" if shrinks else "**not reproduced**")
+    same = d["length"] == s["length"] and d["lost_ants"] == s["lost_ants"]
+    return [f"- \"It is also feasible to use sparsity for memory release\" (section 2.4), largest map {big}: {verdict}. Peak"
+            f" traced memory {d['peak_mb']:.1f} MB dense vs {s['peak_mb']:.1f} MB sparse ({_pct(-saved, d['peak_mb'])});"
+            f" the store itself {d['pheromone_mb']:.2f} MB vs {s['pheromone_mb']:.2f} MB"
+            f" ({s['pheromone_rows']} of {d['pheromone_rows']} cells stored at most); run time {d['time_s']:.2f} s vs"
+            f" {s['time_s']:.2f} s ({_pct(s['time_s'] - d['time_s'], d['time_s'])}, one run each on a contended"
+            f" machine). {'Same path and lost ants.' if same else 'PLANS DIFFER: a defect.'}"
+            + (f" Why the peak stays: the set-up alone (move graph, potential-field distances, angle term: dense"
+               f" per-cell arrays every run builds before the first ant walks) peaks at {s['setup_peak_mb']:.1f} MB;"
+               " the sparse store lowers what the planner holds while the ants walk, not that."
+               if s.get("setup_peak_mb") and s["setup_peak_mb"] >= 0.85 * s["peak_mb"] else "")]
+
+
+def _pct(delta: float, base: float) -> str:
+    return f"{delta / base * 100:+.0f} %" if base else "n/a"
 
 
 def markdown(res: dict[str, Any], paper: dict[str, Any] | None, command: str, figures: list[str]) -> str:
