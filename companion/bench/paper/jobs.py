@@ -36,6 +36,7 @@ CURRENT_NE = (0.1, 0.05)  # mean current north/east, m/s (+ the emulator's turbu
 SCALING_SIDES = (20, 50, 100, 200)
 SCALING_PLANNERS = ("aco", "apf-ac", "apf-ac sparse")  # the last: the same APF-AC, sparse pheromone store
 SCALING_DENSITY = 0.2  # share of cells blocked on a generated scaling map
+TIMED_RUNS = 3  # scaling: run time = the fastest of this many identical runs
 FLIGHT_VEHICLE = "paper-auv"  # the paper's Table 4 AUV
 #: ADRC closes its loops over the link: in a process trial its latency in vehicle time scales with the speed-up.
 ADRC_SPEEDUP = 2.0
@@ -158,8 +159,8 @@ def _apf_ac_setup_peak_mb(grid, start, goal) -> float:
 
 
 def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
-    """Run time (wall s, one run) and peak traced memory (MB, a second identical run under
-    tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map; for
+    """Run time (wall s, fastest of :data:`TIMED_RUNS` runs) and peak traced memory (MB, another
+    identical run under tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map; for
     APF-AC also what its pheromone store held at most (MB allocated, cells with stored edges)."""
     from companion.bench.planning import movingai_row
     from companion.planning.astar import plan_astar
@@ -175,9 +176,12 @@ def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
     stats: dict[str, Any] = {}
     func = _scaling_planner(planner, stats)
     func(grid, start, goal, np.random.default_rng(seed))  # warm: kernels compiled, caches built
-    t0 = time.perf_counter()
-    r = func(grid, start, goal, np.random.default_rng(seed))
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(TIMED_RUNS):  # the fastest of a few: the others lost time to other work on the machine
+        t0 = time.perf_counter()
+        r = func(grid, start, goal, np.random.default_rng(seed))
+        walls.append(time.perf_counter() - t0)
+    wall = min(walls)
     tracemalloc.start()
     func(grid, start, goal, np.random.default_rng(seed))
     _, peak = tracemalloc.get_traced_memory()

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS
+from companion.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS, TIMED_RUNS
 
 PAPER_KEY = {"aco": "aco", "iaco": "ref40", "apf-ac": "apf_ac"}
 TABLE = {"simple-20": "table2_simple_20x20", "complex-30": "table3_complex_30x30"}
@@ -246,8 +246,8 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
     out = ["## Scaling: the paper's open question", "",
            "Random maps (20 % blocked in 2x2 blocks, seeded, start SW corner, goal NE corner) and the Berlin_1_256"
            " MovingAI map (its longest scenario row) when present; 40 ants x 100 iterations, step limit 4 x (rows +"
-           " cols); time = one run after a warm-up run (wall s, contended machine); memory = peak traced by"
-           " tracemalloc over a third identical run (the planner's own allocations).", "",
+           f" cols); time = the fastest of {TIMED_RUNS} runs after a warm-up run (wall s, contended machine); memory = peak traced by"
+           " tracemalloc over another identical run (the planner's own allocations).", "",
            "`apf-ac sparse` is the same APF-AC with the sparse pheromone store (companion.planning.pheromone:"
            " rows only for cells whose edges differ from the evaporated background, released when they return"
            " to it); it plans the identical path for the same seed. Pheromone MB = what the store allocated at"
@@ -287,19 +287,19 @@ def sparse_verdict(rows: list[dict[str, Any]]) -> list[str]:
                " sparse, but the peak memory hardly drops" if shrinks else "**not reproduced**")
     same = d["length"] == s["length"] and d["lost_ants"] == s["lost_ants"]
     return [f"- \"It is also feasible to use sparsity for memory release\" (section 2.4), largest map {big}: {verdict}. Peak"
-            f" traced memory {d['peak_mb']:.1f} MB dense vs {s['peak_mb']:.1f} MB sparse ({_pct(-saved, d['peak_mb'])});"
+            f" traced memory {d['peak_mb']:.1f} MB dense vs {s['peak_mb']:.1f} MB sparse ({_change(-saved, d['peak_mb'])});"
             f" the store itself {d['pheromone_mb']:.2f} MB vs {s['pheromone_mb']:.2f} MB"
             f" ({s['pheromone_rows']} of {d['pheromone_rows']} cells stored at most); run time {d['time_s']:.2f} s vs"
-            f" {s['time_s']:.2f} s ({_pct(s['time_s'] - d['time_s'], d['time_s'])}, one run each on a contended"
-            f" machine). {'Same path and lost ants.' if same else 'PLANS DIFFER: a defect.'}"
+            f" {s['time_s']:.2f} s ({_change(s['time_s'] - d['time_s'], d['time_s'])}, fastest of {TIMED_RUNS} runs each on a"
+            f" contended machine). {'Same path and lost ants.' if same else 'PLANS DIFFER: a defect.'}"
             + (f" Why the peak stays: the set-up alone (move graph, potential-field distances, angle term: dense"
                f" per-cell arrays every run builds before the first ant walks) peaks at {s['setup_peak_mb']:.1f} MB;"
                " the sparse store lowers what the planner holds while the ants walk, not that."
                if s.get("setup_peak_mb") and s["setup_peak_mb"] >= 0.85 * s["peak_mb"] else "")]
 
 
-def _pct(delta: float, base: float) -> str:
-    return f"{delta / base * 100:+.0f} %" if base else "n/a"
+def _change(delta: float, base: float) -> str:
+    return _pct(delta / base * 100 if base else None)
 
 
 def markdown(res: dict[str, Any], paper: dict[str, Any] | None, command: str, figures: list[str]) -> str:
