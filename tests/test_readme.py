@@ -21,3 +21,12 @@ def test_the_example_mission_is_the_shipped_simple_20():
 def test_the_examples_use_nothing_outside_a_fresh_clone():
     commands = [line for line in README.splitlines() if line.startswith(("companion ", "make "))]
     assert commands and not [line for line in commands if "../shared" in line]
+
+
+def test_the_figures_it_shows_are_small_pngs_in_the_repository():
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README)
+    assert images
+    for rel in images:
+        path = REPO / rel
+        assert path.is_file(), rel
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size < 150_000, rel
