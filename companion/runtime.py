@@ -30,12 +30,13 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from companion.errors import CompanionError, LinkError
 from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
-from companion.executors.base import BASE_STREAMS_HZ, GCS_TOOK_CONTROL, Executor, ExecutorSettings
+from companion.executors.base import (BASE_STREAMS_HZ, GCS_TOOK_CONTROL, LINK_LOSS_ACTIONS, Executor,
+                                     ExecutorSettings)
 from companion.executors.hold import HoldExecutor
 from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
 from companion.mavlink.link import Link, mavlink
-from companion.mavlink.router import Router, target_of
+from companion.mavlink.router import COUNTERS_TOPIC, Router, target_of
 from companion.routes import RoutePlanner, check_path  # noqa: F401 (check_path: re-exported)
 from companion.vehicle_state import MODE_NAMES, MODES, VehicleState  # noqa: F401 (MODES: re-exported)
 
@@ -47,6 +48,8 @@ STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
+#: Record the link counters this often (companion clock, s): a killed companion's log still has them.
+COUNTERS_PERIOD_S = 1.0
 
 
 def statustext_chunks(severity: int, text: str, text_id: int) -> list:
@@ -88,6 +91,7 @@ class CompanionConfig:
     controller: str = "ladrc"
     gcs_loss_action: str = "hold"
     gcs_timeout_s: float = 5.0
+    on_link_loss: str = "resume"  # GUIDED/ADRC when the autopilot link is back: resume or hold position
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
@@ -112,6 +116,9 @@ class CompanionConfig:
         if self.override_message not in OVERRIDE_MESSAGES:
             raise CompanionError(f"--override-message must be one of {', '.join(OVERRIDE_MESSAGES)}, "
                                  f"got {self.override_message!r}")
+        if self.on_link_loss not in LINK_LOSS_ACTIONS:
+            raise CompanionError(f"--on-link-loss must be one of {', '.join(LINK_LOSS_ACTIONS)}, "
+                                 f"got {self.on_link_loss!r}")
         if self.gcs_loss_action not in GCS_LOSS_ACTIONS:
             raise CompanionError(f"--gcs-loss-action must be one of {', '.join(GCS_LOSS_ACTIONS)}, "
                                  f"got {self.gcs_loss_action!r}")
@@ -134,7 +141,7 @@ class CompanionConfig:
         return ExecutorSettings(connect_timeout_s=self.connect_timeout_s if self.once else math.inf,
                                 position_timeout_s=self.position_timeout_s, mission_timeout_s=self.mission_timeout_s,
                                 set_origin=self.set_origin, setpoint_rate_hz=self.setpoint_rate_hz,
-                                lookahead_m=self.lookahead_m)
+                                lookahead_m=self.lookahead_m, on_link_loss=self.on_link_loss)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -200,6 +207,8 @@ class Companion:
         self._pilot_mav = mavlink.MAVLink(None, config.pilot_sysid, OWN_COMPONENT)
         self.monitor = HeartbeatMonitor(timeout_s=config.heartbeat_timeout_s)
         self._hb = Periodic(period_s=1.0)
+        self._counters_due = Periodic(period_s=COUNTERS_PERIOD_S)
+        self._counters_failed = False
         self._stopping = False
         self.executor: Executor | None = None
         self._reported: Executor | None = None
@@ -298,11 +307,13 @@ class Companion:
                 self.router.set_sysid(sysid)
             if msg.get_srcSystem() != st.sysid:
                 return
+            previous_s = self.monitor.last_s
             event = self.monitor.on_heartbeat(now)
             if event == "first":
                 self.log(f"autopilot {st.sysid}/{st.compid} heard on {self.cfg.master}")
             elif event == "recovered":
-                self.log("autopilot heartbeat back: resuming", level="warning", gcs=True)
+                self.log(f"autopilot heartbeat back after {now - previous_s:.1f} s without one",
+                         level="warning", gcs=True)
             if event is not None:
                 self._request_streams(now)
         elif st.sysid is None or msg.get_srcSystem() != st.sysid:
@@ -425,6 +436,8 @@ class Companion:
         kw: dict[str, Any] = {}
         if self.cfg.execute == "auto" and self.recorder is not None:
             kw["on_mission"] = self.recorder.record_mission
+        if self.cfg.execute == "auto" and goal is None:
+            kw["planned"] = self._planned_items  # a vehicle already flying the mission file's plan: attach
         if self.cfg.execute == "adrc":
             kw["adrc"] = AdrcSettings(rate_hz=self.cfg.control_rate_hz, message=self.cfg.override_message,
                                       controller=self.cfg.controller, gcs_sysid=self.cfg.pilot_sysid,
@@ -437,6 +450,12 @@ class Companion:
                  **kw)
         self._start(ex)
 
+    def _planned_items(self) -> tuple:
+        """The mission file's plan as mission items (what a previous run of ours uploaded)."""
+        from companion.mission.items import items_for_mission
+
+        return tuple(items_for_mission(self.routes.startup[1], self.mission))
+
     def _record_control(self, axis: str, reference: float, measurement: float, eso, output: float) -> None:
         self.recorder.record_control(axis, reference, measurement, eso, output)
 
@@ -448,8 +467,11 @@ class Companion:
         self._finish_if_done()
 
     def _finish_if_done(self) -> None:
-        if self.executor is not None and self.executor.done:
+        ex = self.executor
+        if ex is not None and ex.done:
             self._finish_executor()
+            if ex.outcome.hold and not self._stopping and self.executor is ex:
+                self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
 
     def _finish_executor(self) -> None:
         """Report the ended flight executor once (a hold after an abort is not a mission)."""
@@ -468,7 +490,7 @@ class Companion:
         self.reports.append(report)
         if out.success:
             self.log(f"mission complete: goal reached ({ex.name})", gcs=True)
-        elif out.reason in (GCS_TOOK_CONTROL, "aborted by operator (USER_2)", "shutting down"):
+        elif out.hold or out.reason in (GCS_TOOK_CONTROL, "aborted by operator (USER_2)", "shutting down"):
             self.log(f"mission stopped: {out.reason}", level="warning", gcs=True)
         else:
             self.log(f"mission failed: {out.reason}", level="error", gcs=True)
@@ -530,14 +552,27 @@ class Companion:
             else:
                 self.router.send_own(companion_heartbeat(), to="both")
         if self.monitor.check(now) == "lost":
-            self.log(f"autopilot heartbeat lost (> {self.cfg.heartbeat_timeout_s:g} s): setpoints stopped",
+            ex = self.executor
+            doing = getattr(ex, "link_loss_note", "") if self.flying else ""
+            self.log(f"autopilot heartbeat lost (> {self.cfg.heartbeat_timeout_s:g} s)" + (f": {doing}" if doing else ""),
                      level="warning", gcs=True)
+        if self.recorder is not None and self._counters_due.due(now):
+            self.record_counters()
         if self.monitor.alive and (self._streams_sent_s is None or now - self._streams_sent_s >= STREAM_REFRESH_S):
             self._request_streams(now)
         ex = self.executor
         if ex is not None and not ex.done and not self._stopping:
             self._send(ex.tick(now))
             self._finish_if_done()
+
+    def record_counters(self) -> None:
+        """One ``/companion/link_counters`` record (every :data:`COUNTERS_PERIOD_S` and at shutdown)."""
+        try:
+            self.recorder.record_json(COUNTERS_TOPIC, self.router.counters(), schema_name="companion.LinkCounters")
+        except Exception as exc:  # noqa: BLE001 - a failing log must not stop the routing
+            if not self._counters_failed:
+                self._counters_failed = True
+                self._log_line(f"cannot record link counters: {exc}")
 
     def stop(self) -> None:
         """End the loop (from any thread or a signal handler); the loop stops the executor."""

@@ -69,6 +69,7 @@ class VehicleState:
     origin: tuple[float, float, float] | None = None  # EKF origin lat, lon (deg), alt (m)
     mission_current: int | None = None
     mission_state: int | None = None
+    mission_seen_s: float | None = None  # companion clock of the newest MISSION_CURRENT
     reached: set[int] = field(default_factory=set)
     statustexts: list[tuple[float, str, int]] = field(default_factory=list)
 
@@ -127,6 +128,7 @@ class VehicleState:
         if mtype == "MISSION_CURRENT":
             self.mission_current = int(msg.seq)
             self.mission_state = getattr(msg, "mission_state", None)
+            self.mission_seen_s = now
         elif mtype == "MISSION_ITEM_REACHED":
             self.reached.add(int(msg.seq))
         elif mtype == "STATUSTEXT":

@@ -23,6 +23,12 @@ and hold position. CONN is a pymavlink connection string: udpin:HOST:PORT, udpou
 tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE:BAUD.
 
 --config FILE (TOML) takes the same keys as the flags (dashes or underscores); flags win.
+Autopilot link loss (no HEARTBEAT for --heartbeat-timeout): setpoints/overrides stop and the GCS is
+told; when the link is back, auto carries on (the autopilot flew on by itself), guided and adrc resume
+or hold as --on-link-loss says. Restart: a companion started with --mission (auto) while the vehicle is
+already armed in AUTO downloads its mission and, if it is the planned one, follows it without
+uploading again (a different mission is left alone).
+
 Exit codes: 0 (with --once: mission succeeded), 1 (with --once: mission failed), 2 bad input.
 """
 
@@ -34,7 +40,7 @@ _KEYS: dict[str, tuple[str, type | tuple[type, ...]]] = {
     "sysid": ("sysid", int), "heartbeat_timeout": ("heartbeat_timeout_s", (int, float)),
     "setpoint_rate": ("setpoint_rate_hz", (int, float)), "lookahead": ("lookahead_m", (int, float)),
     "position_timeout": ("position_timeout_s", (int, float)), "mission_timeout": ("mission_timeout_s", (int, float)),
-    "connect_timeout": ("connect_timeout_s", (int, float)),
+    "connect_timeout": ("connect_timeout_s", (int, float)), "on_link_loss": ("on_link_loss", str),
     "gcs_sysid": ("gcs_sysid", int), "any_commander": ("any_commander", bool),
     "signing_key": ("signing_key", str), "signing_passphrase": ("signing_passphrase", str),
     "signing_state": ("signing_state", str), "signing_allow_unsigned": ("signing_allow_unsigned", bool),
@@ -77,6 +83,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--position-timeout", type=float, metavar="S", help="wait for a position estimate (default 8 s)")
     p.add_argument("--connect-timeout", type=float, metavar="S", help="wait for the autopilot (default 20 s)")
     p.add_argument("--mission-timeout", type=float, metavar="S", help="give up a mission after S s (default 900)")
+    p.add_argument("--on-link-loss", choices=("resume", "hold"),
+                   help="guided/adrc, when the autopilot link is back after a heartbeat loss: resume the "
+                        "mission (default) or hold position (POSHOLD); auto always carries on")
     p.add_argument("--gcs-sysid", type=int, metavar="ID",
                    help="only this ground station system may command the companion (USER_1/USER_2 ...; default 255)")
     p.add_argument("--any-commander", action="store_true", default=None,

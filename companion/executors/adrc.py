@@ -22,7 +22,10 @@ executor watches the real GCS's heartbeat (``on_gcs_heartbeat``) itself and appl
 then the autopilot's own failsafes decide), ``hold`` depth (ALT_HOLD) or ``surface`` (SURFACE).
 As in ArduSub, the watch starts only once that GCS was heard. On autopilot link loss or a mode
 change by anyone else the overrides stop at once (no ATTITUDE, no override; a stopped executor
-sends nothing). At the goal: neutral sticks, then POSHOLD (else ALT_HOLD) so the autopilot holds.
+sends nothing); when the link is back they resume (controllers re-engaged where the vehicle is) or
+the vehicle holds position (``on_link_loss``). A cut longer than FS_PILOT_TIMEOUT (3 s) lets the
+autopilot's pilot-input failsafe act (FS_PILOT_INPUT 2 disarms): that ends the mission, reported as a
+disarm during the link loss. At the goal: neutral sticks, then POSHOLD (else ALT_HOLD) so the autopilot holds.
 """
 
 from __future__ import annotations
@@ -81,6 +84,8 @@ class AdrcExecutor(FlightExecutor):
     """Fly the route in MANUAL with the companion's own attitude/depth control over RC overrides."""
 
     name = "adrc"
+    link_loss_note = ("overrides stopped (the autopilot's pilot-input failsafe acts after FS_PILOT_TIMEOUT, "
+                      "FS_PILOT_INPUT says how)")
 
     def __init__(self, *args, adrc: AdrcSettings = AdrcSettings(), on_control: Callable | None = None,
                  controllers: dict | None = None, **kw) -> None:
@@ -244,7 +249,9 @@ class AdrcExecutor(FlightExecutor):
                 self.overriding = False
                 self.log("ADRC: autopilot link lost: overrides stopped", "warning")
                 yield from self.wait(self.link_alive)
-                self.log("ADRC: autopilot back, overrides resumed")
+                if self.settings.on_link_loss == "hold" and self.state.armed:
+                    self.emit(self._override(None))  # neutral sticks before the hold mode takes over
+                self.after_link_loss(deadline, "overrides")
                 self._engage()
                 continue
             self.check_flying(deadline)

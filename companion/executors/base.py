@@ -39,17 +39,24 @@ BASE_STREAMS_HZ = {
 }
 
 GCS_TOOK_CONTROL = "a ground station took control (mode change)"
+#: --on-link-loss: what GUIDED/ADRC do when the autopilot link comes back (AUTO always carries on:
+#: the autopilot flew its mission by itself meanwhile).
+LINK_LOSS_ACTIONS = ("resume", "hold")
+#: What a failure reason says when the change happened while the autopilot link was down.
+DURING_LINK_LOSS = "while the autopilot link was down (what the autopilot said then was lost with the link)"
 #: How far back (s, companion clock) a STATUSTEXT counts as the reason for a mode or arming change:
 #: the autopilot says it, then acts; its next HEARTBEAT (1 Hz) shows the change.
 REASON_WINDOW_S = 3.0
 
 
 class ExecutorError(CompanionError):
-    """The executor cannot go on; ``result`` is the autopilot's answer when a command was refused."""
+    """The executor cannot go on; ``result`` is the autopilot's answer when a command was refused;
+    ``hold``: the run loop should hold position next (as after an operator abort)."""
 
-    def __init__(self, message: str, result: CommandResult | None = None) -> None:
+    def __init__(self, message: str, result: CommandResult | None = None, *, hold: bool = False) -> None:
         super().__init__(message)
         self.result = result
+        self.hold = hold
 
 
 @dataclass
@@ -68,6 +75,7 @@ class Outcome:
     success: bool
     reason: str
     result: CommandResult | None = None
+    hold: bool = False  # the run loop holds position next (--on-link-loss hold)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -80,6 +88,7 @@ class ExecutorSettings:
     set_origin: bool = False
     setpoint_rate_hz: float = 10.0
     lookahead_m: float = 2.0
+    on_link_loss: str = "resume"  # one of LINK_LOSS_ACTIONS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -257,7 +266,7 @@ class Executor:
                 self.outcome = Outcome(success=True, reason="goal reached")
                 break
             except ExecutorError as exc:
-                self.outcome = Outcome(success=False, reason=str(exc), result=exc.result)
+                self.outcome = Outcome(success=False, reason=str(exc), result=exc.result, hold=exc.hold)
                 break
             except CompanionError as exc:
                 self.outcome = Outcome(success=False, reason=str(exc))
@@ -300,6 +309,8 @@ class FlightExecutor(Executor):
     """
 
     needs_position = True
+    #: What this executor does while the autopilot link is down (the run loop tells the GCS).
+    link_loss_note = "nothing more is sent to the autopilot until it is back"
 
     def __init__(self, state: VehicleState, *, plan: Callable[[VehicleState], Route], mission_origin=None,
                  settings: ExecutorSettings = ExecutorSettings(), log: Callable[[str, str, bool], None] | None = None,
@@ -310,6 +321,44 @@ class FlightExecutor(Executor):
         self.link_alive = link_alive
         self.route: Route | None = None
         self.started_boot_ms: int | None = None
+        self._link_up = True
+        self.link_back_s: float | None = None  # when the link last came back (companion clock)
+        self.link_losses = 0
+
+    # -- the autopilot link, as the run loop's watchdog sees it --------------------------------------
+    def _watch_link(self, now: float) -> None:
+        up = self.link_alive()
+        if up != self._link_up:
+            self._link_up = up
+            if up:
+                self.link_back_s = now
+            else:
+                self.link_losses += 1
+
+    def on_message(self, msg, now: float, changed: frozenset[str] = frozenset()) -> list:
+        self._watch_link(now)
+        return super().on_message(msg, now, changed)
+
+    def tick(self, now: float) -> list:
+        self._watch_link(now)
+        return super().tick(now)
+
+    def autopilot_said(self) -> str:
+        """As :meth:`Executor.autopilot_said`; with no text but the link just back, says that the
+        change happened during the outage (the autopilot's words then were lost)."""
+        said = super().autopilot_said()
+        if not said and self.link_back_s is not None and self.now - self.link_back_s <= REASON_WINDOW_S:
+            return DURING_LINK_LOSS
+        return said
+
+    def after_link_loss(self, deadline: float, what: str):
+        """The link is back after a loss: fail if the vehicle disarmed meanwhile, else hold
+        (``--on-link-loss hold``: ends with ``hold``) or resume ``what`` (logged, told to the GCS)."""
+        self.check_flying(deadline)
+        if self.settings.on_link_loss == "hold":
+            raise ExecutorError("the autopilot link was lost during the mission: holding position "
+                                "(--on-link-loss hold)", hold=True)
+        self.log(f"{self.name.upper()}: autopilot link back, {what} resumed (--on-link-loss resume)", "info", True)
 
     def script(self):
         s = self.settings

@@ -2,7 +2,8 @@
 
 Line-of-sight guidance (:class:`~companion.mission.setpoints.LosGuidance`) gives the target point
 and heading each period (``setpoint_rate_hz`` of the injected clock). While the autopilot's
-heartbeat is lost no setpoint is sent; they resume when it is back. Setpoints never get an ACK.
+heartbeat is lost no setpoint is sent; when it is back they resume, or the vehicle holds position
+(``on_link_loss``: resume, hold). Setpoints never get an ACK.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ class GuidedExecutor(FlightExecutor):
     """Stream look-ahead position targets in GUIDED until at the goal (horizontal and depth)."""
 
     name = "guided"
+    link_loss_note = "setpoints stopped (the autopilot holds its last target)"
 
     def __init__(self, *args, **kw) -> None:
         super().__init__(*args, **kw)
@@ -60,16 +62,14 @@ class GuidedExecutor(FlightExecutor):
         self.expected_mode = MODES["GUIDED"]
         period = 1.0 / self.settings.setpoint_rate_hz
         deadline = self.now + self.settings.mission_timeout_s
-        paused = False
         next_t = self.now
         while True:
             if not self.link_alive():
-                paused = True  # the run loop's watchdog already said so (STATUSTEXT + log line)
+                # The run loop's watchdog already said so (STATUSTEXT + log line).
                 yield from self.wait(self.link_alive)
+                self.after_link_loss(deadline, "setpoints")
+                next_t = self.now
                 continue
-            if paused:
-                paused = False
-                self.log("GUIDED: autopilot back, setpoints resumed")
             self.check_flying(deadline)
             sp = guidance.update(st.north_m, st.east_m)
             near_depth = st.depth_m is not None and abs(st.depth_m - depth) <= max(0.5, route.acceptance_radius_m)
