@@ -170,3 +170,52 @@ def test_a_restarted_companion_leaves_a_different_mission_alone():
     assert "already armed in AUTO, flying a mission that is not the planned one" in ex.outcome.reason
     assert not [m for m in again.sent if m.get_type() in ("MISSION_COUNT", "MISSION_ITEM_INT")]
     assert ls.emu.ap.armed  # left flying its own mission
+
+
+# -- ADRC: a 5 s cut is longer than the autopilot's pilot-input timeout ------------------------------------------
+
+def _adrc_cut(params: dict[str, float] | None = None):
+    from companion.executors.adrc import AdrcExecutor
+
+    route, spec = route_for(SIMPLE)
+    cut = {"on": False}
+    said: list[str] = []
+
+    def drop(direction: str, msg) -> bool:
+        if cut["on"] and direction == "down" and msg.get_type() == "STATUSTEXT":
+            said.append(msg.text)  # what the autopilot said while nobody heard
+        return cut["on"]
+
+    ls = Lockstep(SIMPLE, drop=drop, params=params)
+    ls.origin = spec.origin
+    ex = AdrcExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
+                      settings=ExecutorSettings(mission_timeout_s=200.0))
+    ls.start(ex)
+    ls.run(60.0, until=lambda: ex.overriding and ex.steps > 300)
+    assert ex.overriding and not ex.done
+    cut["on"] = True
+    ls.run(3.0)          # the watchdog's heartbeat timeout (3 s)
+    ls.alive = False
+    ls.run(2.0)          # the rest of the 5 s cut
+    cut["on"], ls.alive = False, True
+    return ls, ex, route, said
+
+
+def test_an_adrc_cut_longer_than_fs_pilot_timeout_disarms_and_is_reported():
+    ls, ex, _, said = _adrc_cut()  # FS_PILOT_INPUT 2 (disarm), FS_PILOT_TIMEOUT 3 s: ArduSub's defaults
+    ls.run(2.0)
+    assert "Lost manual control" in said and not ls.emu.ap.armed
+    assert ex.done and not ex.outcome.success
+    assert ex.outcome.reason == f"the vehicle disarmed during the mission: {DURING_LINK_LOSS}"
+
+
+def test_adrc_resumes_after_a_cut_when_the_pilot_failsafe_only_centres_the_sticks():
+    # FS_PILOT_INPUT 1: warn, neutral sticks. The overrides (from SYSID_MYGCS) are GCS contact too, so
+    # a cut of FS_GCS_TIMEOUT (5 s) also trips the GCS failsafe: off here, shown by the bench.
+    ls, ex, route, said = _adrc_cut({"FS_PILOT_INPUT": 1, "FS_GCS_ENABLE": 0})
+    assert "Lost manual control" in said and ls.emu.ap.armed
+    steps = ex.steps
+    ls.run(200.0)
+    assert ex.outcome.success, ex.outcome
+    assert ex.steps > steps + 100
+    assert distance_ne((ls.state.north_m, ls.state.east_m), route.goal_ned) < 1.0
