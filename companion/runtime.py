@@ -207,7 +207,7 @@ class Companion:
         self._pilot_mav = mavlink.MAVLink(None, config.pilot_sysid, OWN_COMPONENT)
         self.monitor = HeartbeatMonitor(timeout_s=config.heartbeat_timeout_s)
         self._hb = Periodic(period_s=1.0)
-        self._counters_due = Periodic(period_s=COUNTERS_PERIOD_S)
+        self._counters_next_s: float | None = None  # the first record after one period (not all zeros)
         self._counters_failed = False
         self._stopping = False
         self.executor: Executor | None = None
@@ -556,8 +556,12 @@ class Companion:
             doing = getattr(ex, "link_loss_note", "") if self.flying else ""
             self.log(f"autopilot heartbeat lost (> {self.cfg.heartbeat_timeout_s:g} s)" + (f": {doing}" if doing else ""),
                      level="warning", gcs=True)
-        if self.recorder is not None and self._counters_due.due(now):
-            self.record_counters()
+        if self.recorder is not None:
+            if self._counters_next_s is None:
+                self._counters_next_s = now + COUNTERS_PERIOD_S
+            elif now >= self._counters_next_s:
+                self._counters_next_s = max(self._counters_next_s + COUNTERS_PERIOD_S, now)
+                self.record_counters()
         if self.monitor.alive and (self._streams_sent_s is None or now - self._streams_sent_s >= STREAM_REFRESH_S):
             self._request_streams(now)
         ex = self.executor
