@@ -219,3 +219,44 @@ def test_adrc_resumes_after_a_cut_when_the_pilot_failsafe_only_centres_the_stick
     assert ex.outcome.success, ex.outcome
     assert ex.steps > steps + 100
     assert distance_ne((ls.state.north_m, ls.state.east_m), route.goal_ned) < 1.0
+
+
+# -- the emulator's GCS failsafe counts only SYSID_MYGCS, never the companion's own heartbeat ------------------
+
+def _heartbeat(mav_type: int):
+    return M.MAVLink_heartbeat_message(mav_type, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
+
+
+def test_the_emulators_gcs_contact_is_only_sysid_mygcs():
+    from companion.campaign.trial import Wire
+    from companion.mavlink.heartbeat import companion_heartbeat
+    from sitl.emulator import Emulator, EmulatorConfig
+    from sitl_harness import REPO
+
+    emu = Emulator(EmulatorConfig(mission_file=REPO / SIMPLE, seed=1))
+    wire = Wire()
+    emu.handle(wire(companion_heartbeat(), (1, 191)))       # ours: vehicle id, component 191
+    emu.handle(wire(_heartbeat(M.MAV_TYPE_GCS), (254, 190)))  # a GCS that is not SYSID_MYGCS (255)
+    assert emu.ap.gcs_last_s is None
+    emu.handle(wire(_heartbeat(M.MAV_TYPE_GCS), (255, 190)))
+    assert emu.ap.gcs_last_s == emu.ap.now_s
+
+
+def test_the_companions_heartbeats_do_not_hold_off_the_gcs_failsafe():
+    from companion.campaign.trial import Wire
+    from companion.mavlink.heartbeat import companion_heartbeat
+    from sitl.emulator import Emulator, EmulatorConfig
+    from sitl_harness import REPO
+
+    emu = Emulator(EmulatorConfig(mission_file=REPO / SIMPLE, seed=1))  # FS_GCS_ENABLE 2, FS_GCS_TIMEOUT 5 s
+    wire = Wire()
+    emu.handle(wire(_heartbeat(M.MAV_TYPE_GCS), (255, 190)))  # the GCS was there once ...
+    assert emu.ap.arm(force=True)
+    texts: list[str] = []
+    beat = 0.0
+    while emu.time_s < 8.0 and emu.ap.armed:
+        if emu.time_s >= beat:  # ... then only the companion, at 1 Hz
+            emu.handle(wire(companion_heartbeat(), (1, 191)))
+            beat += 1.0
+        texts += [m.text for m in emu.step() if m.get_type() == "STATUSTEXT"]
+    assert "GCS Failsafe" in texts and not emu.ap.armed

@@ -8,8 +8,9 @@ it again and compares; a try counts as completed when the read-back equals what 
 
 Prints one row per loss rate: tries completed/attempted, datagrams dropped vs delivered by the
 proxy, the client's link counters (sequence gaps = frames it saw lost), crashes (must be 0).
-Not measured here yet (runtime behaviour): parameter fetch through the
-companion, guided/adrc flights, link cuts and the one-hour soak.
+Link cuts (the autopilot link for 5 s, a GCS link for 8 s, mid-mission): one row per scenario,
+and a SIGKILLed companion restarted (:mod:`companion.bench.link_cuts`). Not measured here yet: parameter fetch through the companion,
+guided/adrc flights at 10 % loss and the one-hour soak.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from companion.argtypes import non_negative_int, positive_float, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("reliability", help="mission upload through a lossy link (seeded fault proxy)")
+    p = sub.add_parser("reliability", help="mission upload through a lossy link (seeded fault proxy), link cuts")
     p.add_argument("--tries", type=positive_int, default=100, help="uploads per loss rate (default 100)")
     p.add_argument("--loss", type=float, action="append", default=None, metavar="P",
                    help="loss rate each way, repeatable (default 0.2 and 0.3)")
@@ -37,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="uploader's wait before a retry (default 0.3 s; the protocol default is 1.5 s)")
     p.add_argument("--retries", type=positive_int, default=10, help="uploader retries per step (default 10)")
     p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--table", choices=("all", "uploads", "link-cuts"), default="all",
+                   help="which tables to run (default all)")
     p.set_defaults(func=run)
 
 
@@ -152,6 +155,29 @@ def upload_trials(tries: int, *, loss: float, duplicate: float = 0.0, reorder: f
 
 
 def run(args: argparse.Namespace) -> int:
+    bad = 0
+    if args.table in ("all", "uploads"):
+        bad += _upload_table(args)
+    bad += _link_cut_table(args)
+    return 1 if bad else 0
+
+
+# -- link cuts (helper linkloss: companion/bench/link_cuts.py) -----------------------------------------
+def _link_cut_table(args: argparse.Namespace) -> int:
+    if args.table not in ("all", "link-cuts"):
+        return 0
+    from companion.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
+
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())}; link cuts (vehicle seconds; the companion's "
+          "clock runs at the emulator's speed-up x)")
+    crashes = print_link_cut_table(link_cut_rows(seed=max(1, args.seed)))
+    crashes += print_restart_row(seed=max(1, args.seed))
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end")
+    return crashes
+# -- end of link cuts ----------------------------------------------------------------------------------------
+
+
+def _upload_table(args: argparse.Namespace) -> int:
     losses = args.loss or [0.2, 0.3]
     print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} (2-core machine, shared); {args.tries} tries per row; "
           f"uploader timeout {args.timeout:g} s, {args.retries} retries; duplicate {args.duplicate:g}, "
@@ -172,4 +198,4 @@ def run(args: argparse.Namespace) -> int:
         for f in r.failures[:3]:
             print(f"    failed: {f}")
         bad += r.crashes
-    return 1 if bad else 0
+    return bad
