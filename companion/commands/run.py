@@ -23,6 +23,7 @@ and hold position. CONN is a pymavlink connection string: udpin:HOST:PORT, udpou
 tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE:BAUD.
 
 --config FILE (TOML) takes the same keys as the flags (dashes or underscores); flags win.
+
 Autopilot link loss (no HEARTBEAT for --heartbeat-timeout): setpoints/overrides stop and the GCS is
 told; when the link is back, auto carries on (the autopilot flew on by itself), guided and adrc resume
 or hold as --on-link-loss says. Restart: a companion started with --mission (auto) while the vehicle is
