@@ -260,3 +260,14 @@ def test_the_companions_heartbeats_do_not_hold_off_the_gcs_failsafe():
             beat += 1.0
         texts += [m.text for m in emu.step() if m.get_type() == "STATUSTEXT"]
     assert "GCS Failsafe" in texts and not emu.ap.armed
+
+
+def test_a_bad_on_link_loss_is_a_one_line_error():
+    import subprocess
+    import sys
+
+    from sitl_harness import REPO
+
+    r = subprocess.run([sys.executable, "-m", "companion", "run", "--on-link-loss", "later", "--no-log"], cwd=REPO,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--on-link-loss" in r.stderr, r.stderr
