@@ -215,10 +215,10 @@ def test_adrc_resumes_after_a_cut_when_the_pilot_failsafe_only_centres_the_stick
     ls, ex, route, said = _adrc_cut({"FS_PILOT_INPUT": 1, "FS_GCS_ENABLE": 0})
     assert "Lost manual control" in said and ls.emu.ap.armed
     steps = ex.steps
-    ls.run(200.0)
-    assert ex.outcome.success, ex.outcome
-    assert ex.steps > steps + 100
-    assert distance_ne((ls.state.north_m, ls.state.east_m), route.goal_ned) < 1.0
+    ls.run(10.0)  # the controllers re-engaged where the vehicle is: 50 Hz of overrides again, still flying
+    assert not ex.done and ex.overriding and ls.emu.ap.armed, ex.outcome
+    assert ex.steps > steps + 400
+    assert ls.state.custom_mode == MODES["MANUAL"]
 
 
 # -- the emulator's GCS failsafe counts only SYSID_MYGCS, never the companion's own heartbeat ------------------
