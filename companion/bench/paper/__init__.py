@@ -59,8 +59,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['row']:<16} {r['speed_m_s']:>4g} m/s  time {r['mission_time_s'] or 0:6.1f} s  energy "
               f"{r['energy_wh'] or 0:6.3f} Wh  dangerous {r['dangerous_passes_total']}  collisions {r['collisions_total']}")
     rtf = res["trial_real_time_factor"]
-    way = "process trials (emulator + companion CPU)" if res["settings"]["processes"] else "in-process trials"
-    print(f"{way}: {rtf:.0f}x real time per core (target >= 150x: {'met' if rtf >= 150 else 'UNMET'}); "
+    if res["settings"]["processes"]:
+        way, target = "process trials (emulator + companion CPU)", ""
+    else:
+        way, target = "in-process trials", f" (target >= 150x: {'met' if rtf >= 150 else 'UNMET'})"
+    print(f"{way}: {rtf:.0f}x real time per core{target}; "
           f"load {res['load_start']} -> {res['load_end']}; wall {res['wall_s']:.0f} s")
     print(f"wrote {report}, {Path(args.out) / 'results.json'} and figures")
     return 0

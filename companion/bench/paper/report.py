@@ -309,8 +309,9 @@ def markdown(res: dict[str, Any], paper: dict[str, Any] | None, command: str, fi
              f"Command: `{command}`  ", f"Machine: {machine()}; load (1/5/15 min) at start {res['load_start']}, at end "
              f"{res['load_end']}; workers {res['workers']}; wall {res['wall_s']:.0f} s.  ",
              f"Trials: {len(res['flights'])} flights, {res['trial_sim_s']:.0f} s of vehicle time in {res['trial_cpu_s']:.1f}"
-             f" CPU s = {_n(rtf, 0)}x real time per core {how} (target >= 150x: "
-             f"{'met' if rtf and rtf >= 150 else 'UNMET'}).", ""]
+             f" CPU s = {_n(rtf, 0)}x real time per core {how}" + (
+                 "." if res["settings"].get("processes") else
+                 f" (target >= 150x: {'met' if rtf and rtf >= 150 else 'UNMET'})."), ""]
     if paper is None:
         lines += ["The paper's tables (../shared/paper/tables.json) are absent: paper columns are empty.", ""]
     lines += planning_section(res, paper) + flight_section(res, paper) + scaling_section(res)
