@@ -20,8 +20,8 @@ multiplications, additions of zero and clips, in the same order), so a plan is i
 either store for the same seed (tests compare them bit for bit).
 
 Memory: dense 4 tables x 64 bytes per cell (pheromone, eq. 4 deposit, eq. 9/10 batch sums);
-sparse 8 (slot) + 8 (background) bytes per cell + 8 x 8 per row for the pheromone and the deposit
-(+ 2 x 64 in batch mode) + 8 (owner) per row.
+sparse 8 (slot) + 8 (background) bytes per cell, and per stored row 64 (pheromone) + 64 (deposit)
++ 8 (owner), + 128 in batch mode (eq. 9/10 sums).
 """
 
 from __future__ import annotations
