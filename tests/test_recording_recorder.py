@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import re
@@ -35,6 +36,11 @@ def _read_all(path):
     return summary, msgs
 
 
+def _frame(data: bytes) -> bytes:
+    """The frame bytes of one ``mavlink_raw/*`` message (JSON, base64 ``frame``)."""
+    return base64.b64decode(json.loads(data)["frame"], validate=True)
+
+
 @pytest.fixture
 def recorded(tmp_path):
     frames = synthetic_frames(600, seed=3)
@@ -58,7 +64,7 @@ def test_file_is_named_by_utc_start_time_in_log_dir(tmp_path):
 def test_every_frame_is_logged_in_order_with_summary(recorded):
     rec, frames = recorded
     summary, msgs = _read_all(rec.path)
-    raw = [m.data for s, c, m in msgs if c.topic == "mavlink_raw/master/in"]
+    raw = [_frame(m.data) for s, c, m in msgs if c.topic == "mavlink_raw/master/in"]
     assert raw == [r for _, r in frames]
     assert rec.frames_recorded == len(frames)
     assert summary.statistics.message_count == rec.messages_written == len(msgs)
@@ -136,11 +142,9 @@ def test_schemas_are_valid_json_schema_and_messages_conform(tmp_path):
         validators[sid] = validator(doc)
     seen = set()
     for schema, channel, m in msgs:
-        if channel.message_encoding == "json":
-            validators[schema.id].validate(json.loads(m.data))
-            seen.add(schema.name)
-        else:
-            assert channel.schema_id == 0 and channel.message_encoding == "mavlink"
+        assert channel.message_encoding == "json", channel.topic
+        validators[schema.id].validate(json.loads(m.data))
+        seen.add(schema.name)
     assert {"foxglove.Grid", "foxglove.SceneUpdate", "foxglove.Log", "foxglove.PoseInFrame",
             "companion.Mission", "companion.ParameterSet", "companion.ControlState"} <= seen
 
@@ -343,5 +347,5 @@ def test_undecodable_frames_are_kept_raw_only(tmp_path):
         rec.record_frame("master", "in", wrong_length)
     _, msgs = _read_all(rec.path)
     assert [c.topic for _, c, _ in msgs if c.topic not in ("/tf", "/tf_static")] == ["mavlink_raw/master/in"] * 3
-    assert [m.data for _, c, m in msgs if c.topic not in ("/tf", "/tf_static")] == [b"\x01\x02", unknown_id,
-                                                                                   wrong_length]
+    assert [_frame(m.data) for _, c, m in msgs if c.topic not in ("/tf", "/tf_static")] == [b"\x01\x02", unknown_id,
+                                                                                           wrong_length]

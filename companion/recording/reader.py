@@ -27,6 +27,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from companion.errors import LogFileError
+from companion.recording.rawframe import frame_bytes
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RAW_PREFIX = "mavlink_raw/"
@@ -214,7 +215,8 @@ class LogReader:
 
     def raw_frames(self, *, link: str | None = None, direction: str | None = None,
                    start_ns: int | None = None, end_ns: int | None = None) -> Iterator[tuple[int, str, str, bytes]]:
-        """Raw MAVLink frames as (log_time_ns, link, direction, frame bytes) in log-time order."""
+        """Raw MAVLink frames as (log_time_ns, link, direction, frame bytes) in log-time order, from
+        logs of either raw-frame format (:mod:`companion.recording.rawframe`)."""
         topics = []
         for topic in self.channels():
             if not topic.startswith(RAW_PREFIX):
@@ -226,7 +228,7 @@ class LogReader:
             return
         for m in self.iter_messages(topics, start_ns=start_ns, end_ns=end_ns):
             lnk, _, dirn = m.topic[len(RAW_PREFIX):].rpartition("/")
-            yield m.log_time_ns, lnk, dirn, m.data
+            yield m.log_time_ns, lnk, dirn, frame_bytes(m.data, m.encoding, where=f"{self.path}: {m.topic}")
 
     def mavlink_messages(self, names: Iterable[str] | None = None, *, direction: str | None = None
                          ) -> Iterator[tuple[int, str, dict[str, Any]]]:

@@ -5,8 +5,9 @@ Layout of a file (all JSON channels carry a JSON Schema; see :mod:`companion.rec
 ============================== ===================== ==========================================
 topic                          schema                content
 ============================== ===================== ==========================================
-``mavlink_raw/{link}/{in|out}`` none (encoding        the exact frame bytes (MAVLink 1 or 2, with
-                               ``mavlink``)           extensions and signature) for replay/tlog
+``mavlink_raw/{link}/{in|out}`` companion.MavlinkFrame the exact frame bytes (MAVLink 1 or 2, with
+                                                     extensions) base64 in ``frame``, header ids,
+                                                     name (see :mod:`.rawframe`) for replay/tlog
 ``mavlink/{sys}/{comp}/{MSG}`` ``mavlink.{MSG}``     decoded message, ``<field>_enum`` names and
                                                      ``_meta`` (link, direction, ids, seq)
 ``/vehicle/location``          foxglove.LocationFix  from GLOBAL_POSITION_INT (received frames)
@@ -66,15 +67,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import RecordingError
 from companion.planning import geo
-from companion.recording import foxglove, schemas
+from companion.recording import foxglove, rawframe, schemas
 from companion.recording.mavjson import MAVLINK_MAP, MessageCodec, encode_json_bytes, parse_frame, sanitize
 from companion.recording.naming import reserve_log_path
 from companion.recording.writer import FastWriter, compression_type, open_log_file
 
 Clock = Callable[[], int]
 
-RAW_ENCODING = "mavlink"
-"""Message encoding of the raw channels: each message is exactly one MAVLink frame (v1 or v2)."""
+RAW_ENCODING = rawframe.ENCODING
+"""Message encoding of the raw channels (JSON, the frame base64 inside; see :mod:`.rawframe`)."""
 
 class Recorder:
     """Writes one MCAP log: MAVLink frames (raw + JSON), derived Foxglove views and companion state.
@@ -121,7 +122,7 @@ class Recorder:
         """Number of :meth:`record_frame` calls (one per MAVLink frame)."""
         self.messages_written = 0
         """MCAP messages written on every channel."""
-        self._raw_channels: dict[tuple[str, str], int] = {}
+        self._raw_channels: dict[tuple[str, str], tuple[int, bytes]] = {}
         self._json_channels: dict[tuple[int, int, type], tuple[int, MessageCodec, str]] = {}
         self._codecs: dict[type, MessageCodec] = {}
         self._schema_ids: dict[str, int] = {}
@@ -222,15 +223,15 @@ class Recorder:
             self._topic_channels[topic] = cid
         return cid
 
-    def _raw_channel(self, link: str, direction: str) -> int:
+    def _raw_channel(self, link: str, direction: str) -> tuple[int, bytes]:
         if direction not in ("in", "out"):
             raise RecordingError(f"direction must be 'in' or 'out', not {direction!r}")
         cid = self._writer.register_channel(
-            f"mavlink_raw/{link}/{direction}", RAW_ENCODING, 0,
+            f"mavlink_raw/{link}/{direction}", RAW_ENCODING, self._schema_id(rawframe.SCHEMA_NAME, rawframe.SCHEMA),
             {"link": link, "direction": direction,
-             "format": "one MAVLink v1/v2 frame per message, exact bytes as on the wire"})
-        self._raw_channels[(link, direction)] = cid
-        return cid
+             "format": "one MAVLink v1/v2 frame per message, exact bytes as on the wire, base64 in 'frame'"})
+        entry = self._raw_channels[(link, direction)] = (cid, rawframe.tail(link, direction))
+        return entry
 
     def _mavlink_channel(self, sysid: int, compid: int, msg_cls: type) -> tuple[int, MessageCodec, str]:
         codec = self._codecs.get(msg_cls)
@@ -274,11 +275,10 @@ class Recorder:
         with self._lock:
             if self._closed:
                 return
-            cid = self._raw_channels.get((link, direction))
-            if cid is None:
-                cid = self._raw_channel(link, direction)
-            put = self._writer.put
-            put(cid, t_ns, raw)
+            entry = self._raw_channels.get((link, direction))
+            if entry is None:
+                entry = self._raw_channel(link, direction)
+            self._writer.put(entry[0], t_ns, rawframe.encode(raw, entry[1]))
             self.messages_written += 1
             self.frames_recorded += 1
             self._pending += 1
