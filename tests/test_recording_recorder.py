@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion.bench.recording import synthetic_frames
 from companion.planning.grid import make_grid
 from companion.recording.recorder import Recorder
-from companion.recording.schemas import message_schema
+from companion.recording.schemas import FOXGLOVE_SCHEMAS, message_schema
 
 
 class FakeClock:
@@ -349,3 +349,31 @@ def test_undecodable_frames_are_kept_raw_only(tmp_path):
     assert [c.topic for _, c, _ in msgs if c.topic not in ("/tf", "/tf_static")] == ["mavlink_raw/master/in"] * 3
     assert [_frame(m.data) for _, c, m in msgs if c.topic not in ("/tf", "/tf_static")] == [b"\x01\x02", unknown_id,
                                                                                            wrong_length]
+
+
+def test_enum_fields_declare_their_names_as_foxglove_schemas_do(recorded):
+    """``title`` = the enum and ``oneOf`` const/title per value (Foxglove shows the names beside the
+    values); bitmasks list their bits in the description instead."""
+    rec, _ = recorded
+    with open(rec.path, "rb") as f:
+        stored = {s.name: json.loads(s.data) for s in make_reader(f).get_summary().schemas.values()}
+    hb = stored["mavlink.HEARTBEAT"]["properties"]
+    assert hb["type"]["title"] == "MAV_TYPE"
+    assert {"const": mavlink.MAV_TYPE_SUBMARINE, "title": "MAV_TYPE_SUBMARINE"} in hb["type"]["oneOf"]
+    assert {"const": 3, "title": "MAV_AUTOPILOT_ARDUPILOTMEGA"} in hb["autopilot"]["oneOf"]
+    assert {"const": 4, "title": "MAV_STATE_ACTIVE"} in hb["system_status"]["oneOf"]
+    assert "oneOf" not in hb["base_mode"] and "128 MAV_MODE_FLAG_SAFETY_ARMED" in hb["base_mode"]["description"]
+    assert "oneOf" not in hb["custom_mode"]  # no enum in the dialect
+    item = message_schema(mavlink.MAVLink_mission_item_message)["properties"]
+    assert {"const": 16, "title": "MAV_CMD_NAV_WAYPOINT"} in item["command"]["oneOf"]
+    assert {"const": 3, "title": "MAV_FRAME_GLOBAL_RELATIVE_ALT"} in item["frame"]["oneOf"]
+    assert {"const": 3, "title": "WARNING"} in FOXGLOVE_SCHEMAS["foxglove.Log"]["properties"]["level"]["oneOf"]
+
+
+def test_a_value_outside_the_enum_is_stored_as_it_is(tmp_path):
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    with Recorder(tmp_path, background_flush=False) as rec:
+        rec.record_frame("master", "in", mavlink.MAVLink_heartbeat_message(200, 3, 0, 0, 4, 3).pack(enc))
+    _, msgs = _read_all(rec.path)
+    hb = next(json.loads(m.data) for _, c, m in msgs if c.topic == "mavlink/1/1/HEARTBEAT")
+    assert hb["type"] == 200 and "type_enum" not in hb and hb["autopilot_enum"] == "MAV_AUTOPILOT_ARDUPILOTMEGA"

@@ -1,8 +1,14 @@
 """JSON Schemas for the MCAP channels: one per MAVLink message type, plus Foxglove well-known ones.
 
 MAVLink schemas are generated from pymavlink's ardupilotmega (MAVLink 2) definitions: field types,
-units (in each field's description), enum names (an extra ``<field>_enum`` string property, as the
-Foxglove MAVLink bridge does) and a ``_meta`` block (link, direction, ids, sequence number).
+units (in each field's description), enum names and a ``_meta`` block (link, direction, ids,
+sequence number). Enum names are kept twice: in the schema, as Foxglove's own schemas declare enums
+(``"title": <enum>`` and ``"oneOf": [{"const": value, "title": name}, ...]``, which Foxglove turns
+into named constants shown beside the value), and in the message, as an extra ``<field>_enum``
+string (as the Foxglove MAVLink bridge does). Bitmask fields (e.g. HEARTBEAT base_mode) list their
+bits in the description instead (a oneOf cannot name combinations); their ``_enum`` string joins
+the set flags with ``|``. A value the dialect does not name (a newer MAV_CMD, say) is stored as
+it is, without ``_enum``; such a message then does not match its field's ``oneOf``.
 
 JSON encoding rules (the recorder follows them, Foxglove reads JSON in JavaScript):
 - float fields: NaN and +-inf become ``null``;
@@ -69,13 +75,34 @@ def enum_names(enum: str, dialect: str = mavlink.__name__) -> dict[int, str]:
     return {int(v): e.name for v, e in entries.items() if not e.name.endswith("_ENUM_END")}
 
 
-def _field_schema(ftype: str, array_len: int, unit: str, enum: str, display: str) -> dict[str, Any]:
+def enum_one_of(enum: str, lo: int | None = None, hi: int | None = None,
+                dialect: str = mavlink.__name__) -> list[dict[str, Any]]:
+    """``oneOf`` alternatives naming a MAVLink enum's values (within ``lo``..``hi``, the field's range),
+    as Foxglove's JSON schemas declare enums: ``{"const": value, "title": name}``."""
+    return [{"const": v, "title": name} for v, name in sorted(enum_names(enum, dialect).items())
+            if (lo is None or v >= lo) and (hi is None or v <= hi)]
+
+
+def enum_integer(enum: str, description: str = "") -> dict[str, Any]:
+    """An integer property holding a value of MAVLink enum ``enum``, its names declared."""
+    prop: dict[str, Any] = {"type": "integer", "title": enum, "oneOf": enum_one_of(enum)}
+    if description:
+        prop["description"] = description
+    return prop
+
+
+def _field_schema(ftype: str, array_len: int, unit: str, enum: str, display: str,
+                  dialect: str = mavlink.__name__) -> dict[str, Any]:
     notes = []
     if unit:
         notes.append(f"unit: {unit}")
+    bitmask = bool(enum) and display == "bitmask"
     if enum:
-        notes.append(f"enum: {enum}" + (" (bitmask)" if display == "bitmask" else ""))
+        notes.append(f"enum: {enum}" + (" (bitmask)" if bitmask else ""))
     notes.append(f"MAVLink type: {ftype}" + (f"[{array_len}]" if array_len else ""))
+    if bitmask:
+        bits = ", ".join(f"{v} {name}" for v, name in sorted(enum_names(enum, dialect).items()))
+        notes.append(f"bits: {bits}")
     description = "; ".join(notes)
     if ftype == "char":
         return {"type": "string", "description": description}
@@ -88,6 +115,10 @@ def _field_schema(ftype: str, array_len: int, unit: str, enum: str, display: str
     else:
         lo, hi = _INT_RANGES[ftype]
         item = {"type": "integer", "minimum": lo, "maximum": hi}
+        if enum and not bitmask and not array_len:
+            alternatives = enum_one_of(enum, lo, hi, dialect)
+            if alternatives:  # an empty oneOf would match nothing
+                item.update(title=enum, oneOf=alternatives)
     if array_len:
         return {"type": "array", "items": item, "maxItems": array_len, "description": description}
     return {**item, "description": description}
@@ -103,7 +134,7 @@ def message_schema(msg_cls: type) -> dict[str, Any]:
     props: dict[str, Any] = {}
     for name, ftype in zip(msg_cls.fieldnames, msg_cls.fieldtypes):
         props[name] = _field_schema(ftype, lengths.get(name, 0), units.get(name, ""), enums.get(name, ""),
-                                    displays.get(name, ""))
+                                    displays.get(name, ""), msg_cls.__module__)
         if name in enums:
             props[f"{name}_enum"] = {
                 "type": "string",
@@ -135,6 +166,12 @@ _POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUA
 _COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
 
 
+def _fox_enum(title: str, *names: str) -> dict[str, Any]:
+    """A Foxglove enum field (values 0, 1, ... in order), declared as Foxglove's own schemas do."""
+    return {"type": "integer", "title": f"foxglove.{title}",
+            "oneOf": [{"const": i, "title": name} for i, name in enumerate(names)]}
+
+
 def _fox(name: str, props: dict[str, Any], description: str) -> dict[str, Any]:
     return {"$schema": JSON_SCHEMA_DRAFT, "title": f"foxglove.{name}", "description": description,
             "type": "object", "properties": props}
@@ -147,7 +184,8 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
         "longitude": {"type": "number", "description": "degrees"},
         "altitude": {"type": "number", "description": "metres above the WGS-84 ellipsoid / MSL"},
         "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
-        "position_covariance_type": {"type": "integer", "minimum": 0, "maximum": 3},
+        "position_covariance_type": _fox_enum("PositionCovarianceType", "UNKNOWN", "APPROXIMATED",
+                                              "DIAGONAL_KNOWN", "KNOWN"),
     }, "A navigation satellite fix for any Global Navigation Satellite System"),
     "foxglove.PoseInFrame": _fox("PoseInFrame", {
         "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE,
@@ -158,7 +196,7 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
     }, "A transform between two reference frames in 3D space"),
     "foxglove.Log": _fox("Log", {
         "timestamp": _TIME,
-        "level": {"type": "integer", "description": "0 UNKNOWN, 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL"},
+        "level": _fox_enum("LogLevel", "UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"),
         "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
         "line": {"type": "integer", "minimum": 0},
     }, "A log message"),
@@ -168,12 +206,15 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
         "cell_size": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}},
         "row_stride": {"type": "integer", "minimum": 0}, "cell_stride": {"type": "integer", "minimum": 0},
         "fields": {"type": "array", "items": {"type": "object", "properties": {
-            "name": {"type": "string"}, "offset": {"type": "integer"}, "type": {"type": "integer"}}}},
+            "name": {"type": "string"}, "offset": {"type": "integer"},
+            "type": _fox_enum("NumericType", "UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32",
+                              "FLOAT32", "FLOAT64")}}},
         "data": {"type": "string", "contentEncoding": "base64"},
     }, "A 2D grid of data"),
     "foxglove.SceneUpdate": _fox("SceneUpdate", {
         "deletions": {"type": "array", "items": {"type": "object", "properties": {
-            "timestamp": _TIME, "type": {"type": "integer"}, "id": {"type": "string"}}}},
+            "timestamp": _TIME, "type": _fox_enum("SceneEntityDeletionType", "MATCHING_ID", "ALL"),
+            "id": {"type": "string"}}}},
         "entities": {"type": "array", "items": {"type": "object", "properties": {
             "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
             "lifetime": _TIME, "frame_locked": {"type": "boolean"},
@@ -182,7 +223,8 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
             "spheres": {"type": "array", "items": {"type": "object", "properties": {
                 "pose": _POSE, "size": _VEC3, "color": _COLOR}}},
             "lines": {"type": "array", "items": {"type": "object", "properties": {
-                "type": {"type": "integer"}, "pose": _POSE, "thickness": {"type": "number"},
+                "type": _fox_enum("LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"), "pose": _POSE,
+                "thickness": {"type": "number"},
                 "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": _VEC3},
                 "color": _COLOR}}},
         }}},
@@ -230,11 +272,13 @@ PLANNER_SCHEMA = generic_schema("companion.PlannerResult", "a planner run", {
     "convergence": {"type": "array", "items": {"type": "number"},
                     "description": "best path length (cells) after each iteration; null before one is found"}})
 _MISSION_ITEM = {"type": "object", "properties": {
-    **{k: {"type": "integer"} for k in ("seq", "frame", "command", "current", "autocontinue", "x", "y",
-                                        "mission_type", "target_system", "target_component")},
+    **{k: {"type": "integer"} for k in ("seq", "current", "autocontinue", "x", "y", "target_system",
+                                        "target_component")},
+    "frame": enum_integer("MAV_FRAME"), "command": enum_integer("MAV_CMD"),
+    "mission_type": enum_integer("MAV_MISSION_TYPE"),
     **{k: {"type": "number", "description": "null for NaN"} for k in ("param1", "param2", "param3", "param4", "z")}}}
 MISSION_SCHEMA = generic_schema("companion.Mission", "mission items (MISSION_ITEM_INT fields)", {
-    "mission_type": {"type": "integer"}, "items": {"type": "array", "items": _MISSION_ITEM}})
+    "mission_type": enum_integer("MAV_MISSION_TYPE"), "items": {"type": "array", "items": _MISSION_ITEM}})
 
 PARAMS_SCHEMA = generic_schema("companion.ParameterSet", "vehicle parameters", {
     "params": free_object("name -> value (null for NaN)"),
@@ -252,7 +296,13 @@ def check_foxglove_compatible(schema: dict[str, Any], path: str = "") -> list[st
     for name, prop in schema["properties"].items():
         where = f"{path}.{name}" if path else name
         ptype = prop.get("type")
-        if ptype in _SCALARS:
+        if "oneOf" in prop:  # Foxglove's enums: every alternative a numeric const (named by its title)
+            one_of = prop["oneOf"]
+            if not (isinstance(one_of, list) and one_of and all(
+                    isinstance(a.get("const"), (int, float)) and not isinstance(a.get("const"), bool)
+                    and isinstance(a.get("title"), str) for a in one_of)):
+                problems.append(f"{where}: oneOf alternatives must be numeric consts with a title")
+        elif ptype in _SCALARS:
             if ptype == "string" and prop.get("contentEncoding") not in (None, "base64"):
                 problems.append(f"{where}: unsupported contentEncoding")
         elif ptype == "object":
