@@ -27,7 +27,7 @@ from mcap.writer import CompressionType, Writer
 # (no recorder); the file itself is written here with mcap's public API.
 from companion.recording import foxglove
 from companion.recording.naming import reserve_log_path
-from companion.recording.schemas import FOXGLOVE_SCHEMAS, generic_schema
+from companion.recording.schemas import FOXGLOVE_SCHEMAS, LINK_COUNTERS, generic_schema
 
 _STATE_SCHEMA = generic_schema("sitl.TruthState", "emulator ground truth (NED metres, radians, body frame FRD)", {
     "time_s": {"type": "number", "description": "simulation time, s"},
@@ -70,8 +70,9 @@ _SUMMARY_SCHEMA = generic_schema("sitl.TruthSummary", "the emulator's final summ
                    "time_s": {"type": "number", "description": "simulated time of the closest point, s"},
                    "north_m": _NUMBER, "east_m": _NUMBER,
                    "gap_m": {"type": "number", "description": "hull-to-obstacle gap there, m (negative: overlap)"}}}},
-    "link": {"type": "object", "description": "the emulator's link counters (frames, bad CRC, loss, signing)"},
-    "rejected": {"type": "object", "description": "refused setpoints, commands and mission items, by kind"}})
+    "link": {**LINK_COUNTERS, "description": "the emulator's link counters (frames, bad CRC, loss, signing)"},
+    "rejected": {"type": "object", "description": "refused setpoints, commands and mission items, by kind",
+                 "properties": {k: {"type": "integer"} for k in ("setpoints", "commands", "mission_items")}}})
 
 
 def _json_safe(value: Any) -> Any:

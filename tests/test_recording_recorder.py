@@ -16,6 +16,7 @@ from companion.bench.recording import synthetic_frames
 from companion.planning.grid import make_grid
 from companion.recording.recorder import Recorder
 from companion.recording.schemas import FOXGLOVE_SCHEMAS, message_schema
+from schema_check import validator
 
 
 class FakeClock:
@@ -96,18 +97,6 @@ def test_json_channel_matches_raw_frame_decoding(recorded):
                 assert got == value, (msg.get_type(), name)
 
 
-def _validator_class(jsonschema):
-    """Draft 2020-12 with our two documented JSON conventions: a ``number`` may be null (NaN) and
-    an ``integer`` may be a decimal string (64-bit values beyond 2**53)."""
-    base = jsonschema.Draft202012Validator
-    checker = base.TYPE_CHECKER.redefine_many({
-        "number": lambda c, v: v is None or base.TYPE_CHECKER.is_type(v, "number"),
-        "integer": lambda c, v: (isinstance(v, str) and v.lstrip("-").isdigit())
-        or base.TYPE_CHECKER.is_type(v, "integer"),
-    })
-    return jsonschema.validators.extend(base, type_checker=checker)
-
-
 def _all_channels_log(tmp_path):
     """A log with every kind of channel the recorder writes."""
     occ = np.zeros((4, 5), bool)
@@ -130,16 +119,13 @@ def _all_channels_log(tmp_path):
 
 
 def test_schemas_are_valid_json_schema_and_messages_conform(tmp_path):
-    jsonschema = pytest.importorskip("jsonschema", reason="jsonschema (extra 'test') not installed")
+    """Every message matches its stored schema, which declares every field the message holds."""
     rec = _all_channels_log(tmp_path)
     summary, msgs = _read_all(rec.path)
-    validator = _validator_class(jsonschema)
     validators = {}
     for sid, schema in summary.schemas.items():
         assert schema.encoding == "jsonschema"
-        doc = json.loads(schema.data)
-        jsonschema.Draft202012Validator.check_schema(doc)
-        validators[sid] = validator(doc)
+        validators[sid] = validator(json.loads(schema.data))
     seen = set()
     for schema, channel, m in msgs:
         assert channel.message_encoding == "json", channel.topic

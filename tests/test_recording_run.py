@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
+import pytest
+from mcap.reader import make_reader
+from schema_check import validator
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.recording.process import ProcessRecorder
@@ -14,8 +18,12 @@ from companion.runtime import Companion, CompanionConfig
 MISSION = str(REPO / "missions" / "simple-20.toml")
 
 
-def test_a_real_runs_log_has_every_frame_the_links_carried(tmp_path):
-    emulator = SitlProcess("--mission", MISSION, "--seed", "1", speedup=20.0)
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """A real companion run (the ``companion run`` recorder) against the real emulator, which
+    writes its ground-truth log beside: (companion, recorder, truth log path)."""
+    tmp_path = tmp_path_factory.mktemp("run")
+    emulator = SitlProcess("--mission", MISSION, "--seed", "1", "--log-dir", str(tmp_path / "truth"), speedup=20.0)
     try:
         config = CompanionConfig(master=f"udpout:127.0.0.1:{emulator.port}",
                                  gcs=(f"udpout:127.0.0.1:{free_udp_port()}",), mission=MISSION, execute="auto",
@@ -34,6 +42,13 @@ def test_a_real_runs_log_has_every_frame_the_links_carried(tmp_path):
     finally:
         emulator.stop()
     assert result == [0], "the mission did not complete"
+    truth = sorted((tmp_path / "truth").glob("*.mcap"))
+    assert len(truth) == 1, truth
+    return companion, recorder, truth[0]
+
+
+def test_a_real_runs_log_has_every_frame_the_links_carried(real_run):
+    companion, recorder, _ = real_run
     log = open_log(recorder.path)
     assert log.complete
     channels = log.channels()
@@ -57,3 +72,32 @@ def test_a_real_runs_log_has_every_frame_the_links_carried(tmp_path):
     master = info["links"]["links"]["master"]
     assert master["frames_in"] == companion.router.master.frames_in and master["bad_crc"] == 0
     assert "link master: " in format_summary(info)
+
+
+def test_every_channel_of_a_real_run_matches_its_schema_which_declares_every_field(real_run):
+    """Both logs of a run (the companion's and the emulator's ground truth), every channel: its
+    messages validate against the stored schema, made strict (a field the schema does not declare
+    fails). Channels of up to 200 messages are checked whole; of longer ones (telemetry at 10-50 Hz,
+    ~10000 raw frames) 200 messages evenly spread from the first to the last, so the test stays fast
+    with jsonschema (~0.3 ms a message)."""
+    _, recorder, truth = real_run
+    for path in (recorder.path, truth):
+        log = open_log(path)
+        counts = {t: c.count for t, c in log.channels().items()}
+        validators, checked, seen = {}, {}, {}
+        with open(path, "rb") as f:
+            for schema, channel, m in make_reader(f).iter_messages():
+                assert channel.message_encoding == "json" and schema.encoding == "jsonschema", channel.topic
+                i = seen[channel.topic] = seen.get(channel.topic, -1) + 1
+                n = counts[channel.topic]
+                if n > 200 and i * 199 // (n - 1) == (i - 1) * 199 // (n - 1):  # keep the first of each 1/200th
+                    continue
+                v = validators.get(schema.id)
+                if v is None:
+                    v = validators[schema.id] = validator(json.loads(schema.data))
+                v.validate(json.loads(m.data))
+                checked[channel.topic] = checked.get(channel.topic, 0) + 1
+        assert checked == {t: min(n, 200) for t, n in counts.items()}
+    assert {"/planner/result", "/planner/scene", "/vehicle/mission", "mavlink_raw/master/in",
+            "mavlink/1/1/HEARTBEAT"} <= set(open_log(recorder.path).channels())
+    assert {"/truth/summary", "/truth/state"} <= set(open_log(truth).channels())

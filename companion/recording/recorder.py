@@ -211,7 +211,8 @@ class Recorder:
         sid = self._schema_ids.get(name)
         if sid is None:
             if schema is None:
-                schema = schemas.FOXGLOVE_SCHEMAS.get(name) or schemas.generic_schema(name)
+                schema = (schemas.FOXGLOVE_SCHEMAS.get(name) or schemas.COMPANION_SCHEMAS.get(name)
+                          or schemas.generic_schema(name))
             data = schema if isinstance(schema, bytes) else json.dumps(schema, separators=(",", ":")).encode()
             sid = self._schema_ids[name] = self._writer.register_schema(name, "jsonschema", data)
         return sid

@@ -166,6 +166,21 @@ _POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUA
 _COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
 
 
+_NUMBER: dict[str, Any] = {"type": "number"}
+_INTEGER: dict[str, Any] = {"type": "integer"}
+_STRING: dict[str, Any] = {"type": "string"}
+_BOOL: dict[str, Any] = {"type": "boolean"}
+
+
+def _array(items: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "array", "items": items}
+
+
+def _objects(**properties: dict[str, Any]) -> dict[str, Any]:
+    """An array of objects with these properties (Foxglove primitives, key/value pairs)."""
+    return _array({"type": "object", "properties": properties})
+
+
 def _fox_enum(title: str, *names: str) -> dict[str, Any]:
     """A Foxglove enum field (values 0, 1, ... in order), declared as Foxglove's own schemas do."""
     return {"type": "integer", "title": f"foxglove.{title}",
@@ -218,23 +233,31 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
         "entities": {"type": "array", "items": {"type": "object", "properties": {
             "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
             "lifetime": _TIME, "frame_locked": {"type": "boolean"},
-            "cubes": {"type": "array", "items": {"type": "object", "properties": {
-                "pose": _POSE, "size": _VEC3, "color": _COLOR}}},
-            "spheres": {"type": "array", "items": {"type": "object", "properties": {
-                "pose": _POSE, "size": _VEC3, "color": _COLOR}}},
-            "lines": {"type": "array", "items": {"type": "object", "properties": {
-                "type": _fox_enum("LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"), "pose": _POSE,
-                "thickness": {"type": "number"},
-                "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": _VEC3},
-                "color": _COLOR}}},
+            "cubes": _objects(pose=_POSE, size=_VEC3, color=_COLOR),
+            "spheres": _objects(pose=_POSE, size=_VEC3, color=_COLOR),
+            "lines": _objects(type=_fox_enum("LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"), pose=_POSE,
+                              thickness=_NUMBER, scale_invariant=_BOOL, points=_array(_VEC3), color=_COLOR,
+                              colors=_array(_COLOR), indices=_array(_INTEGER)),
+            "metadata": _objects(key=_STRING, value=_STRING),
+            "arrows": _objects(pose=_POSE, shaft_length=_NUMBER, shaft_diameter=_NUMBER, head_length=_NUMBER,
+                               head_diameter=_NUMBER, color=_COLOR),
+            "cylinders": _objects(pose=_POSE, size=_VEC3, bottom_scale=_NUMBER, top_scale=_NUMBER, color=_COLOR),
+            "triangles": _objects(pose=_POSE, points=_array(_VEC3), color=_COLOR, colors=_array(_COLOR),
+                                  indices=_array(_INTEGER)),
+            "texts": _objects(pose=_POSE, billboard=_BOOL, font_size=_NUMBER, scale_invariant=_BOOL, color=_COLOR,
+                              text=_STRING),
+            "models": _objects(pose=_POSE, scale=_VEC3, color=_COLOR, override_color=_BOOL, url=_STRING,
+                               media_type=_STRING, data={"type": "string", "contentEncoding": "base64"}),
         }}},
     }, "An update to the entities displayed in a 3D scene"),
 }
 
 
 def generic_schema(title: str, description: str = "", properties: dict[str, Any] | None = None) -> dict[str, Any]:
-    """An object schema for our own channels (planner, control, params, mission, truth); fields not
-    listed in ``properties`` are allowed (Foxglove shows them in Raw Messages)."""
+    """An object schema for our own channels (planner, control, params, mission, truth). Every field
+    the channel's messages hold is listed in ``properties`` (``tests/test_recording_schemas.py``
+    walks a real run's logs for any that is not); objects keyed by names (parameters, links) are
+    :func:`free_object` maps."""
     schema: dict[str, Any] = {"$schema": JSON_SCHEMA_DRAFT, "title": title, "type": "object",
                               "properties": dict(properties or {})}
     if description:
@@ -242,9 +265,10 @@ def generic_schema(title: str, description: str = "", properties: dict[str, Any]
     return schema
 
 
-def free_object(description: str = "") -> dict[str, Any]:
-    """A property holding an object with arbitrary keys (a map): ``properties`` is empty."""
-    out: dict[str, Any] = {"type": "object", "properties": {}}
+def free_object(description: str = "", values: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A property holding an object keyed by names (a map): ``properties`` is empty, each value
+    matches ``values`` (``additionalProperties``; Foxglove shows such maps in Raw Messages)."""
+    out: dict[str, Any] = {"type": "object", "properties": {}, "additionalProperties": values or {}}
     if description:
         out["description"] = description
     return out
@@ -265,7 +289,17 @@ PLANNER_SCHEMA = generic_schema("companion.PlannerResult", "a planner run", {
              "items": {"type": "object", "properties": {"row": {"type": "integer"}, "col": {"type": "integer"}}}},
     "path_ned": {"type": "array", "items": _NED_POINT, "description": "path cell centres, local NED"},
     "waypoints_ned": {"type": "array", "items": _NED_POINT, "description": "waypoints, local NED"},
-    "metrics": free_object("planner figures (length, runtime_s, lost_ants, ...)"),
+    "metrics": {"type": "object", "description": "planner figures", "properties": {
+        "success": {"type": "boolean"}, "message": {"type": "string", "description": "why it failed, or empty"},
+        "length": {"type": "number", "description": "path length, cells"},
+        "runtime_s": {"type": "number", "description": "planner run time, s"},
+        "lost_ants": {"type": "integer", "description": "ants that found no way (ant planners)"},
+        "convergence_iteration": {"type": "integer", "description": "iteration of the best path (ant planners)"},
+        "min_clearance_m": {"type": "number", "description": "waypoint line centre to obstacles, m"},
+        "min_hull_gap_m": {"type": "number", "description": "hull to obstacles along the waypoint line, m"},
+        "close_passes": {"type": "integer", "description": "places below the danger gap"},
+        "turns": {"type": "integer", "description": "turns of the waypoint line"},
+        "waypoint_length_m": {"type": "number", "description": "waypoint line length, m"}}},
     "origin": {"type": "object", "description": "WGS-84 position of the map's south-west corner (NED origin)",
                "properties": {"lat_deg": {"type": "number"}, "lon_deg": {"type": "number"},
                               "alt_m": {"type": "number"}}},
@@ -281,8 +315,27 @@ MISSION_SCHEMA = generic_schema("companion.Mission", "mission items (MISSION_ITE
     "mission_type": enum_integer("MAV_MISSION_TYPE"), "items": {"type": "array", "items": _MISSION_ITEM}})
 
 PARAMS_SCHEMA = generic_schema("companion.ParameterSet", "vehicle parameters", {
-    "params": free_object("name -> value (null for NaN)"),
-    "types": free_object("name -> MAV_PARAM_TYPE")})
+    "params": free_object("name -> value (null for NaN)", {"type": "number"}),
+    "types": free_object("name -> MAV_PARAM_TYPE", enum_integer("MAV_PARAM_TYPE"))})
+
+LINK_COUNTERS: dict[str, Any] = {"type": "object", "description": "what one link saw", "properties": {
+    "frames_in": _INTEGER, "frames_out": _INTEGER,
+    "bad_crc": {"type": "integer", "description": "garbage, truncated frames, bad CRC or length"},
+    "bad_signature": {"type": "integer", "description": "refused by the signing check"},
+    "send_errors": _INTEGER,
+    "lost": {"type": "integer", "description": "frames missing from sequence gaps"},
+    "lost_by_source": free_object('"sysid/compid" -> frames lost', _INTEGER)}}
+"""One link's counters (``companion.mavlink.link.LinkCounters``; the emulator's link has the same)."""
+
+LINK_COUNTERS_SCHEMA = generic_schema("companion.LinkCounters", "the router's link counters", {
+    "links": free_object("link name -> its counters", LINK_COUNTERS),
+    "forwarded": {"type": "integer", "description": "frames forwarded between links"},
+    "dropped": {"type": "integer", "description": "frames not forwarded (no route)"},
+    "refused_commands": {"type": "integer", "description": "commands refused from systems other than the GCS"}})
+
+COMPANION_SCHEMAS: dict[str, dict[str, Any]] = {s["title"]: s for s in (
+    CONTROL_SCHEMA, PLANNER_SCHEMA, MISSION_SCHEMA, PARAMS_SCHEMA, LINK_COUNTERS_SCHEMA)}
+"""The companion's own schemas by name (the recorder uses them when a caller gives only the name)."""
 
 
 _SCALARS = ("boolean", "string", "number", "integer")
