@@ -90,3 +90,10 @@ def test_installed_demo_flies_by_name_and_writes_logs_under_the_users_folder(ins
     assert any(n.endswith("-sitl-truth.mcap") for n in logs), logs  # the emulator child ran in our folder
     assert (tmp_path / "rel-out" / "demo-scene-2.png").is_file()
     assert "plot: rel-out/demo-scene-2.png" in proc.stdout
+
+
+def test_installed_bench_planning_finds_the_shipped_missions(installed, tmp_path):
+    proc = _companion(installed, "bench", "planning", "--maps", "simple-20", "--runs", "1", "--ablation-runs", "0",
+                      "--skip-extra", "--json", "--out", "rel-bench", cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert '"simple-20"' in proc.stdout and (tmp_path / "rel-bench" / "planning.json").is_file()

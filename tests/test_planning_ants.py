@@ -263,3 +263,20 @@ def test_start_on_goal_gives_one_cell_path(name):
     grid = make_grid(np.zeros((4, 4), dtype=bool))
     r = PLANNERS[name](grid, (1, 2), (1, 2), 0)
     assert r.success and r.path == ((1, 2),) and r.length == 0.0 and r.lost_ants == 0
+
+
+def test_bench_planning_takes_a_mission_file_by_path(tmp_path, capsys):
+    import json
+
+    from companion.cli import main
+
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "tiny.txt").write_text("000000\n000000\n001100\n001100\n000000\n000000\n")
+    (tmp_path / "tiny.toml").write_text('map = "maps/tiny.txt"\ncell_size_m = 1.0\ncruise_depth_m = 1.0\n'
+                                        'cruise_speed_m_s = 0.5\n[origin]\nlat = 0.0\nlon = 0.0\n'
+                                        '[start]\ncell = [5, 0]\n[goal]\ncell = [0, 5]\n'
+                                        '[vehicle]\nradius_m = 0.2\nsafety_margin_m = 0.1\n')
+    assert main(["bench", "planning", "--runs", "1", "--maps", str(tmp_path / "tiny.toml"), "--skip-extra",
+                 "--ablation-runs", "0", "--json", "--out", str(tmp_path / "out")]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert list(data["maps"]) == ["tiny"] and data["maps"]["tiny"]["planners"]["astar"]["success_rate"] == 1.0

@@ -47,7 +47,8 @@ from companion.planning.result import PlanResult
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED = REPO.parent / "shared"
-MISSIONS = REPO / "missions"
+MISSIONS = ("simple-20", "complex-30")
+"""The shipped missions every run includes (found through the package, as ``companion demo`` finds them)."""
 OTHER_RANKING = "printed" if ApfAcParams().ranking == "best" else "best"
 Planner = Callable[[GridMap, Cell, Cell, np.random.Generator], PlanResult]
 #: seeded planners in table order
@@ -148,19 +149,35 @@ def movingai_row(scen: Path) -> tuple[Cell, Cell, float]:
     return best
 
 
-def build_cases(names: list[str] | None) -> list[Case]:
+def _mission_case(name: str, path: Path) -> Case:
     from companion.mission.spec import load_mission
 
+    m = load_mission(path)
+    g = m.load_grid()
+    return Case(name, g, m.start, m.goal, plan_astar(g, m.start, m.goal).length)
+
+
+def build_cases(names: list[str] | None) -> list[Case]:
+    """The maps to run: ``names`` (None: all there are) are shipped missions, the classic map,
+    MovingAI map names, or mission files (``.toml``, named by their stem)."""
+    from companion.mission.shipped import resolve_mission
+
     cases: list[Case] = []
+    given: dict[str, str] = {}  # case name -> the --maps entry that asked for it
 
     def want(name: str) -> bool:
         return names is None or name in names
 
-    for mission in ("simple-20", "complex-30"):
+    for mission in MISSIONS:
         if want(mission):
-            m = load_mission(MISSIONS / f"{mission}.toml")
-            g = m.load_grid()
-            cases.append(Case(mission, g, m.start, m.goal, plan_astar(g, m.start, m.goal).length))
+            cases.append(_mission_case(mission, resolve_mission(mission)))
+    for entry in names or ():
+        path = resolve_mission(entry)
+        if entry not in MISSIONS and path.suffix == ".toml" and path.is_file():
+            if any(c.name == path.stem for c in cases):
+                raise CompanionError(f"two maps named {path.stem!r} ({given.get(path.stem, path.stem)} and {entry})")
+            cases.append(_mission_case(path.stem, path))
+            given[path.stem] = entry
     classic = SHARED / "benchmarks" / "paper-style" / "grid20_classic.txt"
     if want("grid20-classic"):
         if classic.is_file():
@@ -184,7 +201,7 @@ def build_cases(names: list[str] | None) -> list[Case]:
     elif names is None:
         print(f"skipping MovingAI maps: {mai} is absent", file=sys.stderr)
     if names:
-        known = {c.name for c in cases}
+        known = {c.name for c in cases} | set(given.values())
         missing = [n for n in names if n not in known]
         if missing:
             raise CompanionError(f"unknown or unavailable map(s): {', '.join(missing)}")
@@ -633,7 +650,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="seeds for the python-motion-planning speed comparison (default 3)")
     parser.add_argument("--out", default="out/bench-planning", help="output folder (default out/bench-planning)")
     parser.add_argument("--maps", nargs="+", metavar="NAME",
-                        help="only these maps (simple-20, complex-30, grid20-classic, MovingAI map names)")
+                        help="only these maps (simple-20, complex-30, grid20-classic, MovingAI map names, "
+                        "or mission files)")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object instead of the tables")
     parser.add_argument("--skip-extra", action="store_true",
                         help="skip the python-motion-planning comparison and the Berlin_1_256 run")
