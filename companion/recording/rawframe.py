@@ -50,24 +50,45 @@ _NAMES = {msgid: b',"name":"%s"' % cls.msgname.encode() for msgid, cls in MAVLIN
 _b64 = binascii.b2a_base64
 
 
-def tail(link: str, direction: str) -> bytes:
-    """The constant end of every message of one channel (computed once per channel)."""
-    return f',"link":{json.dumps(link)},"direction":{json.dumps(direction)}}}'.encode()
+class ChannelEncoder:
+    """Turns the frames of one raw channel into their JSON messages.
 
+    The part of a message that only depends on the frame's source and message id (ids, name,
+    link, direction) is made once per (sysid, compid, msgid) and kept (up to
+    :attr:`MAX_CACHED` of them: frames with garbage headers must not grow it without bound), so a
+    frame costs one base64 encoding and one ``%`` format (~0.7 us).
+    """
 
-def encode(raw: bytes, channel_tail: bytes) -> bytes:
-    """The JSON message of one frame; ``channel_tail`` from :func:`tail`."""
-    head = b'{"frame":"' + _b64(raw, newline=False) + b'"'
-    n = len(raw)
-    if n >= 10 and raw[0] == 0xFD:
-        msgid = raw[7] | raw[8] << 8 | raw[9] << 16
-        ids = b',"sysid":%d,"compid":%d,"msgid":%d,"seq":%d' % (raw[5], raw[6], msgid, raw[4])
-    elif n >= 6 and raw[0] == 0xFE:
-        msgid = raw[5]
-        ids = b',"sysid":%d,"compid":%d,"msgid":%d,"seq":%d' % (raw[3], raw[4], msgid, raw[2])
-    else:
-        return head + channel_tail
-    return head + ids + _NAMES.get(msgid, b"") + channel_tail
+    MAX_CACHED = 4096
+    __slots__ = ("tail", "_suffixes")
+
+    def __init__(self, link: str, direction: str) -> None:
+        self.tail = f',"link":{json.dumps(link)},"direction":{json.dumps(direction)}}}'.encode()
+        self._suffixes: dict[bytes, bytes] = {}
+
+    def _suffix(self, key: bytes) -> bytes:
+        if len(key) == 5:  # MAVLink 2: sysid, compid, 24-bit msgid
+            sysid, compid, msgid = key[0], key[1], key[2] | key[3] << 8 | key[4] << 16
+        else:
+            sysid, compid, msgid = key
+        suffix = b',"sysid":%d,"compid":%d,"msgid":%d' % (sysid, compid, msgid) + _NAMES.get(msgid, b"") + self.tail
+        if len(self._suffixes) < self.MAX_CACHED:
+            self._suffixes[key] = suffix
+        return suffix
+
+    def __call__(self, raw: bytes) -> bytes:
+        """The JSON message of one frame (``raw``: the exact bytes)."""
+        n = len(raw)
+        if n >= 10 and raw[0] == 0xFD:
+            key, seq = raw[5:10], raw[4]
+        elif n >= 6 and raw[0] == 0xFE:
+            key, seq = raw[3:6], raw[2]
+        else:  # no MAVLink header: the bytes alone
+            return b'{"frame":"' + _b64(raw, newline=False) + b'"' + self.tail
+        suffix = self._suffixes.get(key)
+        if suffix is None:
+            suffix = self._suffix(key)
+        return b'{"frame":"%s","seq":%d%s' % (_b64(raw, newline=False), seq, suffix)
 
 
 def frame_bytes(data: bytes, encoding: str, *, where: str = "") -> bytes:

@@ -122,7 +122,8 @@ class Recorder:
         """Number of :meth:`record_frame` calls (one per MAVLink frame)."""
         self.messages_written = 0
         """MCAP messages written on every channel."""
-        self._raw_channels: dict[tuple[str, str], tuple[int, bytes]] = {}
+        # (link, direction) -> raw channel id, its frame encoder, the end of its frames' JSON ``_meta``
+        self._raw_channels: dict[tuple[str, str], tuple[int, rawframe.ChannelEncoder, bytes]] = {}
         self._json_channels: dict[tuple[int, int, type], tuple[int, MessageCodec, str]] = {}
         self._codecs: dict[type, MessageCodec] = {}
         self._schema_ids: dict[str, int] = {}
@@ -224,14 +225,15 @@ class Recorder:
             self._topic_channels[topic] = cid
         return cid
 
-    def _raw_channel(self, link: str, direction: str) -> tuple[int, bytes]:
+    def _raw_channel(self, link: str, direction: str) -> tuple[int, rawframe.ChannelEncoder, bytes]:
         if direction not in ("in", "out"):
             raise RecordingError(f"direction must be 'in' or 'out', not {direction!r}")
         cid = self._writer.register_channel(
             f"mavlink_raw/{link}/{direction}", RAW_ENCODING, self._schema_id(rawframe.SCHEMA_NAME, rawframe.SCHEMA),
             {"link": link, "direction": direction,
              "format": "one MAVLink v1/v2 frame per message, exact bytes as on the wire, base64 in 'frame'"})
-        entry = self._raw_channels[(link, direction)] = (cid, rawframe.tail(link, direction))
+        meta_tail = f',"link":{json.dumps(link)},"direction":{json.dumps(direction)}}}}}'.encode()
+        entry = self._raw_channels[(link, direction)] = (cid, rawframe.ChannelEncoder(link, direction), meta_tail)
         return entry
 
     def _mavlink_channel(self, sysid: int, compid: int, msg_cls: type) -> tuple[int, MessageCodec, str]:
@@ -240,7 +242,7 @@ class Recorder:
             codec = self._codecs[msg_cls] = MessageCodec(msg_cls)
         topic = f"mavlink/{sysid}/{compid}/{msg_cls.msgname}"
         cid = self._json_channel(topic, f"mavlink.{msg_cls.msgname}", codec.schema)
-        meta_head = f',"_meta":{{"sysid":{sysid},"compid":{compid},"msgid":{msg_cls.id},'
+        meta_head = f',"_meta":{{"sysid":{sysid},"compid":{compid},"msgid":{msg_cls.id},'.encode()
         entry = self._json_channels[(sysid, compid, msg_cls)] = (cid, codec, meta_head)
         return entry
 
@@ -279,7 +281,7 @@ class Recorder:
             entry = self._raw_channels.get((link, direction))
             if entry is None:
                 entry = self._raw_channel(link, direction)
-            self._writer.put(entry[0], t_ns, rawframe.encode(raw, entry[1]))
+            self._writer.put(entry[0], t_ns, entry[1](raw))
             self.messages_written += 1
             self.frames_recorded += 1
             self._pending += 1
@@ -287,11 +289,11 @@ class Recorder:
             # channel has it, the JSON channel keeps each frame once.
             if not (direction == "out" and raw == self._last_json_raw):
                 self._last_json_raw = raw
-                self._record_json_frame(link, direction, raw, msg, t_ns)
+                self._record_json_frame(direction, entry[2], raw, msg, t_ns)
             if t_ns - self._last_flush_ns >= self._flush_ns:
                 self._flush_locked(t_ns)
 
-    def _record_json_frame(self, link: str, direction: str, raw: bytes, msg: mavlink.MAVLink_message | None,
+    def _record_json_frame(self, direction: str, meta_tail: bytes, raw: bytes, msg: mavlink.MAVLink_message | None,
                            t_ns: int) -> None:
         if msg is not None:
             header = msg._header
@@ -320,7 +322,7 @@ class Recorder:
                 return
         jcid, codec, meta_head = entry
         body = encode_json_bytes(d)
-        meta = f'{meta_head}"seq":{seq},"link":{json.dumps(link)},"direction":"{direction}"}}}}'.encode()
+        meta = meta_head + b'"seq":%d' % seq + meta_tail
         self._writer.put(jcid, t_ns, body[:-1] + meta if len(body) > 2 else b"{" + meta[1:])
         self.messages_written += 1
         self._pending += 1
