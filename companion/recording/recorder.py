@@ -1,6 +1,6 @@
 """The MCAP recorder: one file per run, every MAVLink frame raw and decoded, plus companion state.
 
-Layout of a file (all JSON channels carry a JSON Schema; see :mod:`companion.recording.schemas`):
+Layout of a file (every channel is JSON with a JSON Schema; see :mod:`companion.recording.schemas`):
 
 ============================== ===================== ==========================================
 topic                          schema                content
