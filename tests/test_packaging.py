@@ -17,6 +17,7 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+from mission_helpers import write_mission
 
 REPO = Path(__file__).resolve().parents[1]
 _IGNORE = shutil.ignore_patterns(".git", ".venv*", "build", "dist", "*.egg-info", "__pycache__", "logs", "out",
@@ -70,12 +71,7 @@ def test_installed_plan_finds_a_shipped_mission_and_map_by_name(installed, tmp_p
 
 
 def test_installed_plan_still_takes_a_path(installed, tmp_path):
-    (tmp_path / "maps").mkdir()
-    (tmp_path / "maps" / "tiny.txt").write_text("000\n010\n000\n")
-    (tmp_path / "tiny.toml").write_text('map = "maps/tiny.txt"\ncell_size_m = 1.0\ncruise_depth_m = 1.0\n'
-                                        'cruise_speed_m_s = 0.5\n[origin]\nlat = 0.0\nlon = 0.0\n'
-                                        '[start]\ncell = [2, 0]\n[goal]\ncell = [0, 2]\n'
-                                        '[vehicle]\nradius_m = 0.2\nsafety_margin_m = 0.1\n')
+    write_mission(tmp_path, ["000", "010", "000"], (2, 0), (0, 2))
     proc = _companion(installed, "plan", "tiny.toml", "--algorithm", "astar", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "tiny.toml" in proc.stdout

@@ -268,14 +268,11 @@ def test_start_on_goal_gives_one_cell_path(name):
 def test_bench_planning_takes_a_mission_file_by_path(tmp_path, capsys):
     import json
 
+    from mission_helpers import write_mission
+
     from companion.cli import main
 
-    (tmp_path / "maps").mkdir()
-    (tmp_path / "maps" / "tiny.txt").write_text("000000\n000000\n001100\n001100\n000000\n000000\n")
-    (tmp_path / "tiny.toml").write_text('map = "maps/tiny.txt"\ncell_size_m = 1.0\ncruise_depth_m = 1.0\n'
-                                        'cruise_speed_m_s = 0.5\n[origin]\nlat = 0.0\nlon = 0.0\n'
-                                        '[start]\ncell = [5, 0]\n[goal]\ncell = [0, 5]\n'
-                                        '[vehicle]\nradius_m = 0.2\nsafety_margin_m = 0.1\n')
+    write_mission(tmp_path, ["000000", "000000", "001100", "001100", "000000", "000000"], (5, 0), (0, 5))
     assert main(["bench", "planning", "--runs", "1", "--maps", str(tmp_path / "tiny.toml"), "--skip-extra",
                  "--ablation-runs", "0", "--json", "--out", str(tmp_path / "out")]) == 0
     data = json.loads(capsys.readouterr().out)
