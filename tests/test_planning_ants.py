@@ -263,3 +263,17 @@ def test_start_on_goal_gives_one_cell_path(name):
     grid = make_grid(np.zeros((4, 4), dtype=bool))
     r = PLANNERS[name](grid, (1, 2), (1, 2), 0)
     assert r.success and r.path == ((1, 2),) and r.length == 0.0 and r.lost_ants == 0
+
+
+def test_bench_planning_takes_a_mission_file_by_path(tmp_path, capsys):
+    import json
+
+    from mission_helpers import write_mission
+
+    from companion.cli import main
+
+    write_mission(tmp_path, ["000000", "000000", "001100", "001100", "000000", "000000"], (5, 0), (0, 5))
+    assert main(["bench", "planning", "--runs", "1", "--maps", str(tmp_path / "tiny.toml"), "--skip-extra",
+                 "--ablation-runs", "0", "--json", "--out", str(tmp_path / "out")]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert list(data["maps"]) == ["tiny"] and data["maps"]["tiny"]["planners"]["astar"]["success_rate"] == 1.0

@@ -1,12 +1,13 @@
 """The MCAP recorder: one file per run, every MAVLink frame raw and decoded, plus companion state.
 
-Layout of a file (all JSON channels carry a JSON Schema; see :mod:`companion.recording.schemas`):
+Layout of a file (every channel is JSON with a JSON Schema; see :mod:`companion.recording.schemas`):
 
 ============================== ===================== ==========================================
 topic                          schema                content
 ============================== ===================== ==========================================
-``mavlink_raw/{link}/{in|out}`` none (encoding        the exact frame bytes (MAVLink 1 or 2, with
-                               ``mavlink``)           extensions and signature) for replay/tlog
+``mavlink_raw/{link}/{in|out}`` companion.MavlinkFrame the exact frame bytes (MAVLink 1 or 2, with
+                                                     extensions) base64 in ``frame``, header ids,
+                                                     name (see :mod:`.rawframe`) for replay/tlog
 ``mavlink/{sys}/{comp}/{MSG}`` ``mavlink.{MSG}``     decoded message, ``<field>_enum`` names and
                                                      ``_meta`` (link, direction, ids, seq)
 ``/vehicle/location``          foxglove.LocationFix  from GLOBAL_POSITION_INT (received frames)
@@ -66,15 +67,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import RecordingError
 from companion.planning import geo
-from companion.recording import foxglove, schemas
+from companion.recording import foxglove, rawframe, schemas
 from companion.recording.mavjson import MAVLINK_MAP, MessageCodec, encode_json_bytes, parse_frame, sanitize
 from companion.recording.naming import reserve_log_path
 from companion.recording.writer import FastWriter, compression_type, open_log_file
 
 Clock = Callable[[], int]
 
-RAW_ENCODING = "mavlink"
-"""Message encoding of the raw channels: each message is exactly one MAVLink frame (v1 or v2)."""
+RAW_ENCODING = rawframe.ENCODING
+"""Message encoding of the raw channels (JSON, the frame base64 inside; see :mod:`.rawframe`)."""
 
 class Recorder:
     """Writes one MCAP log: MAVLink frames (raw + JSON), derived Foxglove views and companion state.
@@ -121,7 +122,8 @@ class Recorder:
         """Number of :meth:`record_frame` calls (one per MAVLink frame)."""
         self.messages_written = 0
         """MCAP messages written on every channel."""
-        self._raw_channels: dict[tuple[str, str], int] = {}
+        # (link, direction) -> raw channel id, its frame encoder, the end of its frames' JSON ``_meta``
+        self._raw_channels: dict[tuple[str, str], tuple[int, rawframe.ChannelEncoder, bytes]] = {}
         self._json_channels: dict[tuple[int, int, type], tuple[int, MessageCodec, str]] = {}
         self._codecs: dict[type, MessageCodec] = {}
         self._schema_ids: dict[str, int] = {}
@@ -210,7 +212,8 @@ class Recorder:
         sid = self._schema_ids.get(name)
         if sid is None:
             if schema is None:
-                schema = schemas.FOXGLOVE_SCHEMAS.get(name) or schemas.generic_schema(name)
+                schema = (schemas.FOXGLOVE_SCHEMAS.get(name) or schemas.COMPANION_SCHEMAS.get(name)
+                          or schemas.generic_schema(name))
             data = schema if isinstance(schema, bytes) else json.dumps(schema, separators=(",", ":")).encode()
             sid = self._schema_ids[name] = self._writer.register_schema(name, "jsonschema", data)
         return sid
@@ -222,15 +225,16 @@ class Recorder:
             self._topic_channels[topic] = cid
         return cid
 
-    def _raw_channel(self, link: str, direction: str) -> int:
+    def _raw_channel(self, link: str, direction: str) -> tuple[int, rawframe.ChannelEncoder, bytes]:
         if direction not in ("in", "out"):
             raise RecordingError(f"direction must be 'in' or 'out', not {direction!r}")
         cid = self._writer.register_channel(
-            f"mavlink_raw/{link}/{direction}", RAW_ENCODING, 0,
+            f"mavlink_raw/{link}/{direction}", RAW_ENCODING, self._schema_id(rawframe.SCHEMA_NAME, rawframe.SCHEMA),
             {"link": link, "direction": direction,
-             "format": "one MAVLink v1/v2 frame per message, exact bytes as on the wire"})
-        self._raw_channels[(link, direction)] = cid
-        return cid
+             "format": "one MAVLink v1/v2 frame per message, exact bytes as on the wire, base64 in 'frame'"})
+        meta_tail = f',"link":{json.dumps(link)},"direction":{json.dumps(direction)}}}}}'.encode()
+        entry = self._raw_channels[(link, direction)] = (cid, rawframe.ChannelEncoder(link, direction), meta_tail)
+        return entry
 
     def _mavlink_channel(self, sysid: int, compid: int, msg_cls: type) -> tuple[int, MessageCodec, str]:
         codec = self._codecs.get(msg_cls)
@@ -238,7 +242,7 @@ class Recorder:
             codec = self._codecs[msg_cls] = MessageCodec(msg_cls)
         topic = f"mavlink/{sysid}/{compid}/{msg_cls.msgname}"
         cid = self._json_channel(topic, f"mavlink.{msg_cls.msgname}", codec.schema)
-        meta_head = f',"_meta":{{"sysid":{sysid},"compid":{compid},"msgid":{msg_cls.id},'
+        meta_head = f',"_meta":{{"sysid":{sysid},"compid":{compid},"msgid":{msg_cls.id},'.encode()
         entry = self._json_channels[(sysid, compid, msg_cls)] = (cid, codec, meta_head)
         return entry
 
@@ -274,11 +278,10 @@ class Recorder:
         with self._lock:
             if self._closed:
                 return
-            cid = self._raw_channels.get((link, direction))
-            if cid is None:
-                cid = self._raw_channel(link, direction)
-            put = self._writer.put
-            put(cid, t_ns, raw)
+            entry = self._raw_channels.get((link, direction))
+            if entry is None:
+                entry = self._raw_channel(link, direction)
+            self._writer.put(entry[0], t_ns, entry[1](raw))
             self.messages_written += 1
             self.frames_recorded += 1
             self._pending += 1
@@ -286,11 +289,11 @@ class Recorder:
             # channel has it, the JSON channel keeps each frame once.
             if not (direction == "out" and raw == self._last_json_raw):
                 self._last_json_raw = raw
-                self._record_json_frame(link, direction, raw, msg, t_ns)
+                self._record_json_frame(direction, entry[2], raw, msg, t_ns)
             if t_ns - self._last_flush_ns >= self._flush_ns:
                 self._flush_locked(t_ns)
 
-    def _record_json_frame(self, link: str, direction: str, raw: bytes, msg: mavlink.MAVLink_message | None,
+    def _record_json_frame(self, direction: str, meta_tail: bytes, raw: bytes, msg: mavlink.MAVLink_message | None,
                            t_ns: int) -> None:
         if msg is not None:
             header = msg._header
@@ -319,7 +322,7 @@ class Recorder:
                 return
         jcid, codec, meta_head = entry
         body = encode_json_bytes(d)
-        meta = f'{meta_head}"seq":{seq},"link":{json.dumps(link)},"direction":"{direction}"}}}}'.encode()
+        meta = meta_head + b'"seq":%d' % seq + meta_tail
         self._writer.put(jcid, t_ns, body[:-1] + meta if len(body) > 2 else b"{" + meta[1:])
         self.messages_written += 1
         self._pending += 1
