@@ -31,6 +31,7 @@ import numpy as np
 from companion.campaign.trial import TrialResult, TrialSpec, mission_for, plan_route, trial_result
 from companion.executors import EXECUTORS
 from companion.executors.base import Route
+from companion.mavlink.link import mavlink
 
 DEFAULT_SPEEDUP = 10.0
 
@@ -127,9 +128,23 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
     clock.state = companion.state
     companion.mission = mission
     companion.routes = GivenRoute(route)  # type: ignore[assignment]
+    # Arming is timed at the frame that reports it (the newest vehicle time before it), not after the
+    # batch of frames a poll returns: a stalled companion reads a backlog at once.
+    seen = {"ms": 0, "armed_ms": None}
+
+    def on_frame(peer, msg, raw, t, direction) -> None:
+        if direction != "in" or msg.get_srcComponent() != 1:
+            return
+        ms = getattr(msg, "time_boot_ms", None)
+        if ms is not None:
+            seen["ms"] = max(seen["ms"], int(ms))
+        elif (seen["armed_ms"] is None and msg.get_type() == "HEARTBEAT"
+              and msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED):
+            seen["armed_ms"] = seen["ms"]
+
+    companion.router.on_frame = on_frame
     with tempfile.TemporaryDirectory(prefix="trial-truth-") as log_dir:
         cpu0 = time.process_time()
-        t_arm_ms: int | None = None
         try:
             # The companion is ready first: the vehicle drifts disarmed from the moment the emulator runs.
             emulator.append(EmulatorProcess(
@@ -146,13 +161,15 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
                     wait_s = min(wait_s, max(0.0, (ex.next_deadline - clock()) / speedup))
                 companion.router.poll(wait_s)
                 companion.tick(clock())
-                if t_arm_ms is None and companion.state.armed:
-                    t_arm_ms = companion.state.time_boot_ms
                 gone = emulator[0].exit_reason()
                 if gone is not None:
                     break
-            t_end = companion.state.time_boot_ms / 1000.0
             report = companion.reports[-1] if companion.reports else None
+            started = companion.executor.started_boot_ms if companion.executor is not None else None
+            if report is not None and report.mission_time_s is not None and started is not None:
+                t_end = started / 1000.0 + report.mission_time_s  # the frame that ended it
+            else:
+                t_end = companion.state.time_boot_ms / 1000.0
         finally:
             companion.router.close()
             summary = emulator[0].stop() if emulator else None
@@ -164,7 +181,7 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
         success, reason = report.success, report.reason
     else:
         success, reason = False, gone or f"wall-clock limit of {limit:.0f} s reached"
-    t_arm = t_end if t_arm_ms is None else t_arm_ms / 1000.0
+    t_arm = t_end if seen["armed_ms"] is None else min(seen["armed_ms"] / 1000.0, t_end)
     t = truth["t"]
     upto = max(int(np.searchsorted(t, t_end + 1e-6)) - 1, 0)
     window = np.flatnonzero((t >= t_arm) & (t <= t_end + 1e-6))
