@@ -14,6 +14,7 @@ from sitl.autopilot import modes
 from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
 from sitl.autopilot.controllers import DepthController, Pid, PidGains
 from sitl.autopilot.failsafe import DISARM, Failsafes
+from sitl.autopilot.interface import MavlinkInterface
 from sitl.autopilot.mission import MissionItem, MissionSequencer, validate_item
 from sitl.autopilot.motors import make_mixer
 from sitl.autopilot.params import Params
@@ -155,7 +156,8 @@ def test_origin_is_accepted_once_per_boot():
     assert ap.set_origin(10.0, 20.0, 0.0)
     assert not ap.set_origin(11.0, 21.0, 0.0)
     assert ap.origin.lat_deg == 10.0
-    assert [m.get_type() for m in ap.drain()] == ["GPS_GLOBAL_ORIGIN"]
+    # The core queues an event; its MAVLink interface turns it into the message.
+    assert [m.get_type() for m in MavlinkInterface(ap).drain()] == ["GPS_GLOBAL_ORIGIN"]
 
 
 def test_disarmed_outputs_are_neutral():

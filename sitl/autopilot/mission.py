@@ -12,25 +12,25 @@ import math
 from dataclasses import dataclass, replace
 from typing import Callable
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from sitl.autopilot import mav_numbers as mav
 
 # Commands the emulated Sub executes (NAV, DO) and the ones it stores but skips.
 NAV_COMMANDS = {
-    mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM, mavlink.MAV_CMD_NAV_LOITER_TURNS,
-    mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_NAV_LAND,
-    mavlink.MAV_CMD_NAV_GUIDED_ENABLE, mavlink.MAV_CMD_NAV_DELAY,
+    mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TURNS,
+    mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND,
+    mav.MAV_CMD_NAV_GUIDED_ENABLE, mav.MAV_CMD_NAV_DELAY,
 }
 # Items whose param4 is a yaw angle, where MAVLink allows NaN ("keep the current yaw behaviour").
-YAW_PARAM4 = {mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM, mavlink.MAV_CMD_NAV_LOITER_TIME,
-              mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_LOITER_TURNS}
+YAW_PARAM4 = {mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
+              mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_LOITER_TURNS}
 # Frames whose x/y are latitude/longitude and whose z is an altitude.
 GLOBAL_FRAMES = {
-    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_INT,
-    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_INT,
+    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
 }
-ACCEPTED_FRAMES = GLOBAL_FRAMES | {mavlink.MAV_FRAME_MISSION}
-KNOWN_COMMANDS = set(mavlink.enums["MAV_CMD"].keys())
+ACCEPTED_FRAMES = GLOBAL_FRAMES | {mav.MAV_FRAME_MISSION}
+KNOWN_COMMANDS = mav.KNOWN_COMMANDS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,12 +62,12 @@ class MissionItem:
 def validate_item(item: MissionItem) -> int:
     """MAV_MISSION_RESULT for storing ``item`` (MAV_MISSION_ACCEPTED when it is fine)."""
     if item.command not in KNOWN_COMMANDS:
-        return mavlink.MAV_MISSION_UNSUPPORTED
+        return mav.MAV_MISSION_UNSUPPORTED
     if item.frame not in ACCEPTED_FRAMES and item.command in NAV_COMMANDS:
-        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+        return mav.MAV_MISSION_UNSUPPORTED_FRAME
     params = (item.param1, item.param2, item.param3, item.param4)
-    errors = (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2,
-              mavlink.MAV_MISSION_INVALID_PARAM3, mavlink.MAV_MISSION_INVALID_PARAM4)
+    errors = (mav.MAV_MISSION_INVALID_PARAM1, mav.MAV_MISSION_INVALID_PARAM2,
+              mav.MAV_MISSION_INVALID_PARAM3, mav.MAV_MISSION_INVALID_PARAM4)
     for i, (value, code) in enumerate(zip(params, errors)):
         if math.isnan(value):
             if i == 3 and item.command in YAW_PARAM4:
@@ -75,21 +75,21 @@ def validate_item(item: MissionItem) -> int:
             return code
         if math.isinf(value):
             return code
-    if item.command in (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME):
+    if item.command in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME):
         if item.param1 < 0 or item.param1 > 65535:
-            return mavlink.MAV_MISSION_INVALID_PARAM1
-    if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and item.param2 < 0:
-        return mavlink.MAV_MISSION_INVALID_PARAM2
+            return mav.MAV_MISSION_INVALID_PARAM1
+    if item.command == mav.MAV_CMD_NAV_WAYPOINT and item.param2 < 0:
+        return mav.MAV_MISSION_INVALID_PARAM2
     if item.frame in GLOBAL_FRAMES:
         if not (-900_000_000 <= item.x <= 900_000_000):
-            return mavlink.MAV_MISSION_INVALID_PARAM5_X
+            return mav.MAV_MISSION_INVALID_PARAM5_X
         if not (-1_800_000_000 <= item.y <= 1_800_000_000):
-            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+            return mav.MAV_MISSION_INVALID_PARAM6_Y
         if not math.isfinite(item.z):
-            return mavlink.MAV_MISSION_INVALID_PARAM7
+            return mav.MAV_MISSION_INVALID_PARAM7
     elif item.command in NAV_COMMANDS and not math.isfinite(item.z):
-        return mavlink.MAV_MISSION_INVALID_PARAM7
-    return mavlink.MAV_MISSION_ACCEPTED
+        return mav.MAV_MISSION_INVALID_PARAM7
+    return mav.MAV_MISSION_ACCEPTED
 
 
 class MissionSequencer:
@@ -175,7 +175,7 @@ class MissionSequencer:
                 self._end()
                 return
             item = self.items[seq]
-            if item.command == mavlink.MAV_CMD_DO_JUMP:
+            if item.command == mav.MAV_CMD_DO_JUMP:
                 target = int(item.param1)
                 repeats = int(item.param2)
                 done = self._jumps_done.get(seq, 0)
