@@ -7,6 +7,11 @@ has its own frames and geodesy (``sitl.geodesy``), cross-checked here against th
 Only the demo, the benchmarks, the test tools (companion.testing) and the campaign know both
 sides. Inside the companion, the pure core (planning, mavlink) imports nothing of ours but the
 error root.
+
+Inside the emulator's autopilot (``sitl.autopilot``), MAVLink is the interface layer's alone: the
+core (the Autopilot, its modes, mission commands, controllers) builds and decodes no messages and
+imports neither pymavlink nor the interface layer; the MAVLink enum numbers it stores missions
+in come through ``sitl.autopilot.mav_numbers``.
 """
 
 from __future__ import annotations
@@ -39,6 +44,11 @@ COMPANION_MAY_USE = {
     "companion.mission": ("companion.planning", "companion.mavlink"),
     "companion.recording": ("companion.planning.geo", "companion.mavlink", "companion.recording", "companion"),
 }
+#: The MAVLink side of the emulator's autopilot: the only sitl.autopilot modules that build or decode messages.
+AUTOPILOT_INTERFACE = ("sitl.autopilot.interface", "sitl.autopilot.commands", "sitl.autopilot.setpoints",
+                       "sitl.autopilot.telemetry", "sitl.autopilot.streams", "sitl.autopilot.mission_protocol")
+#: The core's one door to pymavlink: enum numbers only (checked below).
+AUTOPILOT_ENUMS = "sitl.autopilot.mav_numbers"
 FRONT = ("companion.cli", "companion.__main__", "companion.commands", "companion.bench")
 
 
@@ -48,8 +58,9 @@ def _within(name: str, prefixes) -> bool:
     return any(name == p or (p != "companion" and name.startswith(p + ".")) for p in prefixes)
 
 
-def _imports(path: Path) -> list[tuple[int, str]]:
-    """(line, module) of every import of ours in ``path``, function-level and TYPE_CHECKING ones too."""
+def _imports(path: Path, roots: tuple[str, ...] = ("companion", "sitl")) -> list[tuple[int, str]]:
+    """(line, module) of every import of ``roots`` (ours by default) in ``path``, function-level and
+    TYPE_CHECKING ones too."""
     out = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -59,7 +70,7 @@ def _imports(path: Path) -> list[tuple[int, str]]:
             out += [(node.lineno, f"{node.module}.{a.name}") for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.level:
             out.append((node.lineno, "<relative import>"))
-    return [(n, m) for n, m in out if m.split(".")[0] in ("companion", "sitl") or m == "<relative import>"]
+    return [(n, m) for n, m in out if m.split(".")[0] in roots or m == "<relative import>"]
 
 
 def _modules(package: str):
@@ -87,6 +98,50 @@ def _violations(module: str, imported: str) -> str | None:
     if not _within(module, FRONT) and _within(imported, FRONT):
         return "the command line and benchmarks are the top layer: nothing below imports them"
     return None
+
+
+def _autopilot_violation(module: str, imported: str) -> str | None:
+    """The rule inside sitl.autopilot: MAVLink only in the interface layer."""
+    if not _within(module, ("sitl.autopilot",)) or _within(module, AUTOPILOT_INTERFACE + (AUTOPILOT_ENUMS,)):
+        return None
+    if _within(imported, ("pymavlink",)):
+        return (f"the autopilot core builds no MAVLink: only {', '.join(AUTOPILOT_INTERFACE)} import pymavlink "
+                f"(enum numbers come from {AUTOPILOT_ENUMS})")
+    if _within(imported, AUTOPILOT_INTERFACE):
+        return "the autopilot core does not call up into its MAVLink interface layer (it queues events)"
+    return None
+
+
+def test_the_autopilot_core_speaks_no_mavlink():
+    problems = []
+    for module, path in _modules("sitl/autopilot"):
+        for line, imported in _imports(path, roots=("sitl", "pymavlink")):
+            why = _autopilot_violation(module, imported)
+            if why:
+                problems.append(f"{path.relative_to(REPO)}:{line}: {module} imports {imported}: {why}")
+    assert not problems, "\n".join(problems)
+
+
+def test_the_core_takes_only_numbers_from_mav_numbers():
+    from sitl.autopilot import mav_numbers
+
+    public = {k: v for k, v in vars(mav_numbers).items() if not k.startswith("_") and k != "annotations"}
+    assert public, "nothing exported"
+    for name, value in public.items():
+        assert isinstance(value, int) or (isinstance(value, frozenset) and all(isinstance(v, int) for v in value)), name
+
+
+@pytest.mark.parametrize("module, imported, crosses", [
+    ("sitl.autopilot.autopilot", "pymavlink.dialects.v20.ardupilotmega", True),
+    ("sitl.autopilot.modes.auto", "pymavlink.dialects.v20.ardupilotmega.MAVLink_statustext_message", True),
+    ("sitl.autopilot.mission_commands", "sitl.autopilot.telemetry.statustext", True),
+    ("sitl.autopilot.telemetry", "pymavlink.dialects.v20.ardupilotmega", False),
+    ("sitl.autopilot.interface", "sitl.autopilot.autopilot.Autopilot", False),
+    ("sitl.autopilot.mission", "sitl.autopilot.mav_numbers.MAV_CMD_NAV_WAYPOINT", False),
+    ("sitl.emulator", "pymavlink.dialects.v20.ardupilotmega", False),
+])
+def test_the_autopilot_rule_catches_mavlink_in_the_core(module, imported, crosses):
+    assert bool(_autopilot_violation(module, imported)) == crosses
 
 
 def test_every_import_keeps_to_the_layers():
