@@ -24,7 +24,7 @@ from sitl.autopilot.events import Event, EventSink, HomeChanged, MissionItemReac
 from sitl.autopilot.failsafe import ALT_HOLD, DISARM, NEUTRAL_STICKS, SURFACE, Failsafes
 from sitl.autopilot.mission import MissionItem, MissionSequencer
 from sitl.autopilot.params import Params
-from sitl.autopilot.state import BatteryReading, Estimate, GuidedTarget, PilotInput
+from sitl.autopilot.state import AttitudeTarget, BatteryReading, Estimate, GuidedTarget, PilotInput, PositionTarget
 from sitl.geodesy import GeoOrigin, geodetic_to_ned, ned_to_geodetic
 
 __all__ = ["Autopilot", "BatteryReading", "Estimate", "GuidedTarget", "PilotInput", "RC_OVERRIDE_TIMEOUT_S"]
@@ -284,20 +284,18 @@ class Autopilot:
     def guided_allowed(self) -> bool:
         return self.mode.number == m.GUIDED
 
-    def set_guided_target(self, *, kind: str, north_m: float = 0.0, east_m: float = 0.0, depth_m: float = 0.0,
-                          vn: float = 0.0, ve: float = 0.0, vd: float = 0.0, yaw_rad: float | None = None,
-                          yaw_rate_rad_s: float | None = None) -> None:
-        self.guided.set_target(kind=kind, now_s=self.now_s, north_m=north_m, east_m=east_m, depth_m=depth_m, vn=vn,
-                               ve=ve, vd=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
+    def set_guided_target(self, target: PositionTarget) -> None:
+        """A position/velocity setpoint for GUIDED (taken on its next update)."""
+        self.guided.set_target(target, now_s=self.now_s)
 
-    def set_attitude_target(self, *, roll_rad: float, pitch_rad: float, yaw_rad: float, thrust: float | None) -> None:
+    def set_attitude_target(self, target: AttitudeTarget) -> None:
         """GUIDED with thrust: an attitude setpoint; ALT_HOLD without: a 5 s attitude override."""
         g = self.guided
-        g.set_lean(roll_rad, pitch_rad)
-        if self.mode.number == m.GUIDED and thrust is not None:
-            g.set_attitude(now_s=self.now_s, yaw_rad=yaw_rad, thrust=thrust)
-        elif thrust is None and self.mode.number == m.ALT_HOLD:
-            g.override_attitude(now_s=self.now_s, yaw_rad=yaw_rad)
+        g.set_lean(target.roll_rad, target.pitch_rad)
+        if self.mode.number == m.GUIDED and target.thrust is not None:
+            g.set_attitude(now_s=self.now_s, yaw_rad=target.yaw_rad, thrust=target.thrust)
+        elif target.thrust is None and self.mode.number == m.ALT_HOLD:
+            g.override_attitude(now_s=self.now_s, yaw_rad=target.yaw_rad)
 
     def set_althold_depth(self, depth_m: float) -> None:
         """ALT_HOLD: a new depth target (taken on the mode's next update)."""

@@ -232,17 +232,13 @@ class MavlinkInterface:
             return None
         return decoded
 
-    def _guided_target(self, t: sp.PositionTarget) -> None:
-        self.ap.set_guided_target(kind=t.kind, north_m=t.north_m, east_m=t.east_m, depth_m=t.depth_m, vn=t.vn_m_s,
-                                  ve=t.ve_m_s, vd=t.vd_m_s, yaw_rad=t.yaw_rad, yaw_rate_rad_s=t.yaw_rate_rad_s)
-
     def _sp_local(self, msg: Message, now_s: float):
         ap = self.ap
         if not self._targets_us(msg) or not ap.guided_allowed():
             return []
         target = self._take(sp.decode_local_ned(msg, ap.est))
         if target is not None:
-            self._guided_target(target)
+            ap.set_guided_target(target)
         return []
 
     def _sp_global(self, msg: Message, now_s: float):
@@ -258,7 +254,7 @@ class MavlinkInterface:
             return []
         target = self._take(sp.decode_global_int(msg, to_ned=ap.global_to_ned, home_alt_m=ap.home_alt_m))
         if target is not None:
-            self._guided_target(target)
+            ap.set_guided_target(target)
         return []
 
     def _sp_attitude(self, msg: Message, now_s: float):
@@ -267,8 +263,7 @@ class MavlinkInterface:
             return []
         target = self._take(sp.decode_attitude_target(msg))
         if target is not None:
-            ap.set_attitude_target(roll_rad=target.roll_rad, pitch_rad=target.pitch_rad, yaw_rad=target.yaw_rad,
-                                   thrust=target.thrust)
+            ap.set_attitude_target(target)
         return []
 
     # -- streams, origin, time --------------------------------------------------------------------------------

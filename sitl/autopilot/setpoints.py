@@ -2,7 +2,7 @@
 
 SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> :class:`PositionTarget`, SET_ATTITUDE_TARGET ->
 :class:`AttitudeTarget`, MANUAL_CONTROL and RC_CHANNELS_OVERRIDE -> RC channel updates
-(0-based index -> microseconds). A malformed setpoint (NaN/inf, absurd values) decodes to
+(0-based index -> microseconds); the records are the core's (:mod:`sitl.autopilot.state`). A malformed setpoint (NaN/inf, absurd values) decodes to
 :data:`REFUSED`; one this autopilot does not act on (frame, type mask) to None. Which mode may use
 a setpoint is the interface's decision, not these functions'.
 
@@ -18,7 +18,7 @@ from typing import Callable, Final
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from sitl.autopilot.controllers import clamp
-from sitl.autopilot.state import Estimate
+from sitl.autopilot.state import AttitudeTarget, Estimate, PositionTarget
 
 Message = M.MAVLink_message
 
@@ -41,32 +41,6 @@ BODY_FRAMES = (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_BO
 GLOBAL_SETPOINT_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 RELATIVE_ALT_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-
-
-@dataclass(frozen=True, kw_only=True)
-class PositionTarget:
-    """A GUIDED position (``kind`` "position"), velocity ("velocity") or both ("posvel") target.
-    Fields the type mask ignores are zero (never the sender's values)."""
-
-    kind: str
-    north_m: float = 0.0
-    east_m: float = 0.0
-    depth_m: float = 0.0
-    vn_m_s: float = 0.0
-    ve_m_s: float = 0.0
-    vd_m_s: float = 0.0
-    yaw_rad: float | None = None
-    yaw_rate_rad_s: float | None = None
-
-
-@dataclass(frozen=True, kw_only=True)
-class AttitudeTarget:
-    """Euler angles of the target quaternion; ``thrust`` 0..1 (0.5 holds depth), None when ignored."""
-
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
-    thrust: float | None
 
 
 @dataclass(frozen=True)

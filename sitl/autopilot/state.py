@@ -1,5 +1,5 @@
 """What the autopilot knows, as plain data: the estimate, the battery reading, the pilot's RC
-channels and the latest GUIDED setpoint.
+channels, the GUIDED setpoints as decoded from the link and the latest one kept.
 
 Depth is metres positive down; local NED metres from the EKF origin; angles radians (ZYX Euler,
 yaw 0 = north, clockwise positive); rates rad/s; velocities NED m/s.
@@ -89,6 +89,32 @@ class PilotInput:
         return self._norm(5)
 
 
+@dataclass(frozen=True, kw_only=True)
+class PositionTarget:
+    """A GUIDED position (``kind`` "position"), velocity ("velocity") or both ("posvel") target.
+    Fields the setpoint's type mask ignores are zero (never the sender's values)."""
+
+    kind: str
+    north_m: float = 0.0
+    east_m: float = 0.0
+    depth_m: float = 0.0
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    yaw_rad: float | None = None
+    yaw_rate_rad_s: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class AttitudeTarget:
+    """Euler angles of the target quaternion; ``thrust`` 0..1 (0.5 holds depth), None when ignored."""
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    thrust: float | None
+
+
 @dataclass(kw_only=True)
 class GuidedTarget:
     """The latest GUIDED setpoint (``kind``: position, velocity, posvel, attitude or None), and the
@@ -115,13 +141,12 @@ class GuidedTarget:
         self.kind = None
         self.fresh = False
 
-    def set_target(self, *, kind: str, now_s: float, north_m: float, east_m: float, depth_m: float, vn: float,
-                   ve: float, vd: float, yaw_rad: float | None, yaw_rate_rad_s: float | None) -> None:
+    def set_target(self, t: PositionTarget, *, now_s: float) -> None:
         """A new position/velocity/posvel setpoint, taken by GUIDED on its next update."""
-        self.kind, self.fresh, self.time_s = kind, True, now_s
-        self.north_m, self.east_m, self.depth_m = north_m, east_m, depth_m
-        self.vn_m_s, self.ve_m_s, self.vd_m_s = vn, ve, vd
-        self.yaw_rad, self.yaw_rate_rad_s = yaw_rad, yaw_rate_rad_s
+        self.kind, self.fresh, self.time_s = t.kind, True, now_s
+        self.north_m, self.east_m, self.depth_m = t.north_m, t.east_m, t.depth_m
+        self.vn_m_s, self.ve_m_s, self.vd_m_s = t.vn_m_s, t.ve_m_s, t.vd_m_s
+        self.yaw_rad, self.yaw_rate_rad_s = t.yaw_rad, t.yaw_rate_rad_s
 
     def set_attitude(self, *, now_s: float, yaw_rad: float, thrust: float) -> None:
         """A GUIDED attitude setpoint (roll/pitch set with :meth:`set_lean`); thrust 0..1."""
