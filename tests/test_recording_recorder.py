@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import re
@@ -14,7 +15,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion.bench.recording import synthetic_frames
 from companion.planning.grid import make_grid
 from companion.recording.recorder import Recorder
-from companion.recording.schemas import message_schema
+from companion.recording.schemas import FOXGLOVE_SCHEMAS, message_schema
+from schema_check import validator
 
 
 class FakeClock:
@@ -33,6 +35,11 @@ def _read_all(path):
         summary = reader.get_summary()
         msgs = [(s, c, m) for s, c, m in reader.iter_messages(log_time_order=True)]
     return summary, msgs
+
+
+def _frame(data: bytes) -> bytes:
+    """The frame bytes of one ``mavlink_raw/*`` message (JSON, base64 ``frame``)."""
+    return base64.b64decode(json.loads(data)["frame"], validate=True)
 
 
 @pytest.fixture
@@ -58,7 +65,7 @@ def test_file_is_named_by_utc_start_time_in_log_dir(tmp_path):
 def test_every_frame_is_logged_in_order_with_summary(recorded):
     rec, frames = recorded
     summary, msgs = _read_all(rec.path)
-    raw = [m.data for s, c, m in msgs if c.topic == "mavlink_raw/master/in"]
+    raw = [_frame(m.data) for s, c, m in msgs if c.topic == "mavlink_raw/master/in"]
     assert raw == [r for _, r in frames]
     assert rec.frames_recorded == len(frames)
     assert summary.statistics.message_count == rec.messages_written == len(msgs)
@@ -90,18 +97,6 @@ def test_json_channel_matches_raw_frame_decoding(recorded):
                 assert got == value, (msg.get_type(), name)
 
 
-def _validator_class(jsonschema):
-    """Draft 2020-12 with our two documented JSON conventions: a ``number`` may be null (NaN) and
-    an ``integer`` may be a decimal string (64-bit values beyond 2**53)."""
-    base = jsonschema.Draft202012Validator
-    checker = base.TYPE_CHECKER.redefine_many({
-        "number": lambda c, v: v is None or base.TYPE_CHECKER.is_type(v, "number"),
-        "integer": lambda c, v: (isinstance(v, str) and v.lstrip("-").isdigit())
-        or base.TYPE_CHECKER.is_type(v, "integer"),
-    })
-    return jsonschema.validators.extend(base, type_checker=checker)
-
-
 def _all_channels_log(tmp_path):
     """A log with every kind of channel the recorder writes."""
     occ = np.zeros((4, 5), bool)
@@ -124,23 +119,18 @@ def _all_channels_log(tmp_path):
 
 
 def test_schemas_are_valid_json_schema_and_messages_conform(tmp_path):
-    jsonschema = pytest.importorskip("jsonschema", reason="jsonschema (extra 'test') not installed")
+    """Every message matches its stored schema, which declares every field the message holds."""
     rec = _all_channels_log(tmp_path)
     summary, msgs = _read_all(rec.path)
-    validator = _validator_class(jsonschema)
     validators = {}
     for sid, schema in summary.schemas.items():
         assert schema.encoding == "jsonschema"
-        doc = json.loads(schema.data)
-        jsonschema.Draft202012Validator.check_schema(doc)
-        validators[sid] = validator(doc)
+        validators[sid] = validator(json.loads(schema.data))
     seen = set()
     for schema, channel, m in msgs:
-        if channel.message_encoding == "json":
-            validators[schema.id].validate(json.loads(m.data))
-            seen.add(schema.name)
-        else:
-            assert channel.schema_id == 0 and channel.message_encoding == "mavlink"
+        assert channel.message_encoding == "json", channel.topic
+        validators[schema.id].validate(json.loads(m.data))
+        seen.add(schema.name)
     assert {"foxglove.Grid", "foxglove.SceneUpdate", "foxglove.Log", "foxglove.PoseInFrame",
             "companion.Mission", "companion.ParameterSet", "companion.ControlState"} <= seen
 
@@ -343,5 +333,33 @@ def test_undecodable_frames_are_kept_raw_only(tmp_path):
         rec.record_frame("master", "in", wrong_length)
     _, msgs = _read_all(rec.path)
     assert [c.topic for _, c, _ in msgs if c.topic not in ("/tf", "/tf_static")] == ["mavlink_raw/master/in"] * 3
-    assert [m.data for _, c, m in msgs if c.topic not in ("/tf", "/tf_static")] == [b"\x01\x02", unknown_id,
-                                                                                   wrong_length]
+    assert [_frame(m.data) for _, c, m in msgs if c.topic not in ("/tf", "/tf_static")] == [b"\x01\x02", unknown_id,
+                                                                                           wrong_length]
+
+
+def test_enum_fields_declare_their_names_as_foxglove_schemas_do(recorded):
+    """``title`` = the enum and ``oneOf`` const/title per value (Foxglove shows the names beside the
+    values); bitmasks list their bits in the description instead."""
+    rec, _ = recorded
+    with open(rec.path, "rb") as f:
+        stored = {s.name: json.loads(s.data) for s in make_reader(f).get_summary().schemas.values()}
+    hb = stored["mavlink.HEARTBEAT"]["properties"]
+    assert hb["type"]["title"] == "MAV_TYPE"
+    assert {"const": mavlink.MAV_TYPE_SUBMARINE, "title": "MAV_TYPE_SUBMARINE"} in hb["type"]["oneOf"]
+    assert {"const": 3, "title": "MAV_AUTOPILOT_ARDUPILOTMEGA"} in hb["autopilot"]["oneOf"]
+    assert {"const": 4, "title": "MAV_STATE_ACTIVE"} in hb["system_status"]["oneOf"]
+    assert "oneOf" not in hb["base_mode"] and "128 MAV_MODE_FLAG_SAFETY_ARMED" in hb["base_mode"]["description"]
+    assert "oneOf" not in hb["custom_mode"]  # no enum in the dialect
+    item = message_schema(mavlink.MAVLink_mission_item_message)["properties"]
+    assert {"const": 16, "title": "MAV_CMD_NAV_WAYPOINT"} in item["command"]["oneOf"]
+    assert {"const": 3, "title": "MAV_FRAME_GLOBAL_RELATIVE_ALT"} in item["frame"]["oneOf"]
+    assert {"const": 3, "title": "WARNING"} in FOXGLOVE_SCHEMAS["foxglove.Log"]["properties"]["level"]["oneOf"]
+
+
+def test_a_value_outside_the_enum_is_stored_as_it_is(tmp_path):
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    with Recorder(tmp_path, background_flush=False) as rec:
+        rec.record_frame("master", "in", mavlink.MAVLink_heartbeat_message(200, 3, 0, 0, 4, 3).pack(enc))
+    _, msgs = _read_all(rec.path)
+    hb = next(json.loads(m.data) for _, c, m in msgs if c.topic == "mavlink/1/1/HEARTBEAT")
+    assert hb["type"] == 200 and "type_enum" not in hb and hb["autopilot_enum"] == "MAV_AUTOPILOT_ARDUPILOTMEGA"
