@@ -25,7 +25,7 @@ import select
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable, Mapping, Protocol
 
 from companion.mavlink.link import BaseLink, Peer, mavlink
 from companion.mavlink.signing import log_safe
@@ -33,6 +33,13 @@ from companion.mavlink.signing import log_safe
 #: Default ground station system id whose commands the companion obeys (ArduPilot SYSID_MYGCS).
 DEFAULT_GCS_SYSID = 255
 COMMAND_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+
+
+class CountersSink(Protocol):
+    """Where :meth:`Router.shutdown` records the link counters: the part of the companion's
+    recorder this layer needs (it may not import ``companion.recording``)."""
+
+    def record_json(self, topic: str, payload: Mapping[str, Any], *, schema_name: str) -> None: ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,7 +80,7 @@ class RoutingTable:
             peers.discard(peer)
 
 
-def target_of(msg) -> tuple[int, int]:
+def target_of(msg: mavlink.MAVLink_message) -> tuple[int, int]:
     """(target_system, target_component) of a message; (0, 0) when it has no target fields."""
     return int(getattr(msg, "target_system", 0) or 0), int(getattr(msg, "target_component", 0) or 0)
 
@@ -198,13 +205,13 @@ class Router:
         def should(n: int) -> bool:
             return n <= first or n % every == 0
 
-        def on_frame_refused(link, peer, msg, reason: str) -> None:
+        def on_frame_refused(link: BaseLink, peer: Peer, msg: mavlink.MAVLink_message, reason: str) -> None:
             seen["n"] += 1
             if should(seen["n"]):
                 log(f"dropped {msg.get_type()} from {msg.get_srcSystem()}/{msg.get_srcComponent()} on {peer}: "
                     f"{reason} ({link.counters.bad_signature} refused on {link.name} so far)")
 
-        def on_command_refused(peer, msg) -> None:
+        def on_command_refused(peer: Peer, msg: mavlink.MAVLink_message) -> None:
             if should(self.refused_commands):
                 log(f"refused command {msg.command} from system {msg.get_srcSystem()} on {peer}: only the ground "
                     f"station system {self.gcs_sysid} may command the companion ({self.refused_commands} so far)")
@@ -213,7 +220,8 @@ class Router:
             link.on_refused = on_frame_refused
         self.on_refused_command = on_command_refused
 
-    def shutdown(self, log: Callable[[str], None] | None = None, recorder=None) -> None:
+    def shutdown(self, log: Callable[[str], None] | None = None,
+                 recorder: CountersSink | None = None) -> None:
         """Log the counters (one line per link; a ``/companion/link_counters`` record), save the
         signing timestamps and close the links."""
         counters = self.counters()
@@ -230,7 +238,7 @@ class Router:
                 link.signing.state.save()
         self.close()
 
-    def _record(self, peer: Peer, msg, raw: bytes, t: float, direction: str) -> None:
+    def _record(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float, direction: str) -> None:
         """Hand one frame to ``on_frame`` (the recorder) without key material or signature block."""
         if self.on_frame is not None:
             msg, raw = log_safe(msg, raw)
@@ -243,7 +251,7 @@ class Router:
         raise KeyError(peer.link)
 
     # -- one frame ---------------------------------------------------------------------------
-    def route_frame(self, peer: Peer, msg, raw: bytes, t: float) -> Decision:
+    def route_frame(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float) -> Decision:
         from_master = peer.link == self.master.name
         self.table.learn(msg.get_srcSystem(), msg.get_srcComponent(), peer)
         if not from_master:
@@ -299,12 +307,12 @@ class Router:
         return n
 
     # -- our own frames ----------------------------------------------------------------------
-    def encode(self, msg) -> bytes:
+    def encode(self, msg: mavlink.MAVLink_message) -> bytes:
         """``msg`` as the companion on the master link (advances that link's sequence number)."""
         with self._lock:
             return self.master.pack(msg)
 
-    def _send_msg(self, msg, dests: list[Peer], encoder=None) -> None:
+    def _send_msg(self, msg: mavlink.MAVLink_message, dests: list[Peer], encoder: mavlink.MAVLink | None = None) -> None:
         """Encode ``msg`` once per destination link (own sequence number, own signature) and send;
         ``encoder``: another source identity than the companion's (see :meth:`send_as`)."""
         t = self.clock()
@@ -320,7 +328,7 @@ class Router:
                 if self.on_frame is not None:
                     self._record(dest, msg, raw, t, "out")
 
-    def send_own(self, msg, *, to: str = "master") -> None:
+    def send_own(self, msg: mavlink.MAVLink_message, *, to: str = "master") -> None:
         """Encode ``msg`` as the companion and send it: ``to`` is "master", "gcs" or "both".
 
         Targeted frames for the GCS side go only to the peers where the target was heard.
@@ -337,7 +345,7 @@ class Router:
             dests += peers
         self._send_msg(msg, dests)
 
-    def send_as(self, msg, encoder) -> None:
+    def send_as(self, msg: mavlink.MAVLink_message, encoder: mavlink.MAVLink) -> None:
         """Send ``msg`` to the autopilot under ``encoder``'s system/component id and sequence (the
         pilot-input identity, SYSID_MYGCS), signed and logged like the companion's own frames."""
         self._send_msg(msg, self.master.peers, encoder)
