@@ -21,9 +21,13 @@ Times: ``clock`` (seconds) is injected; vehicle time comes from ``time_boot_ms``
 
 from __future__ import annotations
 
+import copy
 import math
+import queue
 import sys
+import threading
 import time
+from concurrent.futures import Future
 from collections import deque
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
@@ -165,6 +169,8 @@ class Companion:
         returns None while it runs, else why it ended: the loop then fails the mission with that
         reason and stops instead of waiting out its timeouts."""
         self._autopilot_exit = autopilot_exit
+        self._planning_thread: int | None = None
+        self._planner_lines: queue.SimpleQueue = queue.SimpleQueue()
         self._text_id = 0
         self._exit_checked_s = -math.inf
         self.cfg = config
@@ -244,6 +250,9 @@ class Companion:
         self.log(text, level=level, gcs=gcs)
 
     def _route_log(self, text: str, level: str = "info", gcs: bool = False) -> None:
+        if self._planning_thread is not None and threading.get_ident() == self._planning_thread:
+            self._planner_lines.put((text, level, gcs))  # sent by the loop: links are not thread-safe
+            return
         self.log(text, level=level, gcs=gcs)
 
     def attach_recorder(self, recorder: LogRecorder) -> None:
@@ -431,11 +440,30 @@ class Companion:
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control
-        ex = cls(self.state, plan=lambda st: self.routes.route(goal, st, mission_items=self.cfg.execute == "auto"),
+        ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
                  **kw)
         self._start(ex)
+
+    def _plan_in_worker(self, goal, state: VehicleState, *, mission_items: bool) -> Future:
+        """The route to ``goal`` planned in a worker thread, as a Future: the loop keeps routing
+        meanwhile (a plan can take seconds, and a GCS's heartbeats stalled for FS_GCS_TIMEOUT, 5 s,
+        trigger the autopilot's GCS failsafe). The planner's log lines wait for the loop (:meth:`tick`)."""
+        future: Future = Future()
+        snapshot = copy.copy(state)  # the loop goes on updating the live state
+
+        def work() -> None:
+            self._planning_thread = threading.get_ident()
+            try:
+                future.set_result(self.routes.route(goal, snapshot, mission_items=mission_items))
+            except BaseException as exc:  # noqa: BLE001 - handed to the executor, which reports it
+                future.set_exception(exc)
+            finally:
+                self._planning_thread = None
+
+        threading.Thread(target=work, name="planner", daemon=True).start()
+        return future
 
     def _record_control(self, axis: str, reference: float, measurement: float, eso, output: float) -> None:
         self.recorder.record_control(axis, reference, measurement, eso, output)
@@ -520,6 +548,9 @@ class Companion:
         return True
 
     def tick(self, now: float) -> None:
+        while not self._planner_lines.empty():
+            text, level, gcs = self._planner_lines.get_nowait()
+            self.log(text, level=level, gcs=gcs)
         if self._hb.due(now):
             if self.router.sysid in self.router.gcs_sysids:
                 # Never heartbeat under a GCS's system id: it would mask the GCS failsafe.

@@ -61,6 +61,11 @@ class AutoExecutor(FlightExecutor):
         last = len(items) - 1
         st = self.state
         st.reached.clear()
+        if st.custom_mode == MODES["AUTO"]:
+            # Still in AUTO from the last mission: ArduSub's DO_SET_MODE AUTO and MISSION_START do
+            # nothing then, so the new mission would never start. Leave AUTO (GUIDED holds where
+            # the vehicle is) and enter it again, which starts the new mission at item 1.
+            yield from self.set_mode("GUIDED")
         yield from self.set_mode("AUTO")
         yield from self.arm()
         # Switching to AUTO while disarmed may leave the mission waiting; start it explicitly when

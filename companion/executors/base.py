@@ -21,6 +21,7 @@ A failure raises :class:`ExecutorError`; a refused command carries its :class:`C
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Callable, Generator
 
@@ -295,7 +296,8 @@ class FlightExecutor(Executor):
     """An executor that flies a planned route: connect, origin, position, plan, then :meth:`fly`.
 
     ``plan(state)`` (injected: planning is the run loop's) returns the :class:`Route` for the
-    vehicle where it is; it raises :class:`~companion.errors.PlanningError` to refuse.
+    vehicle where it is, or a :class:`~concurrent.futures.Future` of it; it raises (or the future
+    holds) :class:`~companion.errors.PlanningError` to refuse.
     ``mission_origin`` is the mission map's GeoOrigin (for SET_GPS_GLOBAL_ORIGIN and frames).
     """
 
@@ -321,7 +323,13 @@ class FlightExecutor(Executor):
         yield from self.ensure_origin()
         if self.needs_position:
             yield from self.ensure_position()
-        self.route = self._plan(self.state)
+        planned = self._plan(self.state)
+        if isinstance(planned, Future):
+            # The run loop plans in a worker thread so that routing goes on meanwhile (a GCS's
+            # heartbeats must keep reaching the autopilot: its GCS failsafe acts after 5 s).
+            yield from self.wait(planned.done)
+            planned = planned.result()
+        self.route = planned
         self.started_boot_ms = self.state.time_boot_ms
         yield from self.fly(self.route)
 
