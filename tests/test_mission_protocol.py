@@ -112,11 +112,11 @@ def test_lost_request_is_recovered_by_resending():
     assert len(v.stored) == len(ITEMS)
 
 
-def test_silent_vehicle_fails_after_five_retries_of_1500ms():
+def test_silent_vehicle_fails_after_ten_retries_of_1500ms():
     clock = Clock()
-    with pytest.raises(MissionUploadError, match="5 retries"):
+    with pytest.raises(MissionUploadError, match="10 retries"):
         upload_mission(ITEMS, **_wire(Vehicle(silent=True), clock))
-    assert clock.t == pytest.approx(6 * 1.5, abs=0.2)
+    assert clock.t == pytest.approx(11 * 1.5, abs=0.3)  # each wait ends on the 50 ms recv tick after it
 
 
 def test_readback_mismatch_is_an_error():

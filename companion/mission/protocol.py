@@ -5,8 +5,12 @@ and ``on_tick(now)`` each return the messages to send; ``done`` / ``error`` / ``
 outcome. :func:`run_transfer` drives one over any ``send``/``recv`` pair with an injected clock,
 so the handshake is tested without sockets and runs unchanged over a link.
 
-Timeouts and retries as mavlink.io recommends: 1500 ms default and 250 ms per item - we use the
-larger, 1.5 s, for every wait - and 5 retries of the last message before giving up.
+Timeouts as mavlink.io recommends: 1500 ms default and 250 ms per item - we use the larger, 1.5 s,
+for every wait (QGroundControl's PlanManager uses 1.5 s too). Retries: 10 resends of the last message
+before giving up, where mavlink.io and QGroundControl say 5. The count restarts on every answer, so only
+a silence of 11 x 1.5 s = 16.5 s on one step ends a transfer; with 5, a 24-step upload + read-back
+failed in 2 of 100 tries at 20 % loss each way and 35 of 100 at 30 % (``companion bench
+reliability``), which a vehicle on a lossy tether or radio cannot accept.
 
 * upload: MISSION_COUNT -> (MISSION_REQUEST_INT | MISSION_REQUEST seq) -> MISSION_ITEM_INT ... ->
   MISSION_ACK. ArduPilot asks with MISSION_REQUEST; we always answer MISSION_ITEM_INT.
@@ -24,7 +28,7 @@ from companion.mavlink.link import mavlink
 from companion.mission.items import MissionItem, item_mismatch
 
 TIMEOUT_S = 1.5
-RETRIES = 5
+RETRIES = 10
 _ACK_NAMES = {k: v for k, v in ((e, mavlink.enums["MAV_MISSION_RESULT"][e].name)
                                 for e in mavlink.enums["MAV_MISSION_RESULT"])}
 
