@@ -586,7 +586,10 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
     if emu_crashed:
         crashes += 1
         notes.append(f"emulator: {proc.stderr.strip().splitlines()[-1:]}")
-    log = check_log(log_dir, missions=attempted)
+    # The reasons in full (the GCS got them in STATUSTEXT chunks): the companion's own stderr.
+    gcs_failed = len(failures)
+    failures = [line.split("mission failed: ", 1)[1] for line in stderr.splitlines() if "mission failed: " in line]
+    log = check_log(log_dir, completed=completed, failed=gcs_failed)
     if flying:
         attempted -= 1  # a flight still under way when the soak stopped (it ran out of wall time) is not counted
     result = SoakResult(missions_attempted=attempted, missions_completed=completed, failures=failures,
@@ -597,10 +600,12 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
     return result
 
 
-def check_log(log_dir: Path, *, missions: int) -> dict:
-    """The MCAP the companion wrote: does it read back, hold ``missions`` uploaded missions and
-    every frame its link counters counted (per link and direction), with no gap in the sequence
-    numbers of its own frames to the autopilot? {"ok": bool, "notes": [...], ...figures}."""
+def check_log(log_dir: Path, *, completed: int, failed: int) -> dict:
+    """The MCAP the companion wrote: does it read back; does it hold a ``/vehicle/mission`` record
+    for every mission it says it uploaded and verified, and the outcome of every flight the GCS saw
+    (``completed``, ``failed``); every frame its link counters counted (per link and direction);
+    no gap in the sequence numbers of its own frames to the autopilot?
+    {"ok": bool, "notes": [...], ...figures}."""
     from companion.recording.reader import RAW_PREFIX, open_log
     from companion.recording.summary import LINK_COUNTERS_TOPIC
 
@@ -625,12 +630,20 @@ def check_log(log_dir: Path, *, missions: int) -> dict:
             counters = m.json()
         missions_logged = sum(1 for _ in log.iter_messages(["/vehicle/mission"])) \
             if "/vehicle/mission" in log.channels() else 0
+        said = {"uploaded and verified": 0, "mission complete:": 0, "mission failed:": 0}
+        for m in log.iter_messages(["/log"]):
+            text = m.json().get("message", "")
+            for key in said:
+                said[key] += key in text
     except Exception as exc:  # noqa: BLE001 - any read failure is the finding
         return {"ok": False, "notes": [f"{files[-1].name}: {exc}"]}
     if not log.complete:
         notes.append("the MCAP is not complete (no summary/footer)")
-    if missions_logged < missions:
-        notes.append(f"{missions_logged} missions logged, {missions} flown")
+    if missions_logged != said["uploaded and verified"]:
+        notes.append(f"{missions_logged} missions logged, {said['uploaded and verified']} uploaded")
+    if (said["mission complete:"], said["mission failed:"]) != (completed, failed):
+        notes.append(f"log has {said['mission complete:']} completed / {said['mission failed:']} failed, "
+                     f"the GCS saw {completed} / {failed}")
     if counters is None:
         notes.append("no link counters record")
     else:
@@ -642,6 +655,7 @@ def check_log(log_dir: Path, *, missions: int) -> dict:
     if gaps:
         notes.append(f"{gaps} gaps in the sequence numbers of our frames to the autopilot")
     return {"ok": not notes, "notes": notes, "file": str(files[-1]), "missions_logged": missions_logged,
+            "missions_uploaded": said["uploaded and verified"],
             "frames_logged": sum(counts.values()), "own_frames": len(own_seq), "seq_gaps": gaps}
 
 

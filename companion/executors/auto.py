@@ -13,6 +13,8 @@ from companion.mavlink.link import mavlink
 from companion.mission.protocol import Download, Upload, verify_readback
 from companion.vehicle_state import MODES
 
+UPLOAD_ATTEMPTS = 3  # whole upload + read-back rounds before the mission fails
+
 
 class AutoExecutor(FlightExecutor):
     """Fly ``route.items`` in the autopilot's AUTO mode."""
@@ -43,18 +45,35 @@ class AutoExecutor(FlightExecutor):
         finally:
             self._transfer = None
 
-    def fly(self, route: Route):
-        items = list(route.items)
+    def _upload_and_verify(self, items):
         ts, tc = self.target
         up = Upload(items, target_system=ts, target_component=tc)
         yield from self._run_transfer(up)
         if up.error:
-            raise MissionUploadError(f"mission upload failed: {up.error}")
+            err = MissionUploadError(f"mission upload failed: {up.error}")
+            # A plain MAV_MISSION_ERROR (or silence) may be the link's doing; a specific refusal is final.
+            err.final = up.rejected not in (None, mavlink.MAV_MISSION_ERROR)
+            raise err
         down = Download(target_system=ts, target_component=tc)
         yield from self._run_transfer(down)
         if down.error:
             raise MissionUploadError(f"mission read-back failed: {down.error}")
         verify_readback(up.items, down.items)
+        return down
+
+    def fly(self, route: Route):
+        items = list(route.items)
+        ts, tc = self.target
+        for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+            try:
+                down = yield from self._upload_and_verify(items)
+                break
+            except MissionUploadError as exc:
+                # On a lossy link a late duplicate of an item can reach the autopilot after it
+                # finished, and its MISSION_ACK error ends the transfer: the upload is idempotent.
+                if attempt == UPLOAD_ATTEMPTS or getattr(exc, "final", False):
+                    raise
+                self.log(f"{exc}: uploading again ({attempt + 1} of {UPLOAD_ATTEMPTS})", "warning")
         if self.on_mission is not None:
             self.on_mission([it.to_message(ts, tc) for it in down.items])
         self.log(f"mission of {len(items)} items uploaded and verified", gcs=True)

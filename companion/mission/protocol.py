@@ -87,6 +87,7 @@ class Upload(_Transfer):
         super().__init__(**kw)
         self.items = [it.with_seq(i) for i, it in enumerate(items)]
         self.sent_seqs: set[int] = set()
+        self.rejected: int | None = None  # the MAV_MISSION_RESULT of a rejecting MISSION_ACK
         self.waiting_for = "MISSION_REQUEST for item 0"
 
     def start(self, now: float) -> list:
@@ -109,6 +110,7 @@ class Upload(_Transfer):
             if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
                 return []  # a duplicated or reordered item; ArduPilot does not abort on it, the timer resends
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                self.rejected = int(msg.type)
                 return self._fail(f"autopilot rejected the mission upload: {ack_name(msg.type)}")
             missing = set(range(len(self.items))) - self.sent_seqs
             if missing and len(self.items) > 0:

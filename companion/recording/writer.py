@@ -5,8 +5,9 @@ into the chunk in progress, keeping the writer's statistics, chunk times and mes
 exactly as ``Writer.add_message`` does. It reaches into the Writer's private state (name-mangled
 attributes), so the mcap version is pinned in pyproject.toml and
 ``tests/test_recording_writer.py`` checks, for the installed mcap, that the fast path is active
-and writes byte for byte the file ``add_message`` writes. Anything else (channels, schemas,
-metadata, flush, finish) is mcap's public API.
+and writes byte for byte the file ``add_message`` writes. It also keeps the chunk indexes for the
+summary as serialized records, not one object per chunk (memory stays flat on a long run).
+Anything else (channels, schemas, metadata, flush, finish) is mcap's public API.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import struct
 from pathlib import Path
 from typing import IO, Any
 
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
@@ -38,6 +40,28 @@ class _MessageIndex(MessageIndex):
         n = len(self.records)
         stream.write(struct.pack(f"<HI{2 * n}Q", self.channel_id, n * 16, *itertools.chain.from_iterable(self.records)))
         stream.finish_record()
+
+
+class _PackedChunkIndexes:
+    """Every ChunkIndex so far, kept as serialized records until ``finish`` writes the summary.
+
+    mcap's Writer holds one ChunkIndex object per chunk, with a dict entry per channel, for the
+    whole log (~1 KiB of Python objects per chunk), and the recorder closes a chunk at least every
+    0.5 s: a long run grew by MiBs an hour (``companion bench reliability``'s one-hour soak: +9 %
+    RSS in the log writer). The records themselves take about 150 bytes per chunk."""
+
+    __slots__ = ("data",)
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+
+    def add(self, index: Any) -> None:
+        builder = RecordBuilder()
+        index.write(builder)
+        self.data += builder.end()
+
+    def write(self, stream: Any) -> None:
+        stream.write(bytes(self.data))
 
 
 class FastWriter(Writer):
@@ -63,6 +87,15 @@ class FastWriter(Writer):
         """True when ``put`` is the fast path (the mcap internals it needs are there)."""
         if not fast:
             self.put = lambda channel_id, t, data: self.add_message(channel_id, t, data, t)  # type: ignore[method-assign]
+
+    def _Writer__finalize_chunk(self) -> None:  # overrides Writer.__finalize_chunk (name-mangled)
+        super()._Writer__finalize_chunk()
+        indices = getattr(self, "_Writer__chunk_indices", None)
+        if indices and not isinstance(indices[-1], _PackedChunkIndexes):
+            new = indices.pop()
+            if not indices:
+                indices.append(_PackedChunkIndexes())
+            indices[-1].add(new)
 
     def put(self, channel_id: int, t: int, data: bytes) -> None:
         """Write one message on ``channel_id`` with log time = publish time = ``t`` (ns)."""
