@@ -144,3 +144,26 @@ def test_messages_from_other_systems_are_ignored():
     mav = mavlink.MAVLink(None, 7, 1)
     (cnt,) = new_parser().parse_buffer(bytes(mavlink.MAVLink_mission_count_message(255, 191, 3, 0).pack(mav)))
     assert down.on_message(cnt, 0.1) == [] and down.count is None
+
+
+def _from_vehicle(msg):
+    (got,) = new_parser().parse_buffer(bytes(msg.pack(mavlink.MAVLink(None, 1, 1))))
+    return got
+
+
+def test_download_ignores_a_stray_invalid_sequence_ack_and_re_requests():
+    # The late answer to a duplicated item of the upload before (a lossy, reordering link).
+    down = Download(target_system=1, target_component=1, timeout_s=1.5)
+    down.start(0.0)
+    down.on_message(_from_vehicle(mavlink.MAVLink_mission_count_message(255, 191, 2, 0)), 0.1)
+    stray = _from_vehicle(mavlink.MAVLink_mission_ack_message(255, 191, mavlink.MAV_MISSION_INVALID_SEQUENCE, 0))
+    assert down.on_message(stray, 0.2) == [] and not down.done
+    (again,) = down.on_tick(1.7)
+    assert again.get_type() == "MISSION_REQUEST_INT" and again.seq == 0
+
+
+def test_upload_keeps_the_rejecting_result():
+    up = Upload(ITEMS, target_system=1, target_component=1)
+    up.start(0.0)
+    up.on_message(_from_vehicle(mavlink.MAVLink_mission_ack_message(255, 191, mavlink.MAV_MISSION_NO_SPACE, 0)), 0.1)
+    assert up.done and up.rejected == mavlink.MAV_MISSION_NO_SPACE

@@ -151,6 +151,10 @@ class Download(_Transfer):
             if len(self.items) == self.count:
                 return self._finish(now)
             return self._request(len(self.items), now)
+        if t == "MISSION_ACK" and msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+            # Never an answer to our requests (we ask only for 0..count-1): the late reply to a
+            # duplicated item of the upload before. The timer re-requests what we still need.
+            return []
         if t == "MISSION_ACK" and msg.type != mavlink.MAV_MISSION_ACCEPTED:
             return self._fail(f"autopilot refused the mission download: {ack_name(msg.type)}")
         return []
