@@ -18,6 +18,9 @@ speed-up) and :class:`~companion.testing.faults.FaultProxy` threads in the links
   the last quarter of the soak against the first. Log: the MCAP reads back, holds every mission
   and every frame the companion's links counted.
 
+``--table link-cuts`` is helper linkloss's own table (:mod:`companion.bench.link_cuts`: the
+autopilot link cut for 5 s, a GCS link for 8 s, mid-mission, and a SIGKILLed companion restarted).
+
 One table row per scenario and rate: fault, rate, completed/attempted, datagrams the proxies
 dropped vs delivered, crashes (must be 0), memory growth, log completeness, wall seconds. Every
 number comes from the run. Other scenarios add a function to :data:`SCENARIOS` that returns
@@ -68,6 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--soak-loss", type=float, default=0.02, metavar="P",
                    help="soak: loss each way on the autopilot link (default 0.02)")
     p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--table", choices=("all", "faults", "uploads", "link-cuts"), default="all",
+                   help="faults: the fault table (--only picks its scenarios; uploads = --only upload); "
+                        "link-cuts: link cuts and a SIGKILL + restart, its own table; default all")
     p.set_defaults(func=run)
 
 
@@ -695,7 +701,29 @@ def format_row(r: Row) -> str:
             f"{r.crashes:>7} {r.memory:<40} {r.log:<10} {r.seconds:>7.1f}")
 
 
+# -- link cuts (helper linkloss: companion/bench/link_cuts.py) -----------------------------------------
+def _link_cut_table(args: argparse.Namespace) -> int:
+    from companion.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
+
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())}; link cuts (vehicle seconds; the companion's "
+          "clock runs at the emulator's speed-up x)")
+    crashes = print_link_cut_table(link_cut_rows(seed=max(1, args.seed)))
+    crashes += print_restart_row(seed=max(1, args.seed))
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end")
+    return crashes
+# -- end of link cuts ----------------------------------------------------------------------------------------
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.table == "uploads":
+        args.only = ["upload"]
+    crashes = _fault_table(args) if args.table in ("all", "faults", "uploads") else 0
+    if args.table in ("all", "link-cuts"):
+        crashes += _link_cut_table(args)
+    return 1 if crashes else 0
+
+
+def _fault_table(args: argparse.Namespace) -> int:
     from companion.mission import protocol
 
     names = args.only or list(SCENARIOS)
@@ -716,4 +744,4 @@ def run(args: argparse.Namespace) -> int:
                 print(f"    failed: {f}")
             crashes += r.crashes
     print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end")
-    return 1 if crashes else 0
+    return crashes
