@@ -86,7 +86,8 @@ def test_memory_growth_compares_the_last_quarter_with_the_first():
 
 
 def test_a_short_soak_prints_a_row_made_of_the_runs_numbers(tmp_path):
-    r = rb.soak(vehicle_s=60.0, speedup=10.0, loss=0.02, seed=0, log_dir=tmp_path, sample_s=0.1)
+    # 3x: the GCS failsafe (5 s) then tolerates a 1.7 s stall of a process on a loaded test machine.
+    r = rb.soak(vehicle_s=60.0, speedup=3.0, loss=0.02, seed=0, log_dir=tmp_path, sample_s=0.2)
     assert r.crashes == 0, r.crash_notes
     assert r.missions_attempted >= 2 and r.missions_completed == r.missions_attempted, r.failures
     assert r.vehicle_s >= 60.0
