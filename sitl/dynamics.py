@@ -14,7 +14,7 @@
   buoyant vehicle floats at the surface and cannot fly out of it.
 
 :func:`derivative` is the plain numpy reference. :class:`FastModel` evaluates the same equations
-on Python floats with precomputed matrices (several times faster for 6-vectors than numpy); a test
+compiled with precomputed matrices (:mod:`sitl.kernel`, the simulation's inner loop); a test
 checks both agree. Euler angles are singular at pitch +-90 degrees, which this vehicle never reaches.
 """
 
@@ -104,75 +104,29 @@ def seabed_limit(seabed_depth_m: float, height_m: float) -> float:
     return seabed_depth_m - 0.5 * height_m
 
 
-class FastModel:
-    """The same equations as :func:`derivative` on Python floats, matrices precomputed once.
+def model_array(params: VehicleParams) -> np.ndarray:
+    """The model's constants flat for the compiled loop (layout: the ``P_*`` indices of
+    :mod:`sitl.kernel`): M and M^-1 row-major, damping, weight, buoyancy, centres, height."""
+    m = params.mass_matrix()
+    return np.concatenate([m.ravel(), np.linalg.inv(m).ravel(), params.linear_damping, params.quadratic_damping,
+                           [params.weight_n, params.buoyancy_n], params.cog_m, params.cob_m,
+                           [params.height_m]]).astype(float)
 
-    ``accel`` returns nu_dot as a 6-tuple; the kinematics are done by the integrator (which also
-    needs R for the current and the NED velocity).
-    """
+
+class FastModel:
+    """The same equations as :func:`derivative`, compiled (:func:`sitl.kernel.accel`) on
+    precomputed matrices: nu_dot from the quantities the integrator already has (it also needs R
+    for the current and the NED velocity)."""
 
     def __init__(self, params: VehicleParams) -> None:
-        m = params.mass_matrix()
-        self.m_rows = tuple(tuple(float(x) for x in row) for row in m)
-        self.minv = tuple(float(x) for x in np.linalg.inv(m).ravel())
-        self.d_lin = tuple(float(x) for x in params.linear_damping)
-        self.d_quad = tuple(float(x) for x in params.quadratic_damping)
-        self.weight = float(params.weight_n)
-        self.buoyancy = float(params.buoyancy_n)
-        self.cog = tuple(float(x) for x in params.cog_m)
-        self.cob = tuple(float(x) for x in params.cob_m)
-        self.height = float(params.height_m)
+        self.params = model_array(params)
+        self._out = np.empty(6)
 
     def accel(self, down: float, cf: float, sf: float, ct: float, st: float,
               ur: float, vr: float, wr: float, p: float, q: float, r: float,
-              tau: tuple) -> tuple[float, float, float, float, float, float]:
+              tau) -> tuple[float, float, float, float, float, float]:
         """nu_dot for depth ``down``, roll/pitch cosines/sines, water-relative velocity, wrench tau."""
-        (m00, m01, m02, m03, m04, m05), (m10, m11, m12, m13, m14, m15), (m20, m21, m22, m23, m24, m25), \
-            (m30, m31, m32, m33, m34, m35), (m40, m41, m42, m43, m44, m45), (m50, m51, m52, m53, m54, m55) = self.m_rows
-        # a = M11 nu1 + M12 nu2, b = M21 nu1 + M22 nu2; C nu = [nu2 x a ; nu1 x a + nu2 x b]
-        a0 = m00 * ur + m01 * vr + m02 * wr + m03 * p + m04 * q + m05 * r
-        a1 = m10 * ur + m11 * vr + m12 * wr + m13 * p + m14 * q + m15 * r
-        a2 = m20 * ur + m21 * vr + m22 * wr + m23 * p + m24 * q + m25 * r
-        b0 = m30 * ur + m31 * vr + m32 * wr + m33 * p + m34 * q + m35 * r
-        b1 = m40 * ur + m41 * vr + m42 * wr + m43 * p + m44 * q + m45 * r
-        b2 = m50 * ur + m51 * vr + m52 * wr + m53 * p + m54 * q + m55 * r
-        c0 = q * a2 - r * a1
-        c1 = r * a0 - p * a2
-        c2 = p * a1 - q * a0
-        c3 = vr * a2 - wr * a1 + q * b2 - r * b1
-        c4 = wr * a0 - ur * a2 + r * b0 - p * b2
-        c5 = ur * a1 - vr * a0 + p * b1 - q * b0
-        dl0, dl1, dl2, dl3, dl4, dl5 = self.d_lin
-        dq0, dq1, dq2, dq3, dq4, dq5 = self.d_quad
-        f = down / self.height + 0.5
-        f = 0.0 if f < 0.0 else 1.0 if f > 1.0 else f
-        w = self.weight
-        b = f * self.buoyancy
-        xg, yg, zg = self.cog
-        xb, yb, zb = self.cob
-        wb = w - b
-        ym = yg * w - yb * b
-        zm = zg * w - zb * b
-        xm = xg * w - xb * b
-        g0 = wb * st
-        g1 = -wb * ct * sf
-        g2 = -wb * ct * cf
-        g3 = -ym * ct * cf + zm * ct * sf
-        g4 = zm * st + xm * ct * cf
-        g5 = -xm * ct * sf - ym * st
-        t0, t1, t2, t3, t4, t5 = tau
-        f0 = f * t0 - c0 - (dl0 + dq0 * abs(ur)) * ur - g0
-        f1 = f * t1 - c1 - (dl1 + dq1 * abs(vr)) * vr - g1
-        f2 = f * t2 - c2 - (dl2 + dq2 * abs(wr)) * wr - g2
-        f3 = f * t3 - c3 - (dl3 + dq3 * abs(p)) * p - g3
-        f4 = f * t4 - c4 - (dl4 + dq4 * abs(q)) * q - g4
-        f5 = f * t5 - c5 - (dl5 + dq5 * abs(r)) * r - g5
-        i = self.minv
-        return (
-            i[0] * f0 + i[1] * f1 + i[2] * f2 + i[3] * f3 + i[4] * f4 + i[5] * f5,
-            i[6] * f0 + i[7] * f1 + i[8] * f2 + i[9] * f3 + i[10] * f4 + i[11] * f5,
-            i[12] * f0 + i[13] * f1 + i[14] * f2 + i[15] * f3 + i[16] * f4 + i[17] * f5,
-            i[18] * f0 + i[19] * f1 + i[20] * f2 + i[21] * f3 + i[22] * f4 + i[23] * f5,
-            i[24] * f0 + i[25] * f1 + i[26] * f2 + i[27] * f3 + i[28] * f4 + i[29] * f5,
-            i[30] * f0 + i[31] * f1 + i[32] * f2 + i[33] * f3 + i[34] * f4 + i[35] * f5,
-        )
+        from sitl.kernel import accel
+
+        accel(self.params, down, cf, sf, ct, st, ur, vr, wr, p, q, r, np.asarray(tau, dtype=float), self._out)
+        return tuple(self._out.tolist())

@@ -3,6 +3,9 @@
 No sockets, no clocks: the caller (the emulator's autopilot loop) holds motor PWMs and calls
 :meth:`Simulation.step` / :meth:`Simulation.advance`; time only advances by ``dt_s`` per step.
 
+The per-step loop is compiled (:mod:`sitl.kernel`); this class holds its state arrays and does
+what needs Python between its calls (battery, current, obstacle queries, events).
+
 Integration: semi-implicit (symplectic) Euler at 400 Hz by default: nu_{k+1} = nu_k + h nu_dot(eta_k,
 nu_k), then eta_{k+1} = eta_k + h J(eta_k) nu_{k+1}. One model evaluation per step (RK4 needs four),
 and unlike explicit Euler it does not pump energy into the lightly damped roll/pitch restoring
@@ -23,8 +26,9 @@ import math
 import numpy as np
 
 from sitl import battery as battery_model
+from sitl import kernel as K
 from sitl.battery import BatteryState
-from sitl.dynamics import FastModel, seabed_limit
+from sitl.dynamics import model_array, seabed_limit
 from sitl.environment import CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
@@ -75,79 +79,102 @@ class Simulation:
         self.danger_clearance_m = float(danger_clearance_m)
         self.collision_radius_m = vehicle.collision_radius_m
         self._slow_steps = int(slow_update_steps)
-        self._model = FastModel(vehicle)
-        # Thrust is along each thruster's direction; the propeller sign tells which T200 curve
-        # (strong forward / weak reverse) a PWM above 1500 us uses.
         self._signs = vehicle.propeller_sign_array
         self._sign_list = self._signs.tolist()
         self._alloc = vehicle.allocation()
-        self._alpha = lag_factor(self.dt_s, vehicle.thruster_time_constant_s)
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
         self._current = CurrentProcess(env, current_rng)
-        self._current_ned = tuple(self._current.value.tolist())  # plain floats for the hot loop
         self._battery_params = vehicle.battery
         self.battery: BatteryState = battery_model.initial_state(vehicle.battery)
-        # State as Python floats (much faster than numpy for 6-vectors).
-        self._eta = [float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
-                     wrap_pi(float(yaw_rad))]
-        self._nu = [0.0] * 6
-        self._nu_dot = (0.0,) * 6
-        self._vel_ned = (0.0, 0.0, 0.0)
-        self._thrust_list = [0.0] * self.n_thrusters
-        self._target_list = [0.0] * self.n_thrusters
+        # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
+        self._P = np.concatenate([model_array(vehicle), [self.dt_s, lag_factor(self.dt_s, vehicle.thruster_time_constant_s),
+                                                         self._seabed_down, float(vehicle.hotel_load_w),
+                                                         self.danger_clearance_m]])
+        S = self._S = np.zeros(K.S_SIZE)
+        S[K.S_ETA:K.S_ETA + 6] = (float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
+                                  wrap_pi(float(yaw_rad)))
+        S[K.S_POWER] = float(vehicle.hotel_load_w)
+        S[K.S_CURRENT:K.S_CURRENT + 3] = self._current.value
+        S[K.S_MIN_GAP] = math.inf
+        self._I = np.zeros(K.I_SIZE, dtype=np.int64)
+        self._I[K.I_SLOW] = self._slow_steps
+        self._thrust = np.zeros(self.n_thrusters)
+        self._target = np.zeros(self.n_thrusters)
         self._target_pwm: list[float] | None = None
         self._target_curve = None
-        self._tau = (0.0,) * 6
-        self._tau_target = (0.0,) * 6
-        self._hotel_w = float(vehicle.hotel_load_w)
         self._curve = t200_curve(self.battery.voltage_v)
-        self.power_w = float(vehicle.hotel_load_w)
-        self._energy_acc_j = 0.0
-        self._acc_steps = 0
-        self.steps = 0
-        self.time_s = 0.0
-        self.distance_m = 0.0
+        self._set_curve_powers()
         self.collisions = 0
         self.dangerous_passes = 0
-        self.seabed_contacts = 0
-        self.on_seabed = False
-        self.min_clearance_m = math.inf
         self._in_collision = False
         self._in_danger = False
         self.events: list[dict] = []  # collisions and dangerous passes: where, when, closest gap
-        self._gap_ref: tuple[float, float, float] | None = None
         self._check_world()
 
     # ----------------------------------------------------------------- state views
     @property
     def eta(self) -> np.ndarray:
-        return np.array(self._eta)
+        return self._S[K.S_ETA:K.S_ETA + 6].copy()
+
+    @property
+    def _eta(self) -> list[float]:
+        """eta as Python floats (the emulator's per-step reads)."""
+        return self._S[K.S_ETA:K.S_ETA + 6].tolist()
 
     @property
     def nu(self) -> np.ndarray:
-        return np.array(self._nu)
+        return self._S[K.S_NU:K.S_NU + 6].copy()
 
     @property
     def velocity_ned(self) -> np.ndarray:
-        return np.array(self._vel_ned)
+        return self._S[K.S_VEL:K.S_VEL + 3].copy()
 
     @property
     def acceleration_body(self) -> np.ndarray:
-        return np.array(self._nu_dot[:3])
+        return self._S[K.S_NU_DOT:K.S_NU_DOT + 3].copy()
 
     @property
     def thrust_n(self) -> np.ndarray:
         """Per-thruster thrust (N) along each thruster's direction."""
-        return np.array(self._thrust_list)
+        return self._thrust.copy()
 
     @property
     def wrench(self) -> np.ndarray:
         """Current thruster wrench tau (X, Y, Z N; K, M, N N m), fully submerged."""
-        return np.array(self._tau)
+        return self._S[K.S_TAU:K.S_TAU + 6].copy()
 
     @property
     def current_ned_m_s(self) -> np.ndarray:
         return self._current.value.copy()
+
+    @property
+    def power_w(self) -> float:
+        """Electrical power of the last step (W): thrusters + hotel load."""
+        return float(self._S[K.S_POWER])
+
+    @property
+    def distance_m(self) -> float:
+        return float(self._S[K.S_DIST])
+
+    @property
+    def min_clearance_m(self) -> float:
+        return float(self._S[K.S_MIN_GAP])
+
+    @property
+    def steps(self) -> int:
+        return int(self._I[K.I_STEPS])
+
+    @property
+    def time_s(self) -> float:
+        return int(self._I[K.I_STEPS]) * self.dt_s
+
+    @property
+    def seabed_contacts(self) -> int:
+        return int(self._I[K.I_SEABED])
+
+    @property
+    def on_seabed(self) -> bool:
+        return bool(self._I[K.I_ON_SEABED])
 
     # ----------------------------------------------------------------- stepping
     def _pwm_list(self, pwm_us) -> list[float]:
@@ -158,156 +185,72 @@ class Simulation:
             raise SimulationError(f"motor PWMs must be finite, got {pwm}")
         return pwm
 
+    def _set_curve_powers(self) -> None:
+        self._S[K.S_K_FWD] = self._curve.k_fwd
+        self._S[K.S_K_REV] = self._curve.k_rev
+
     def _update_target(self, pwm: list[float]) -> None:
         curve = self._curve
         if pwm == self._target_pwm and curve is self._target_curve:
             return
         signs = self._sign_list
         motor = [p if sg > 0.0 else 3000.0 - p for p, sg in zip(pwm, signs)]
-        target = [sg * t for t, sg in zip(pwm_list_to_thrust(motor, curve), signs)]
-        self._target_list = target
-        self._tau_target = tuple((self._alloc @ np.array(target)).tolist())
+        self._target[:] = [sg * t for t, sg in zip(pwm_list_to_thrust(motor, curve), signs)]
+        self._S[K.S_TAU_TARGET:K.S_TAU_TARGET + 6] = self._alloc @ self._target
         self._target_pwm = pwm
         self._target_curve = curve
 
     def step(self, pwm_us) -> None:
         """Advance one fixed step with these motor PWMs (us, one per thruster, held for the step)."""
-        self._update_target(self._pwm_list(pwm_us))
-        self._step_once()
+        self._run(self._pwm_list(pwm_us), 1)
 
     def advance(self, pwm_us, duration_s: float) -> int:
         """Advance as many whole fixed steps as fit in ``duration_s`` with the PWMs held;
         returns the number of steps taken (the caller carries any remainder)."""
-        pwm = self._pwm_list(pwm_us)
         n = int(duration_s / self.dt_s + 1e-9)
-        for _ in range(n):
-            self._update_target(pwm)
-            self._step_once()
+        self._run(self._pwm_list(pwm_us), n)
         return n
 
-    def _step_once(self) -> None:
-        h = self.dt_s
-        # Thrusters: exact first-order lag on each thrust and (the map being linear) on the wrench,
-        # whose target B @ target_thrust is computed once per PWM change; electrical power.
-        al = self._alpha
-        th = [t + al * (g - t) for t, g in zip(self._thrust_list, self._target_list)]
-        self._thrust_list = th
-        t0, t1, t2, t3, t4, t5 = self._tau
-        g0, g1, g2, g3, g4, g5 = self._tau_target
-        self._tau = (t0 + al * (g0 - t0), t1 + al * (g1 - t1), t2 + al * (g2 - t2),
-                     t3 + al * (g3 - t3), t4 + al * (g4 - t4), t5 + al * (g5 - t5))
-        pf = 0.0
-        pr = 0.0
-        for t, sg in zip(th, self._sign_list):
-            t *= sg  # motor frame: + = the propeller's efficient direction
-            if t > 0.0:
-                pf += t * math.sqrt(t)
-            elif t < 0.0:
-                pr -= t * math.sqrt(-t)
-        c = self._curve
-        power = c.k_fwd * pf + c.k_rev * pr + self._hotel_w
-        self.power_w = power
-        self._energy_acc_j += power * h
-        self._acc_steps += 1
-
-        # Rigid body: semi-implicit Euler.
-        n_, e_, d_, phi, theta, psi = self._eta
-        u, v, w, p, q, r = self._nu
-        cf, sf = math.cos(phi), math.sin(phi)
-        ct, st = math.cos(theta), math.sin(theta)
-        cp, sp = math.cos(psi), math.sin(psi)
-        r00 = cp * ct
-        r01 = -sp * cf + cp * st * sf
-        r02 = sp * sf + cp * cf * st
-        r10 = sp * ct
-        r11 = cp * cf + sf * st * sp
-        r12 = -cp * sf + st * sp * cf
-        r20 = -st
-        r21 = ct * sf
-        r22 = ct * cf
-        cn, ce, cd = self._current_ned
-        ur = u - (r00 * cn + r10 * ce + r20 * cd)
-        vr = v - (r01 * cn + r11 * ce + r21 * cd)
-        wr = w - (r02 * cn + r12 * ce + r22 * cd)
-        acc = self._model.accel(d_, cf, sf, ct, st, ur, vr, wr, p, q, r, self._tau)
-        self._nu_dot = acc
-        u += h * acc[0]
-        v += h * acc[1]
-        w += h * acc[2]
-        p += h * acc[3]
-        q += h * acc[4]
-        r += h * acc[5]
-        vn = r00 * u + r01 * v + r02 * w
-        ve = r10 * u + r11 * v + r12 * w
-        vd = r20 * u + r21 * v + r22 * w
-        tt = st / ct
-        phi += h * (p + (sf * q + cf * r) * tt)
-        theta += h * (cf * q - sf * r)
-        psi += h * (sf * q + cf * r) / ct
-        if psi > math.pi:
-            psi -= 2.0 * math.pi
-        elif psi < -math.pi:
-            psi += 2.0 * math.pi
-        n_ += h * vn
-        e_ += h * ve
-        d_ += h * vd
-        if d_ > self._seabed_down:
-            # Seabed: the hull rests on the bottom; drop the downward NED velocity component.
-            d_ = self._seabed_down
-            if vd > 0.0:
-                u -= vd * r20
-                v -= vd * r21
-                w -= vd * r22
-                vd = 0.0
-            if not self.on_seabed:
-                self.seabed_contacts += 1
-                self.on_seabed = True
-        elif self.on_seabed and d_ < self._seabed_down - 0.01:
-            self.on_seabed = False
-        self._eta = [n_, e_, d_, phi, theta, psi]
-        self._nu = [u, v, w, p, q, r]
-        self._vel_ned = (vn, ve, vd)
-        self.distance_m += h * math.sqrt(vn * vn + ve * ve + vd * vd)
-        self.steps += 1
-        self.time_s = self.steps * h
-
-        if self._acc_steps >= self._slow_steps:
-            self._slow_update()
-        if self.world is not None and self.world.has_obstacles:
-            self._check_world()
+    def _run(self, pwm: list[float], n: int) -> None:
+        """``n`` steps: the compiled loop, stopping for the slow update and obstacle queries."""
+        S, I = self._S, self._I
+        world = self.world is not None and self.world.has_obstacles
+        while n > 0:
+            self._update_target(pwm)
+            n -= K.advance(self._P, S, I, self._thrust, self._target, self._signs, n)
+            if I[K.I_ACC] >= self._slow_steps:
+                self._slow_update()
+            if world and I[K.I_NEED_WORLD]:
+                I[K.I_NEED_WORLD] = 0
+                self._check_world()
 
     def _slow_update(self) -> None:
-        interval = self._acc_steps * self.dt_s
-        mean_power = self._energy_acc_j / interval
+        S, I = self._S, self._I
+        interval = int(I[K.I_ACC]) * self.dt_s
+        mean_power = float(S[K.S_ENERGY]) / interval
         self.battery = battery_model.step(self.battery, mean_power, interval, self._battery_params)
-        self._energy_acc_j = 0.0
-        self._acc_steps = 0
+        S[K.S_ENERGY] = 0.0
+        I[K.I_ACC] = 0
         # Re-evaluate the thrust curve once the voltage has moved 20 mV (0.15 % of thrust).
         if abs(self.battery.voltage_v - self._curve.voltage_v) >= 0.02:
             self._curve = t200_curve(self.battery.voltage_v)
-        self._current_ned = tuple(self._current.step(interval).tolist())
+            self._set_curve_powers()
+        S[K.S_CURRENT:K.S_CURRENT + 3] = self._current.step(interval)
 
     def _check_world(self) -> None:
+        """Exact clearance (KD-tree) at the current position: minimum, collisions, dangerous passes.
+        The compiled loop calls for it only when the clearance band could matter (kernel's
+        ``band_needs_query``)."""
         world = self.world
         if world is None or not world.has_obstacles:
             return
-        n_, e_ = self._eta[0], self._eta[1]
-        ref = self._gap_ref
-        if ref is not None:
-            # Clearance is 1-Lipschitz in position: after moving d it lies within gap_ref +- d, so
-            # the exact (KD-tree) query is only needed when that band could hold a new minimum
-            # (beyond a small tolerance) or straddles the collision or danger threshold.
-            gap0, n0, e0 = ref
-            moved = math.hypot(n_ - n0, e_ - e0)
-            low, high = gap0 - moved, gap0 + moved
-            tol = 0.005 + 0.02 * max(self.min_clearance_m, 0.0)
-            if (low >= self.min_clearance_m - tol and not (low < 0.0 <= high)
-                    and not (low < self.danger_clearance_m <= high)):
-                return
+        S = self._S
+        n_, e_ = float(S[K.S_ETA]), float(S[K.S_ETA + 1])
         gap = world.clearance_m(n_, e_) - self.collision_radius_m
-        self._gap_ref = (gap, n_, e_)
-        if gap < self.min_clearance_m:
-            self.min_clearance_m = gap
+        S[K.S_GAP:K.S_GAP + 3] = (gap, n_, e_)
+        self._I[K.I_WORLD] = 1
+        if gap < S[K.S_MIN_GAP]:
+            S[K.S_MIN_GAP] = gap
         colliding = gap < 0.0
         if colliding and not self._in_collision:
             self.collisions += 1

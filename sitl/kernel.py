@@ -1,0 +1,242 @@
+"""The simulation's inner loop compiled (numba): thruster lag and power, the 6-DOF model of
+:mod:`sitl.dynamics`, semi-implicit Euler, seabed contact and distance, for several fixed steps in
+one call.
+
+Why compiled: one physics step is ~200 scalar operations; as Python floats they cost ~13 us, and
+the emulator takes 4 steps per 10 ms control period, so physics alone capped an in-process trial
+near 80x real time. In machine code a step costs well under a microsecond and the call overhead is
+paid once per control period.
+
+The loop only does what needs no Python: it stops after the step where the simulation must act
+(the battery / current sub-rate is due, or the obstacle clearance band needs an exact KD-tree query:
+:meth:`sitl.simulation.Simulation._check_world`), and the caller continues it. The operations are
+those of the pure-Python formulation it replaced, in the same order, without fast-math, so a flight
+is reproduced to rounding (the tests compare it with :func:`sitl.dynamics.derivative`).
+
+State lives in flat float64 / int64 arrays (layout constants below) owned by the simulation.
+Without numba, :data:`AVAILABLE` is False and the same functions run as plain Python (same results, slow).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is a dependency, but a broken or missing install must not stop the emulator
+    from numba import njit
+
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    AVAILABLE = False
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+# -- model parameters P (float64): see sitl.dynamics.model_array
+P_M = 0          # mass matrix M, 36 values row-major
+P_MINV = 36      # M^-1, 36 values row-major
+P_DLIN = 72      # linear damping, 6
+P_DQUAD = 78     # quadratic damping, 6
+P_WEIGHT = 84
+P_BUOY = 85
+P_COG = 86       # 3
+P_COB = 89       # 3
+P_HEIGHT = 92
+P_MODEL_SIZE = 93
+# simulation constants appended after the model
+P_H = 93         # step (s)
+P_ALPHA = 94     # thruster lag factor per step
+P_SEABED = 95    # deepest centre depth (m)
+P_HOTEL = 96     # hotel load (W)
+P_DANGER = 97    # danger clearance (m)
+P_SIZE = 98
+
+# -- state S (float64)
+S_ETA = 0        # north, east, down, roll, pitch, yaw
+S_NU = 6         # u, v, w, p, q, r
+S_NU_DOT = 12
+S_VEL = 18       # NED velocity, 3
+S_TAU = 21       # wrench, 6
+S_POWER = 27
+S_ENERGY = 28    # J accumulated since the last slow update
+S_DIST = 29
+S_CURRENT = 30   # water velocity NED, 3
+S_TAU_TARGET = 33  # 6
+S_K_FWD = 39
+S_K_REV = 40
+S_GAP = 41       # clearance band reference: gap (m), north, east
+S_MIN_GAP = 44
+S_SIZE = 45
+
+# -- counters I (int64)
+I_STEPS = 0
+I_ACC = 1        # steps since the last slow update
+I_SEABED = 2     # seabed contacts
+I_ON_SEABED = 3
+I_SLOW = 4       # slow update every this many steps
+I_WORLD = 5      # 1: check the clearance band after every step
+I_NEED_WORLD = 6  # set by the loop: the band needs an exact query now
+I_SIZE = 7
+
+
+@njit(cache=True)
+def accel(P, down, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, out):  # pragma: no cover - compiled
+    """nu_dot into ``out[0:6]`` for depth ``down``, roll/pitch cosines/sines, the water-relative
+    velocity and the fully submerged wrench ``tau`` (6): the equations of :mod:`sitl.dynamics`."""
+    # a = M11 nu1 + M12 nu2, b = M21 nu1 + M22 nu2; C nu = [nu2 x a ; nu1 x a + nu2 x b]
+    a0 = P[0] * ur + P[1] * vr + P[2] * wr + P[3] * p + P[4] * q + P[5] * r
+    a1 = P[6] * ur + P[7] * vr + P[8] * wr + P[9] * p + P[10] * q + P[11] * r
+    a2 = P[12] * ur + P[13] * vr + P[14] * wr + P[15] * p + P[16] * q + P[17] * r
+    b0 = P[18] * ur + P[19] * vr + P[20] * wr + P[21] * p + P[22] * q + P[23] * r
+    b1 = P[24] * ur + P[25] * vr + P[26] * wr + P[27] * p + P[28] * q + P[29] * r
+    b2 = P[30] * ur + P[31] * vr + P[32] * wr + P[33] * p + P[34] * q + P[35] * r
+    c0 = q * a2 - r * a1
+    c1 = r * a0 - p * a2
+    c2 = p * a1 - q * a0
+    c3 = vr * a2 - wr * a1 + q * b2 - r * b1
+    c4 = wr * a0 - ur * a2 + r * b0 - p * b2
+    c5 = ur * a1 - vr * a0 + p * b1 - q * b0
+    f = down / P[P_HEIGHT] + 0.5
+    f = 0.0 if f < 0.0 else 1.0 if f > 1.0 else f
+    w = P[P_WEIGHT]
+    b = f * P[P_BUOY]
+    xg, yg, zg = P[P_COG], P[P_COG + 1], P[P_COG + 2]
+    xb, yb, zb = P[P_COB], P[P_COB + 1], P[P_COB + 2]
+    wb = w - b
+    ym = yg * w - yb * b
+    zm = zg * w - zb * b
+    xm = xg * w - xb * b
+    g0 = wb * st
+    g1 = -wb * ct * sf
+    g2 = -wb * ct * cf
+    g3 = -ym * ct * cf + zm * ct * sf
+    g4 = zm * st + xm * ct * cf
+    g5 = -xm * ct * sf - ym * st
+    dl = P_DLIN
+    dq = P_DQUAD
+    f0 = f * tau[0] - c0 - (P[dl] + P[dq] * abs(ur)) * ur - g0
+    f1 = f * tau[1] - c1 - (P[dl + 1] + P[dq + 1] * abs(vr)) * vr - g1
+    f2 = f * tau[2] - c2 - (P[dl + 2] + P[dq + 2] * abs(wr)) * wr - g2
+    f3 = f * tau[3] - c3 - (P[dl + 3] + P[dq + 3] * abs(p)) * p - g3
+    f4 = f * tau[4] - c4 - (P[dl + 4] + P[dq + 4] * abs(q)) * q - g4
+    f5 = f * tau[5] - c5 - (P[dl + 5] + P[dq + 5] * abs(r)) * r - g5
+    i = P_MINV
+    for k in range(6):
+        j = i + 6 * k
+        out[k] = P[j] * f0 + P[j + 1] * f1 + P[j + 2] * f2 + P[j + 3] * f3 + P[j + 4] * f4 + P[j + 5] * f5
+
+
+@njit(cache=True)
+def advance(P, S, I, thrust, target, signs, n):  # pragma: no cover - compiled
+    """Up to ``n`` fixed steps with the thrust targets held; returns the steps taken. Stops early
+    after a step that leaves the slow update due (``I[I_ACC] >= I[I_SLOW]``) or sets
+    ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a threshold)."""
+    h = P[P_H]
+    al = P[P_ALPHA]
+    seabed = P[P_SEABED]
+    nu_dot = np.empty(6)
+    tau = S[S_TAU:S_TAU + 6]
+    taken = 0
+    for _ in range(n):
+        # Thrusters: exact first-order lag on each thrust and (the map being linear) on the wrench;
+        # electrical power P = k |T|^1.5 in the motor frame (+ = the propeller's efficient direction).
+        pf = 0.0
+        pr = 0.0
+        for k in range(thrust.shape[0]):
+            t = thrust[k] + al * (target[k] - thrust[k])
+            thrust[k] = t
+            t *= signs[k]
+            if t > 0.0:
+                pf += t * math.sqrt(t)
+            elif t < 0.0:
+                pr -= t * math.sqrt(-t)
+        for k in range(6):
+            tau[k] = tau[k] + al * (S[S_TAU_TARGET + k] - tau[k])
+        power = S[S_K_FWD] * pf + S[S_K_REV] * pr + P[P_HOTEL]
+        S[S_POWER] = power
+        S[S_ENERGY] += power * h
+        I[I_ACC] += 1
+
+        # Rigid body: semi-implicit Euler.
+        n_, e_, d_, phi, theta, psi = S[0], S[1], S[2], S[3], S[4], S[5]
+        u, v, w, p, q, r = S[6], S[7], S[8], S[9], S[10], S[11]
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        r00 = cp * ct
+        r01 = -sp * cf + cp * st * sf
+        r02 = sp * sf + cp * cf * st
+        r10 = sp * ct
+        r11 = cp * cf + sf * st * sp
+        r12 = -cp * sf + st * sp * cf
+        r20 = -st
+        r21 = ct * sf
+        r22 = ct * cf
+        cn, ce, cd = S[S_CURRENT], S[S_CURRENT + 1], S[S_CURRENT + 2]
+        ur = u - (r00 * cn + r10 * ce + r20 * cd)
+        vr = v - (r01 * cn + r11 * ce + r21 * cd)
+        wr = w - (r02 * cn + r12 * ce + r22 * cd)
+        accel(P, d_, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, nu_dot)
+        u += h * nu_dot[0]
+        v += h * nu_dot[1]
+        w += h * nu_dot[2]
+        p += h * nu_dot[3]
+        q += h * nu_dot[4]
+        r += h * nu_dot[5]
+        vn = r00 * u + r01 * v + r02 * w
+        ve = r10 * u + r11 * v + r12 * w
+        vd = r20 * u + r21 * v + r22 * w
+        tt = st / ct
+        phi += h * (p + (sf * q + cf * r) * tt)
+        theta += h * (cf * q - sf * r)
+        psi += h * (sf * q + cf * r) / ct
+        if psi > math.pi:
+            psi -= 2.0 * math.pi
+        elif psi < -math.pi:
+            psi += 2.0 * math.pi
+        n_ += h * vn
+        e_ += h * ve
+        d_ += h * vd
+        if d_ > seabed:
+            # Seabed: the hull rests on the bottom; drop the downward NED velocity component.
+            d_ = seabed
+            if vd > 0.0:
+                u -= vd * r20
+                v -= vd * r21
+                w -= vd * r22
+                vd = 0.0
+            if I[I_ON_SEABED] == 0:
+                I[I_SEABED] += 1
+                I[I_ON_SEABED] = 1
+        elif I[I_ON_SEABED] != 0 and d_ < seabed - 0.01:
+            I[I_ON_SEABED] = 0
+        S[0], S[1], S[2], S[3], S[4], S[5] = n_, e_, d_, phi, theta, psi
+        S[6], S[7], S[8], S[9], S[10], S[11] = u, v, w, p, q, r
+        for k in range(6):
+            S[S_NU_DOT + k] = nu_dot[k]
+        S[S_VEL], S[S_VEL + 1], S[S_VEL + 2] = vn, ve, vd
+        S[S_DIST] += h * math.sqrt(vn * vn + ve * ve + vd * vd)
+        I[I_STEPS] += 1
+        taken += 1
+        if I[I_WORLD] != 0 and band_needs_query(S, P[P_DANGER], n_, e_):
+            I[I_NEED_WORLD] = 1
+            return taken
+        if I[I_ACC] >= I[I_SLOW]:
+            return taken
+    return taken
+
+
+@njit(cache=True)
+def band_needs_query(S, danger, n_, e_):  # pragma: no cover - compiled
+    """Clearance is 1-Lipschitz in position: after moving d from the reference point it lies within
+    gap_ref +- d, so the exact query is only needed when that band could hold a new minimum (beyond
+    a small tolerance) or straddles the collision (0) or danger threshold."""
+    moved = math.hypot(n_ - S[S_GAP + 1], e_ - S[S_GAP + 2])
+    low = S[S_GAP] - moved
+    high = S[S_GAP] + moved
+    min_gap = S[S_MIN_GAP]
+    tol = 0.005 + 0.02 * max(min_gap, 0.0)
+    return not (low >= min_gap - tol and not (low < 0.0 <= high) and not (low < danger <= high))
