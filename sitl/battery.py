@@ -8,10 +8,10 @@ resistance (pack + wiring) is an assumption (no datasheet value was found); 15 m
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from sitl.errors import SimulationError
 
@@ -65,9 +65,23 @@ class BatteryState:
         return self.remaining_pct / 100.0
 
 
+def interp(x: float, xp: tuple[float, ...], fp: tuple[float, ...]) -> float:
+    """``numpy.interp`` for one float on short increasing tables, with numpy's exact arithmetic
+    (a tenth of its call overhead on tuples: the battery steps at 40 Hz)."""
+    if x < xp[0]:
+        return float(fp[0])
+    j = bisect.bisect_right(xp, x) - 1
+    if j >= len(xp) - 1:
+        return float(fp[-1])
+    if xp[j] == x:
+        return float(fp[j])
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
 def open_circuit_voltage(soc: float, params: BatteryParams) -> float:
     """Open-circuit pack voltage (V) at state of charge ``soc`` (0..1, clipped)."""
-    return params.cells * float(np.interp(soc, CELL_OCV_SOC, CELL_OCV_V))
+    return params.cells * interp(soc, CELL_OCV_SOC, CELL_OCV_V)
 
 
 def initial_state(params: BatteryParams) -> BatteryState:

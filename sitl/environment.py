@@ -55,6 +55,7 @@ class CurrentProcess:
 
     def __init__(self, env: EnvironmentParams, rng: np.random.Generator) -> None:
         self.mean = np.asarray(env.current_mean_ned_m_s, dtype=float)
+        self._mean_list = self.mean.tolist()
         self.mu = 1.0 / env.current_time_constant_s
         self.sigma = env.current_std_m_s * math.sqrt(2.0 * self.mu)
         self.axes = 3 if env.current_vertical else 2
@@ -63,15 +64,22 @@ class CurrentProcess:
 
     def step(self, h_s: float) -> np.ndarray:
         """Advance by ``h_s`` seconds (Euler-Maruyama); returns the new current (a fresh array)."""
-        v = self.value.copy()
+        # Python floats, the same operations as the numpy expression
+        # v[:k] += -mu (v[:k] - mean[:k]) h + (sigma sqrt(h)) noise, a few times faster for 3 axes.
+        v = self.value.tolist()
+        mean = self._mean_list
         k = self.axes
+        mu = self.mu
         if self.sigma > 0.0:
-            noise = self.rng.standard_normal(k)
-            v[:k] += -self.mu * (v[:k] - self.mean[:k]) * h_s + self.sigma * math.sqrt(h_s) * noise
+            s = self.sigma * math.sqrt(h_s)
+            noise = self.rng.standard_normal(k).tolist()
+            for i in range(k):
+                v[i] += -mu * (v[i] - mean[i]) * h_s + s * noise[i]
         else:
-            v[:k] += -self.mu * (v[:k] - self.mean[:k]) * h_s
-        self.value = v
-        return v
+            for i in range(k):
+                v[i] += -mu * (v[i] - mean[i]) * h_s
+        self.value = np.array(v)
+        return self.value
 
 
 class World:

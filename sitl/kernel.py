@@ -229,6 +229,43 @@ def advance(P, S, I, thrust, target, signs, n):  # pragma: no cover - compiled
     return taken
 
 
+# -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
+C_LO = 0         # deadband low / high edge (us)
+C_HI = 1
+C_SPAN_F = 2     # PWM_MAX - high edge, low edge - PWM_MIN (us)
+C_SPAN_R = 3
+C_FMAX = 4       # fwd_max / (1 + c_fwd), rev_max / (1 + c_rev) (N)
+C_RMAX = 5
+C_CF = 6
+C_CR = 7
+C_SIZE = 8
+
+
+@njit(cache=True)
+def set_targets(pwm, C, signs, alloc, target, S):  # pragma: no cover - compiled
+    """Steady-state thrust per thruster for motor PWMs ``pwm`` (us) on curve ``C`` into ``target``
+    (mirrored about 1500 us for reversed propellers, as :func:`sitl.thrusters.motor_pwm`), and the
+    wrench it makes, ``alloc @ target``, into the state's target wrench."""
+    for k in range(pwm.shape[0]):
+        sg = signs[k]
+        p = pwm[k] if sg > 0.0 else 3000.0 - pwm[k]
+        p = 1100.0 if p < 1100.0 else 1900.0 if p > 1900.0 else p
+        if p > C[C_HI]:
+            x = (p - C[C_HI]) / C[C_SPAN_F]
+            t = C[C_FMAX] * (x + C[C_CF] * x * x)
+        elif p < C[C_LO]:
+            x = (C[C_LO] - p) / C[C_SPAN_R]
+            t = -C[C_RMAX] * (x + C[C_CR] * x * x)
+        else:
+            t = 0.0
+        target[k] = sg * t
+    for i in range(6):
+        acc = 0.0
+        for k in range(target.shape[0]):
+            acc += alloc[i, k] * target[k]
+        S[S_TAU_TARGET + i] = acc
+
+
 @njit(cache=True)
 def band_needs_query(S, danger, n_, e_):  # pragma: no cover - compiled
     """Clearance is 1-Lipschitz in position: after moving d from the reference point it lies within

@@ -33,7 +33,7 @@ from sitl.environment import CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
 from sitl.sensors import Measurement, SensorParams, measure
-from sitl.thrusters import lag_factor, pwm_list_to_thrust, t200_curve
+from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
 
 
@@ -80,8 +80,7 @@ class Simulation:
         self.collision_radius_m = vehicle.collision_radius_m
         self._slow_steps = int(slow_update_steps)
         self._signs = vehicle.propeller_sign_array
-        self._sign_list = self._signs.tolist()
-        self._alloc = vehicle.allocation()
+        self._alloc = np.ascontiguousarray(vehicle.allocation())
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
         self._current = CurrentProcess(env, current_rng)
         self._battery_params = vehicle.battery
@@ -102,8 +101,7 @@ class Simulation:
         self._target = np.zeros(self.n_thrusters)
         self._target_pwm: list[float] | None = None
         self._target_curve = None
-        self._curve = t200_curve(self.battery.voltage_v)
-        self._set_curve_powers()
+        self._set_curve(t200_curve(self.battery.voltage_v))
         self.collisions = 0
         self.dangerous_passes = 0
         self._in_collision = False
@@ -185,18 +183,17 @@ class Simulation:
             raise SimulationError(f"motor PWMs must be finite, got {pwm}")
         return pwm
 
-    def _set_curve_powers(self) -> None:
-        self._S[K.S_K_FWD] = self._curve.k_fwd
-        self._S[K.S_K_REV] = self._curve.k_rev
+    def _set_curve(self, curve) -> None:
+        self._curve = curve
+        self._curve_array = curve_array(curve)
+        self._S[K.S_K_FWD] = curve.k_fwd
+        self._S[K.S_K_REV] = curve.k_rev
 
     def _update_target(self, pwm: list[float]) -> None:
         curve = self._curve
         if pwm == self._target_pwm and curve is self._target_curve:
             return
-        signs = self._sign_list
-        motor = [p if sg > 0.0 else 3000.0 - p for p, sg in zip(pwm, signs)]
-        self._target[:] = [sg * t for t, sg in zip(pwm_list_to_thrust(motor, curve), signs)]
-        self._S[K.S_TAU_TARGET:K.S_TAU_TARGET + 6] = self._alloc @ self._target
+        K.set_targets(np.array(pwm), self._curve_array, self._signs, self._alloc, self._target, self._S)
         self._target_pwm = pwm
         self._target_curve = curve
 
@@ -233,8 +230,7 @@ class Simulation:
         I[K.I_ACC] = 0
         # Re-evaluate the thrust curve once the voltage has moved 20 mV (0.15 % of thrust).
         if abs(self.battery.voltage_v - self._curve.voltage_v) >= 0.02:
-            self._curve = t200_curve(self.battery.voltage_v)
-            self._set_curve_powers()
+            self._set_curve(t200_curve(self.battery.voltage_v))
         S[K.S_CURRENT:K.S_CURRENT + 3] = self._current.step(interval)
 
     def _check_world(self) -> None:

@@ -153,6 +153,14 @@ def pwm_list_to_thrust(pwm_us, curve: T200Curve) -> list[float]:
     return out
 
 
+def curve_array(curve: T200Curve) -> np.ndarray:
+    """``curve`` flat for the compiled loop (layout: the ``C_*`` indices of :mod:`sitl.kernel`),
+    the constants :func:`pwm_list_to_thrust` derives."""
+    lo, hi = curve.deadband_low_us, curve.deadband_high_us
+    return np.array([lo, hi, PWM_MAX_US - hi, lo - PWM_MIN_US, curve.fwd_max_n / (1.0 + curve.c_fwd),
+                     curve.rev_max_n / (1.0 + curve.c_rev), curve.c_fwd, curve.c_rev])
+
+
 def thrust_to_power(thrust_n, voltage_v: float, propeller_signs=None):
     """Electrical power (W) of a T200 producing ``thrust_n`` (N along its direction):
     P = k(V) |T|^1.5 with k from the forward fit when the propeller turns in its efficient
