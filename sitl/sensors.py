@@ -26,7 +26,7 @@ class SensorParams:
     temperature_noise_c: float = 0.01
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(kw_only=True, slots=True)
 class Measurement:
     """One noisy sample. Depth positive down (m); pressure absolute (Pa); angles ZYX Euler (rad,
     yaw wrapped to -pi..pi); gyro body rates (rad/s); position local NED (m); velocity NED (m/s)."""
@@ -60,25 +60,30 @@ def measure(sim_state: TruthState, rng: np.random.Generator, params: SensorParam
             water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
             water_temperature_c: float = 15.0) -> Measurement:
     """Sample every sensor once from the true state (one draw of 14 normals from ``rng``)."""
-    n = rng.standard_normal(14)
-    eta, nu, vel = sim_state.eta, sim_state.nu, sim_state.velocity_ned
-    depth = float(eta[2]) + params.depth_offset_m + params.depth_noise_m * n[0]
+    # Python floats: the same arithmetic as on numpy scalars, several times faster (40 us -> a few).
+    n = rng.standard_normal(14).tolist()
+    eta, nu, vel = _floats(sim_state.eta), _floats(sim_state.nu), _floats(sim_state.velocity_ned)
+    depth = eta[2] + params.depth_offset_m + params.depth_noise_m * n[0]
     pa, pos, vs = params.attitude_noise_rad, params.position_noise_m, params.velocity_noise_m_s
     gy = params.gyro_noise_rad_s
     return Measurement(
         depth_m=depth,
         pressure_pa=SURFACE_PRESSURE_PA + water_density_kg_m3 * gravity_m_s2 * max(depth, 0.0),
         temperature_c=water_temperature_c + params.temperature_noise_c * n[1],
-        roll_rad=float(eta[3]) + pa * n[2],
-        pitch_rad=float(eta[4]) + pa * n[3],
-        yaw_rad=wrap_pi(float(eta[5]) + pa * n[4]),
-        gyro_p_rad_s=float(nu[3]) + gy * n[5],
-        gyro_q_rad_s=float(nu[4]) + gy * n[6],
-        gyro_r_rad_s=float(nu[5]) + gy * n[7],
-        north_m=float(eta[0]) + pos * n[8],
-        east_m=float(eta[1]) + pos * n[9],
-        down_m=float(eta[2]) + pos * n[10],
-        velocity_north_m_s=float(vel[0]) + vs * n[11],
-        velocity_east_m_s=float(vel[1]) + vs * n[12],
-        velocity_down_m_s=float(vel[2]) + vs * n[13],
+        roll_rad=eta[3] + pa * n[2],
+        pitch_rad=eta[4] + pa * n[3],
+        yaw_rad=wrap_pi(eta[5] + pa * n[4]),
+        gyro_p_rad_s=nu[3] + gy * n[5],
+        gyro_q_rad_s=nu[4] + gy * n[6],
+        gyro_r_rad_s=nu[5] + gy * n[7],
+        north_m=eta[0] + pos * n[8],
+        east_m=eta[1] + pos * n[9],
+        down_m=eta[2] + pos * n[10],
+        velocity_north_m_s=vel[0] + vs * n[11],
+        velocity_east_m_s=vel[1] + vs * n[12],
+        velocity_down_m_s=vel[2] + vs * n[13],
     )
+
+
+def _floats(values) -> list[float]:
+    return values.tolist() if isinstance(values, np.ndarray) else [float(x) for x in values]

@@ -102,6 +102,8 @@ class Simulation:
         self._target_pwm: list[float] | None = None
         self._target_curve = None
         self._set_curve(t200_curve(self.battery.voltage_v))
+        self.steps = 0
+        self.time_s = 0.0
         self.collisions = 0
         self.dangerous_passes = 0
         self._in_collision = False
@@ -159,14 +161,6 @@ class Simulation:
         return float(self._S[K.S_MIN_GAP])
 
     @property
-    def steps(self) -> int:
-        return int(self._I[K.I_STEPS])
-
-    @property
-    def time_s(self) -> float:
-        return int(self._I[K.I_STEPS]) * self.dt_s
-
-    @property
     def seabed_contacts(self) -> int:
         return int(self._I[K.I_SEABED])
 
@@ -219,7 +213,14 @@ class Simulation:
                 self._slow_update()
             if world and I[K.I_NEED_WORLD]:
                 I[K.I_NEED_WORLD] = 0
+                self._sync_time()
                 self._check_world()
+        self._sync_time()
+
+    def _sync_time(self) -> None:
+        # Plain attributes, not properties: time is read many times per control period.
+        self.steps = int(self._I[K.I_STEPS])
+        self.time_s = self.steps * self.dt_s
 
     def _slow_update(self) -> None:
         S, I = self._S, self._I

@@ -81,7 +81,16 @@ class Pid:
 
     def __init__(self, gains: PidGains) -> None:
         self.gains = gains
+        self._alpha_dt = -1.0  # the filter gains below are for this dt (the control period is fixed)
+        self._alpha_t = self._alpha_e = self._alpha_d = 1.0
         self.reset()
+
+    def _alphas(self, dt: float) -> None:
+        g = self.gains
+        self._alpha_t = _lowpass_alpha(g.filt_t_hz, dt)
+        self._alpha_e = _lowpass_alpha(g.filt_e_hz, dt)
+        self._alpha_d = _lowpass_alpha(g.filt_d_hz, dt)
+        self._alpha_dt = dt
 
     def reset(self) -> None:
         self._target = 0.0
@@ -92,13 +101,14 @@ class Pid:
 
     def update_all(self, target: float, measurement: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on ``target`` and ``measurement`` (same units), as AC_PID::update_all."""
-        g = self.gains
         if dt > 0.0:
             if not self._primed:
                 self._target = target
             else:
-                self._target += _lowpass_alpha(g.filt_t_hz, dt) * (target - self._target)
-        return self._step(self._target - measurement, dt, freeze_integrator) + g.ff * self._target
+                if dt != self._alpha_dt:
+                    self._alphas(dt)
+                self._target += self._alpha_t * (target - self._target)
+        return self._step(self._target - measurement, dt, freeze_integrator) + self.gains.ff * self._target
 
     def update(self, error: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on an error (target - measurement)."""
@@ -111,13 +121,17 @@ class Pid:
         if not self._primed:
             self._error = error
             self._primed = True
+        if dt != self._alpha_dt:
+            self._alphas(dt)
         previous = self._error
-        self._error += _lowpass_alpha(g.filt_e_hz, dt) * (error - self._error)
+        self._error += self._alpha_e * (error - self._error)
         if g.kd:
             raw_d = (self._error - previous) / dt
-            self._deriv += _lowpass_alpha(g.filt_d_hz, dt) * (raw_d - self._deriv)
+            self._deriv += self._alpha_d * (raw_d - self._deriv)
         if g.ki and not freeze_integrator:
-            self.integrator = clamp(self.integrator + g.ki * self._error * dt, -g.imax, g.imax)
+            i = self.integrator + g.ki * self._error * dt
+            lim = g.imax
+            self.integrator = -lim if i < -lim else lim if i > lim else i
         return g.kp * self._error + self.integrator + g.kd * self._deriv
 
 

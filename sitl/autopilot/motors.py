@@ -16,20 +16,20 @@ def make_mixer(frame: str) -> Callable[..., list[float]]:
     """``mixer(roll, pitch, yaw, throttle, forward, lateral) -> PWM list (us)``, inputs -1..1."""
     if frame != "vectored_6dof":
         return lambda *a: [float(v) for v in mix(*a, frame=frame)]
-    rows = [tuple(float(x) for x in row) for row in FACTORS[frame]]
+    cols = [tuple(float(x) for x in col) for col in FACTORS[frame].T]
+    c_roll, c_pitch, c_yaw, c_thr, c_fwd, c_lat = cols
+    vertical = tuple(zip(c_roll, c_pitch, c_thr))
+    horizontal = tuple(zip(c_yaw, c_fwd, c_lat))
 
     def mixer(roll: float, pitch: float, yaw: float, throttle: float, forward: float, lateral: float) -> list[float]:
-        vals = []
-        for v in (roll, pitch, yaw, throttle, forward, lateral):
-            v = float(v)
-            vals.append(-1.0 if v < -1.0 else 1.0 if v > 1.0 else v)
-        r, p, y, t, f, lat = vals
+        r, p, y, t, f, lat = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+                              for v in map(float, (roll, pitch, yaw, throttle, forward, lateral))]
         # Vertical (roll/pitch/throttle) and horizontal (yaw/forward/lateral) groups are each
         # scaled down by their largest |output| above 1, then summed and clipped (AP_Motors6DOF).
-        rpt = [fr * r + fp * p + ft * t for fr, fp, _, ft, _, _ in rows]
-        yfl = [fy * y + ff * f + fl * lat for _, _, fy, _, ff, fl in rows]
-        s1 = max(1.0, max(abs(x) for x in rpt))
-        s2 = max(1.0, max(abs(x) for x in yfl))
+        rpt = [fr * r + fp * p + ft * t for fr, fp, ft in vertical]
+        yfl = [fy * y + ff * f + fl * lat for fy, ff, fl in horizontal]
+        s1 = max(1.0, max(rpt), -min(rpt))
+        s2 = max(1.0, max(yfl), -min(yfl))
         out = []
         for a, b in zip(rpt, yfl):
             o = a / s1 + b / s2
