@@ -82,6 +82,43 @@ I_NEED_WORLD = 6  # set by the loop: the band needs an exact query now
 I_SIZE = 7
 
 
+# -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
+C_LO = 0         # deadband low / high edge (us)
+C_HI = 1
+C_SPAN_F = 2     # PWM_MAX - high edge, low edge - PWM_MIN (us)
+C_SPAN_R = 3
+C_FMAX = 4       # fwd_max / (1 + c_fwd), rev_max / (1 + c_rev) (N)
+C_RMAX = 5
+C_CF = 6
+C_CR = 7
+C_SIZE = 8
+
+
+@njit(cache=True)
+def set_targets(pwm, C, signs, alloc, target, S):  # pragma: no cover - compiled
+    """Steady-state thrust per thruster for motor PWMs ``pwm`` (us) on curve ``C`` into ``target``
+    (mirrored about 1500 us for reversed propellers, as :func:`sitl.thrusters.motor_pwm`), and the
+    wrench it makes, ``alloc @ target``, into the state's target wrench."""
+    for k in range(pwm.shape[0]):
+        sg = signs[k]
+        p = pwm[k] if sg > 0.0 else 3000.0 - pwm[k]
+        p = 1100.0 if p < 1100.0 else 1900.0 if p > 1900.0 else p
+        if p > C[C_HI]:
+            x = (p - C[C_HI]) / C[C_SPAN_F]
+            t = C[C_FMAX] * (x + C[C_CF] * x * x)
+        elif p < C[C_LO]:
+            x = (C[C_LO] - p) / C[C_SPAN_R]
+            t = -C[C_RMAX] * (x + C[C_CR] * x * x)
+        else:
+            t = 0.0
+        target[k] = sg * t
+    for i in range(6):
+        acc = 0.0
+        for k in range(target.shape[0]):
+            acc += alloc[i, k] * target[k]
+        S[S_TAU_TARGET + i] = acc
+
+
 @njit(cache=True)
 def accel(P, down, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, out):  # pragma: no cover - compiled
     """nu_dot into ``out[0:6]`` for depth ``down``, roll/pitch cosines/sines, the water-relative
@@ -130,10 +167,15 @@ def accel(P, down, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, out):  # pragma: no
 
 
 @njit(cache=True)
-def advance(P, S, I, thrust, target, signs, n):  # pragma: no cover - compiled
-    """Up to ``n`` fixed steps with the thrust targets held; returns the steps taken. Stops early
-    after a step that leaves the slow update due (``I[I_ACC] >= I[I_SLOW]``) or sets
-    ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a threshold)."""
+def advance(P, S, I, thrust, target, signs, pwm, C, alloc, n):  # pragma: no cover - compiled
+    """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us) held on thrust curve ``C``; returns the
+    steps taken, or -1 (nothing done) when a PWM is not finite. Stops early after a step that
+    leaves the slow update due (``I[I_ACC] >= I[I_SLOW]``) or sets ``I[I_NEED_WORLD]`` (the
+    clearance band could hold a new minimum or a threshold)."""
+    for k in range(pwm.shape[0]):
+        if not math.isfinite(pwm[k]):
+            return -1
+    set_targets(pwm, C, signs, alloc, target, S)
     h = P[P_H]
     al = P[P_ALPHA]
     seabed = P[P_SEABED]
@@ -227,43 +269,6 @@ def advance(P, S, I, thrust, target, signs, n):  # pragma: no cover - compiled
         if I[I_ACC] >= I[I_SLOW]:
             return taken
     return taken
-
-
-# -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
-C_LO = 0         # deadband low / high edge (us)
-C_HI = 1
-C_SPAN_F = 2     # PWM_MAX - high edge, low edge - PWM_MIN (us)
-C_SPAN_R = 3
-C_FMAX = 4       # fwd_max / (1 + c_fwd), rev_max / (1 + c_rev) (N)
-C_RMAX = 5
-C_CF = 6
-C_CR = 7
-C_SIZE = 8
-
-
-@njit(cache=True)
-def set_targets(pwm, C, signs, alloc, target, S):  # pragma: no cover - compiled
-    """Steady-state thrust per thruster for motor PWMs ``pwm`` (us) on curve ``C`` into ``target``
-    (mirrored about 1500 us for reversed propellers, as :func:`sitl.thrusters.motor_pwm`), and the
-    wrench it makes, ``alloc @ target``, into the state's target wrench."""
-    for k in range(pwm.shape[0]):
-        sg = signs[k]
-        p = pwm[k] if sg > 0.0 else 3000.0 - pwm[k]
-        p = 1100.0 if p < 1100.0 else 1900.0 if p > 1900.0 else p
-        if p > C[C_HI]:
-            x = (p - C[C_HI]) / C[C_SPAN_F]
-            t = C[C_FMAX] * (x + C[C_CF] * x * x)
-        elif p < C[C_LO]:
-            x = (C[C_LO] - p) / C[C_SPAN_R]
-            t = -C[C_RMAX] * (x + C[C_CR] * x * x)
-        else:
-            t = 0.0
-        target[k] = sg * t
-    for i in range(6):
-        acc = 0.0
-        for k in range(target.shape[0]):
-            acc += alloc[i, k] * target[k]
-        S[S_TAU_TARGET + i] = acc
 
 
 @njit(cache=True)

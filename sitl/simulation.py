@@ -32,7 +32,7 @@ from sitl.dynamics import model_array, seabed_limit
 from sitl.environment import CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
-from sitl.sensors import Measurement, SensorParams, measure
+from sitl.sensors import Measurement, SensorParams, sample
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
 
@@ -99,8 +99,6 @@ class Simulation:
         self._I[K.I_SLOW] = self._slow_steps
         self._thrust = np.zeros(self.n_thrusters)
         self._target = np.zeros(self.n_thrusters)
-        self._target_pwm: list[float] | None = None
-        self._target_curve = None
         self._set_curve(t200_curve(self.battery.voltage_v))
         self.steps = 0
         self.time_s = 0.0
@@ -169,46 +167,37 @@ class Simulation:
         return bool(self._I[K.I_ON_SEABED])
 
     # ----------------------------------------------------------------- stepping
-    def _pwm_list(self, pwm_us) -> list[float]:
-        pwm = pwm_us.tolist() if isinstance(pwm_us, np.ndarray) else [float(x) for x in pwm_us]
-        if len(pwm) != self.n_thrusters:
-            raise SimulationError(f"expected {self.n_thrusters} motor PWMs, got {len(pwm)}")
-        if not math.isfinite(sum(pwm)):
-            raise SimulationError(f"motor PWMs must be finite, got {pwm}")
-        return pwm
-
     def _set_curve(self, curve) -> None:
         self._curve = curve
         self._curve_array = curve_array(curve)
         self._S[K.S_K_FWD] = curve.k_fwd
         self._S[K.S_K_REV] = curve.k_rev
 
-    def _update_target(self, pwm: list[float]) -> None:
-        curve = self._curve
-        if pwm == self._target_pwm and curve is self._target_curve:
-            return
-        K.set_targets(np.array(pwm), self._curve_array, self._signs, self._alloc, self._target, self._S)
-        self._target_pwm = pwm
-        self._target_curve = curve
-
     def step(self, pwm_us) -> None:
         """Advance one fixed step with these motor PWMs (us, one per thruster, held for the step)."""
-        self._run(self._pwm_list(pwm_us), 1)
+        self._run(pwm_us, 1)
 
     def advance(self, pwm_us, duration_s: float) -> int:
         """Advance as many whole fixed steps as fit in ``duration_s`` with the PWMs held;
         returns the number of steps taken (the caller carries any remainder)."""
         n = int(duration_s / self.dt_s + 1e-9)
-        self._run(self._pwm_list(pwm_us), n)
+        self._run(pwm_us, n)
         return n
 
-    def _run(self, pwm: list[float], n: int) -> None:
-        """``n`` steps: the compiled loop, stopping for the slow update and obstacle queries."""
+    def _run(self, pwm_us, n: int) -> None:
+        """``n`` steps: the compiled loop, stopping for the slow update and obstacle queries. The
+        thrust targets are recomputed from the PWMs at every call (cheaper than comparing them)."""
+        pwm = np.asarray(pwm_us, dtype=float)
+        if pwm.shape != (self.n_thrusters,):
+            raise SimulationError(f"expected {self.n_thrusters} motor PWMs, got {pwm.size}")
         S, I = self._S, self._I
         world = self.world is not None and self.world.has_obstacles
         while n > 0:
-            self._update_target(pwm)
-            n -= K.advance(self._P, S, I, self._thrust, self._target, self._signs, n)
+            taken = K.advance(self._P, S, I, self._thrust, self._target, self._signs, pwm, self._curve_array,
+                              self._alloc, n)
+            if taken < 0:
+                raise SimulationError(f"motor PWMs must be finite, got {pwm.tolist()}")
+            n -= taken
             if I[K.I_ACC] >= self._slow_steps:
                 self._slow_update()
             if world and I[K.I_NEED_WORLD]:
@@ -283,8 +272,10 @@ class Simulation:
     def sense(self) -> Measurement:
         """One noisy sample of every sensor (uses the simulation's generator)."""
         env = self.env
-        return measure(self, self._sensor_rng, self.sensor_params, water_density_kg_m3=env.water_density_kg_m3,
-                       gravity_m_s2=env.gravity_m_s2, water_temperature_c=env.water_temperature_c)
+        s = self._S.tolist()
+        return sample(s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6], s[K.S_VEL:K.S_VEL + 3], self._sensor_rng,
+                      self.sensor_params, water_density_kg_m3=env.water_density_kg_m3,
+                      gravity_m_s2=env.gravity_m_s2, water_temperature_c=env.water_temperature_c)
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without
