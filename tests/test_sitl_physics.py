@@ -218,6 +218,27 @@ def test_t200_curve_deadband_asymmetry_and_voltage_scaling():
     np.testing.assert_allclose(pwm_list_to_thrust(pwm, t200_curve(15.1)), pwm_to_thrust(pwm, 15.1))
 
 
+def test_the_compiled_thrust_targets_are_the_reference_curve_and_allocation():
+    from sitl import kernel
+    from sitl.thrusters import curve_array, motor_pwm
+
+    vehicle = bluerov2_heavy()  # counter-rotating vertical propellers exercise the mirrored PWM
+    signs, alloc = vehicle.propeller_sign_array, vehicle.allocation()
+    curve = t200_curve(15.3)
+    pwm = np.array([1100.0, 1300.0, 1480.0, 1500.0, 1600.0, 1900.0, 1000.0, 2000.0])
+    target, state = np.zeros(8), np.zeros(kernel.S_SIZE)
+    kernel.set_targets(pwm, curve_array(curve), signs, np.ascontiguousarray(alloc), target, state)
+    expected = signs * np.array(pwm_list_to_thrust(motor_pwm(pwm, signs).tolist(), curve))
+    np.testing.assert_array_equal(target, expected)
+    np.testing.assert_allclose(state[kernel.S_TAU_TARGET:kernel.S_TAU_TARGET + 6], alloc @ expected, rtol=1e-12, atol=1e-12)
+
+
+def test_battery_interpolation_is_numpys():
+    soc = np.concatenate([np.linspace(-0.1, 1.1, 997), battery.CELL_OCV_SOC])
+    got = [battery.interp(float(x), battery.CELL_OCV_SOC, battery.CELL_OCV_V) for x in soc]
+    np.testing.assert_array_equal(got, np.interp(soc, battery.CELL_OCV_SOC, battery.CELL_OCV_V))
+
+
 def test_thrust_to_power_follows_the_workbook_fit():
     # Workbook at 12 V: 20 N forward draws 80.9 W measured.
     assert thrust_to_power(20.0, 12.0) == pytest.approx(80.9, rel=0.02)
