@@ -107,6 +107,10 @@ class Simulation:
         self._in_collision = False
         self._in_danger = False
         self.events: list[dict] = []  # collisions and dangerous passes: where, when, closest gap
+        # Load (or, on a fresh install, compile) the kernel now, not in the first control period:
+        # a 0-step call with neutral PWMs changes no state.
+        K.advance(self._P, S, self._I, self._thrust, self._target, self._signs, np.full(self.n_thrusters, 1500.0),
+                  self._curve_array, self._alloc, 0)
         self._check_world()
 
     # ----------------------------------------------------------------- state views

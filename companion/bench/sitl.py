@@ -6,7 +6,12 @@
    emulator's startup line to its exit; peak memory = the child's maximum resident set size.
 2. In process, armed in ALT_HOLD (every controller running), telemetry built and encoded but not
    sent: the cost of a flying vehicle.
-Targets: >= 100x real time on one core, < 200 MB.
+3. An in-process lockstep trial (:func:`companion.campaign.trial.run_trial`: scene-2, the paper's
+   AUV in AUTO at 0.8 m/s, the companion's executor, every frame through MAVLink encode/decode):
+   vehicle seconds per CPU second, best of ``--trials`` runs (the least disturbed by other load).
+Targets (issue 12, on the slower 2-core machine): the socket emulator >= 100x real time, a trial
+>= 150x real time per core, < 200 MB. Wall-clock factors need a free core: each figure is printed
+with the 1-minute load average, and a target met only per CPU second says so.
 """
 
 from __future__ import annotations
@@ -24,7 +29,9 @@ from companion.errors import CompanionError
 from sitl.launch import EmulatorProcess
 
 TARGET_RTF = 100.0
+TARGET_TRIAL_RTF = 150.0
 TARGET_MB = 200.0
+TRIAL_MISSION = "scene-2"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=positive_float, default=300.0, help="simulated seconds (default 300)")
     p.add_argument("--vehicle", default="bluerov2-heavy")
     p.add_argument("--physics-hz", type=positive_float, default=400.0, help="emulator physics rate (default 400)")
+    p.add_argument("--trials", type=int, default=3, help="in-process trial runs, best of (default 3; 0 = skip)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     p.set_defaults(func=run)
 
@@ -104,21 +112,55 @@ def measure_armed_in_process(duration_s: float = 120.0, vehicle: str = "bluerov2
             "messages_encoded": encoded}
 
 
+def measure_trial(runs: int = 3) -> dict:
+    """Best of ``runs`` in-process lockstep trials (see the module docstring)."""
+    from companion.campaign.trial import TrialSpec, run_trial
+    from companion.mission.shipped import resolve_mission
+
+    spec = TrialSpec(mission=str(resolve_mission(TRIAL_MISSION)), planner="astar", speed_m_s=0.8, current_ne_m_s=(0.1, 0.0), seed=1)
+    results = [run_trial(spec) for _ in range(runs)]
+    best = max(results, key=lambda r: r.real_time_factor)
+    return {"mission": TRIAL_MISSION, "runs": runs, "sim_s": best.sim_s, "cpu_s": best.cpu_s,
+            "real_time_factor_per_cpu_s": round(best.real_time_factor, 1), "success": best.success,
+            "load": round(os.getloadavg()[0], 1)}
+
+
+def _verdict(value: float, target: float, per_cpu: float | None = None) -> str:
+    if value >= target:
+        return "MET"
+    if per_cpu is not None and per_cpu >= target:
+        return "BELOW TARGET on the wall clock (met per CPU second: needs a free core)"
+    return "BELOW TARGET"
+
+
+def _crc() -> str:
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    return "fastcrc" if mavlink.mcrf4xx is not None else "pure Python (install fastcrc)"
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.trials < 0:
+        raise CompanionError(f"--trials must be >= 0, got {args.trials}")
     r = measure(args.duration, args.vehicle, args.physics_hz)
-    armed = measure_armed_in_process(min(args.duration, 120.0), args.vehicle)
-    if args.json:
-        print(json.dumps({**r, "armed_in_process": armed}))
-        return 0
-    ok_rtf = "ok" if r["real_time_factor"] >= TARGET_RTF else "BELOW TARGET"
     load = os.getloadavg()[0]
+    armed = measure_armed_in_process(min(args.duration, 120.0), args.vehicle)
+    trial = measure_trial(args.trials) if args.trials else None
+    if args.json:
+        print(json.dumps({**r, "load": round(load, 1), "armed_in_process": armed, "trial": trial}))
+        return 0
+    ok_rtf = _verdict(r["real_time_factor"], TARGET_RTF, r["real_time_factor_per_cpu_s"])
     ok_mem = "ok" if r["peak_rss_mb"] < TARGET_MB else "ABOVE TARGET"
     print(f"sitl ({r['vehicle']}, physics {r['physics_hz']:g} Hz, control 100 Hz): {r['sim_s']:.0f} s simulated in {r['wall_s']:.2f} s wall "
-          f"(1-min load average {load:.1f} on {os.cpu_count()} CPUs)")
+          f"(1-min load average {load:.1f} on {os.cpu_count()} CPUs; MAVLink CRC: {_crc()})")
     print(f"  real-time factor at --speedup max: {r['real_time_factor']:.1f}x wall clock (target >= {TARGET_RTF:.0f}x: "
           f"{ok_rtf}); {r['real_time_factor_per_cpu_s']:.1f}x per CPU second of the loop (one free core)")
     print(f"  telemetry: {r['messages_received']} messages ({r['messages_per_sim_s']:.1f} per simulated second)")
     print(f"  peak memory (child RSS): {r['peak_rss_mb']:.1f} MB (target < {TARGET_MB:.0f} MB: {ok_mem})")
     print(f"  armed ALT_HOLD in process (controllers + encoding, no socket): {armed['real_time_factor']:.1f}x "
           f"({armed['sim_s']:.0f} s in {armed['wall_s']:.2f} s)")
+    if trial is not None:
+        print(f"  in-process lockstep trial ({trial['mission']}, paper-auv AUTO 0.8 m/s, best of {trial['runs']}): "
+              f"{trial['real_time_factor_per_cpu_s']:.1f}x real time per CPU second (target >= {TARGET_TRIAL_RTF:.0f}x "
+              f"per core: {_verdict(trial['real_time_factor_per_cpu_s'], TARGET_TRIAL_RTF)}; load {trial['load']:.1f})")
     return 0

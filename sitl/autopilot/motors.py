@@ -58,4 +58,5 @@ def make_mixer(frame: str) -> Callable[..., list[float]]:
         _mix_6dof(factors, float(roll), float(pitch), float(yaw), float(throttle), float(forward), float(lateral), out)
         return out[:n].tolist()
 
+    mixer(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # load or compile the kernel now, not in the first control period
     return mixer
