@@ -19,7 +19,7 @@ import numpy as np
 
 from companion.planning.grid import GridMap
 from sitl.errors import SimulationError
-from sitl.geodesy import cell_to_ned
+from sitl.kernel import njit
 
 SURFACE_PRESSURE_PA = 101325.0
 
@@ -86,9 +86,9 @@ class World:
     """Obstacles of a :class:`GridMap` for clearance and collision queries (local NED metres).
 
     ``clearance_m`` is the exact distance from a point to the nearest raw obstacle cell *square*
-    (0 inside one). A KD-tree over obstacle cell centres finds the candidates; a per-cell lower
-    bound (from a Euclidean distance transform) lets callers skip the exact query far from
-    obstacles (:meth:`clearance_lower_bound_m`).
+    (0 inside one): a compiled search in rings of cells around the point (:func:`grid_clearance`,
+    ~1 us; a KD-tree query cost ~30 us); a per-cell lower bound (from a Euclidean distance
+    transform) lets callers skip the exact query far from obstacles (:meth:`clearance_lower_bound_m`).
     """
 
     def __init__(self, grid: GridMap | None, cell_size_m: float | None = None) -> None:
@@ -96,20 +96,16 @@ class World:
         self.cell_size_m = float(cell_size_m if cell_size_m is not None else (grid.cell_size_m if grid else 1.0))
         if not self.cell_size_m > 0:
             raise SimulationError(f"world cell size must be positive, got {self.cell_size_m}")
-        self._tree = None
+        self._occ = None
         self._lower_bound = None
         if grid is None or not grid.occupied.any():
             return
         occ = grid.occupied
         self.rows, self.cols = occ.shape
-        rr, cc = np.nonzero(occ)
         s = self.cell_size_m
-        self._north, self._east = cell_to_ned(rr, cc, self.rows, s)
+        self._occ = np.ascontiguousarray(occ, dtype=np.uint8)
         # scipy is imported only for a world with obstacles: it is most of the emulator's start-up time.
         from scipy import ndimage
-        from scipy.spatial import cKDTree
-
-        self._tree = cKDTree(np.column_stack([self._north, self._east]))
         # Distance (m) between cell centres to the nearest obstacle centre; any point of a cell is
         # then at least (that - sqrt 2 * s) from the nearest obstacle square (half a diagonal for
         # the point, half for the square).
@@ -119,7 +115,7 @@ class World:
 
     @property
     def has_obstacles(self) -> bool:
-        return self._tree is not None
+        return self._occ is not None
 
     def clearance_lower_bound_m(self, north_m: float, east_m: float) -> float:
         """A cheap lower bound on :meth:`clearance_m` (inf without obstacles; off-map: exact)."""
@@ -134,16 +130,46 @@ class World:
 
     def clearance_m(self, north_m: float, east_m: float) -> float:
         """Metres from (north, east) to the nearest raw obstacle cell square (inf without obstacles)."""
-        if self._tree is None:
+        if self._occ is None:
             return math.inf
-        half = 0.5 * self.cell_size_m
-        d_centre, _ = self._tree.query((north_m, east_m))
-        # Any square closer than the nearest centre's square has its centre within d + half*sqrt2.
-        idx = self._tree.query_ball_point((north_m, east_m), d_centre + half * math.sqrt(2.0) + 1e-9)
-        dn = np.maximum(np.abs(self._north[idx] - north_m) - half, 0.0)
-        de = np.maximum(np.abs(self._east[idx] - east_m) - half, 0.0)
-        return float(np.sqrt(dn * dn + de * de).min())
+        return grid_clearance(self._occ, self.cell_size_m, float(north_m), float(east_m))
 
     def collides(self, north_m: float, east_m: float, radius_m: float) -> bool:
         """True when a disc of ``radius_m`` at (north, east) overlaps an obstacle cell."""
         return self.clearance_m(north_m, east_m) < radius_m
+
+
+@njit(cache=True)
+def grid_clearance(occ, s, north, east):  # pragma: no cover - compiled
+    """Exact distance (m) from (north, east) to the nearest occupied cell square of ``occ``
+    (rows x cols, row 0 = north edge, cell size ``s``; frames as :func:`sitl.geodesy.cell_to_ned`),
+    0 inside one, inf without any. Cells are visited in square rings around the point's cell; a
+    cell k rings out is at least (k - 1) s away, so the search stops once that exceeds the best
+    found (one ring of margin against rounding at cell edges)."""
+    rows, cols = occ.shape
+    half = 0.5 * s
+    pr = rows - 1 - int(math.floor(north / s))
+    pc = int(math.floor(east / s))
+    k_max = max(abs(pr) + rows, abs(pc) + cols) + 2
+    best = math.inf
+    for k in range(k_max):
+        if (k - 2) * s > best:
+            break
+        r0, r1 = pr - k, pr + k
+        for r in range(max(r0, 0), min(r1, rows - 1) + 1):
+            edge_row = r == r0 or r == r1
+            step = 1 if edge_row else 2 * k
+            c = pc - k
+            while c <= pc + k:
+                if 0 <= c < cols and occ[r, c]:
+                    dn = abs((rows - r - 0.5) * s - north) - half
+                    de = abs((c + 0.5) * s - east) - half
+                    dn = dn if dn > 0.0 else 0.0
+                    de = de if de > 0.0 else 0.0
+                    d = math.sqrt(dn * dn + de * de)
+                    if d < best:
+                        best = d
+                if k == 0:
+                    break
+                c += step
+    return best

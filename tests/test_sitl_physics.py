@@ -352,6 +352,20 @@ def test_world_clearance_is_the_distance_to_the_obstacle_square(rng):
     assert World(None).clearance_m(1, 1) == math.inf
 
 
+def test_world_clearance_is_the_nearest_of_all_obstacle_squares(rng):
+    from sitl.geodesy import cell_to_ned
+
+    occ = rng.random((17, 23)) < 0.08
+    world = World(make_grid(occ, cell_size_m=0.7))
+    north, east = cell_to_ned(*np.nonzero(occ), 17, 0.7)
+    points = rng.uniform(-4.0, 20.0, size=(300, 2))
+    points[:100] = np.round(points[:100] / 0.35) * 0.35  # on cell edges and centres
+    for n, e in points:
+        dn = np.maximum(np.abs(north - n) - 0.35, 0.0)
+        de = np.maximum(np.abs(east - e) - 0.35, 0.0)
+        assert world.clearance_m(n, e) == pytest.approx(float(np.sqrt(dn * dn + de * de).min()), abs=1e-12)
+
+
 def _cruise_east(north_m: float):
     """12 s at full forward thrust heading east from east 1 m, past the one-block world's block."""
     sim = make_sim(world=_one_block_world(), north_m=north_m, east_m=1.0, depth_m=3.0, yaw_rad=math.pi / 2,
