@@ -2,8 +2,10 @@
 
 1. The process: ``python -m sitl --speedup max --duration S`` as a child with default telemetry
    streaming to a UDP socket this benchmark drains (messages really built, encoded and sent); the
-   vehicle stays disarmed (no GCS arms it). Real-time factor = simulated s / wall s from the
-   emulator's startup line to its exit; peak memory = the child's maximum resident set size.
+   vehicle stays disarmed (no GCS arms it). Real-time factor = simulated s / wall s of the
+   emulator's loop (its own summary's ``wall_s``: the interpreter's exit, ~0.5 s with numba's LLVM
+   loaded, is not simulation; the startup-line-to-exit time is printed beside it); peak memory =
+   the child's maximum resident set size.
 2. In process, armed in ALT_HOLD (every controller running), telemetry built and encoded but not
    sent: the cost of a flying vehicle.
 3. An in-process lockstep trial (:func:`companion.campaign.trial.run_trial`: scene-2, the paper's
@@ -83,7 +85,9 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_
         raise CompanionError(f"emulator exited with {emulator.returncode}: {reason[-1] if reason else 'no message'}")
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # Linux: KiB
     cpu = summary.get("cpu_s") or wall
-    return {"sim_s": summary["time_s"], "wall_s": round(wall, 3), "real_time_factor": round(summary["time_s"] / wall, 1),
+    loop = summary.get("wall_s") or wall
+    return {"sim_s": summary["time_s"], "wall_s": round(loop, 3), "process_wall_s": round(wall, 3),
+            "real_time_factor": round(summary["time_s"] / loop, 1),
             "cpu_s": cpu, "real_time_factor_per_cpu_s": round(summary["time_s"] / cpu, 1),
             "messages_received": received[0], "messages_per_sim_s": round(received[0] / summary["time_s"], 1),
             "peak_rss_mb": round(peak_mb, 1), "vehicle": vehicle, "physics_hz": physics_hz}
@@ -152,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
     ok_rtf = _verdict(r["real_time_factor"], TARGET_RTF, r["real_time_factor_per_cpu_s"])
     ok_mem = "ok" if r["peak_rss_mb"] < TARGET_MB else "ABOVE TARGET"
     print(f"sitl ({r['vehicle']}, physics {r['physics_hz']:g} Hz, control 100 Hz): {r['sim_s']:.0f} s simulated in {r['wall_s']:.2f} s wall "
+          f"({r['process_wall_s']:.2f} s from the startup line to the exit) "
           f"(1-min load average {load:.1f} on {os.cpu_count()} CPUs; MAVLink CRC: {_crc()})")
     print(f"  real-time factor at --speedup max: {r['real_time_factor']:.1f}x wall clock (target >= {TARGET_RTF:.0f}x: "
           f"{ok_rtf}); {r['real_time_factor_per_cpu_s']:.1f}x per CPU second of the loop (one free core)")
