@@ -83,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
                                port=port, speedup=speedup_text(args.speedup))
     print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {speedup_text(args.speedup)}), mission {mission.name}, "
           f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
+    # The companion's 20 s heartbeat wait starts when it runs: let a first start's kernel compile
+    # (seconds on a busy machine) happen before it; a dead emulator ends this wait at once.
+    emulator.wait_started(timeout_s=120.0)
     previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
     t0 = time.monotonic()
     summary = None
