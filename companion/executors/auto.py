@@ -29,6 +29,8 @@ from companion.vehicle_state import MODES, mode_name
 #: How long (s) to wait for a fresh MISSION_CURRENT after the link is back (it streams at 2 Hz).
 MISSION_STATE_WAIT_S = 3.0
 
+UPLOAD_ATTEMPTS = 3  # whole upload + read-back rounds before the mission fails
+
 
 class AutoExecutor(FlightExecutor):
     """Fly ``route.items`` in the autopilot's AUTO mode."""
@@ -110,19 +112,39 @@ class AutoExecutor(FlightExecutor):
         yield from self.follow(len(got) - 1, seen_active=True)
 
     # -- a fresh start -----------------------------------------------------------------------------------
-    def fly(self, route: Route):
-        items = list(route.items)
+    def _upload_and_verify(self, items):
         ts, tc = self.target
         up = Upload(items, target_system=ts, target_component=tc)
         yield from self._run_transfer(up)
         if up.error:
-            raise MissionUploadError(f"mission upload failed: {up.error}")
+            err = MissionUploadError(f"mission upload failed: {up.error}")
+            # A plain MAV_MISSION_ERROR (or silence) may be the link's doing; a specific refusal is final.
+            err.final = up.rejected not in (None, mavlink.MAV_MISSION_ERROR)
+            raise err
         got = yield from self._download("mission read-back")
         verify_readback(up.items, got)
+
+    def fly(self, route: Route):
+        items = list(route.items)
+        for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+            try:
+                yield from self._upload_and_verify(items)
+                break
+            except MissionUploadError as exc:
+                # On a lossy link a late duplicate of an item can reach the autopilot after it
+                # finished, and its MISSION_ACK error ends the transfer: the upload is idempotent.
+                if attempt == UPLOAD_ATTEMPTS or getattr(exc, "final", False):
+                    raise
+                self.log(f"{exc}: uploading again ({attempt + 1} of {UPLOAD_ATTEMPTS})", "warning")
         self.log(f"mission of {len(items)} items uploaded and verified", gcs=True)
         last = len(items) - 1
         st = self.state
         st.reached.clear()
+        if st.custom_mode == MODES["AUTO"]:
+            # Still in AUTO from the last mission: ArduSub's DO_SET_MODE AUTO and MISSION_START do
+            # nothing then, so the new mission would never start. Leave AUTO (GUIDED holds where
+            # the vehicle is) and enter it again, which starts the new mission at item 1.
+            yield from self.set_mode("GUIDED")
         yield from self.set_mode("AUTO")
         yield from self.arm()
         # Switching to AUTO while disarmed may leave the mission waiting; start it explicitly when
