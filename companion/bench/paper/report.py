@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.bench.paper.jobs import FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS
+from companion.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS, TIMED_RUNS
 
 PAPER_KEY = {"aco": "aco", "iaco": "ref40", "apf-ac": "apf_ac"}
 TABLE = {"simple-20": "table2_simple_20x20", "complex-30": "table3_complex_30x30"}
@@ -122,6 +122,13 @@ def _planning_sentence(label: str, ours: dict[str, float | None]) -> str:
     return f"{label}: **{v}** ({vals}); {why}"
 
 
+def _flown_how(st: dict[str, Any]) -> str:
+    if st.get("processes"):
+        return (f"the emulator as a child process over loopback UDP (speed-up {st['speedup']:g}, ADRC at most"
+                f" {ADRC_SPEEDUP:g}; the companion's run loop on the vehicle's clock)")
+    return "the in-process emulator (lockstep, MAVLink frames encoded and parsed)"
+
+
 def flight_section(res: dict[str, Any], paper: dict[str, Any] | None) -> list[str]:
     t5 = (paper or {}).get("table5_field_trials", {})
     st = res["settings"]
@@ -131,8 +138,8 @@ def flight_section(res: dict[str, Any], paper: dict[str, Any] | None) -> list[st
     out = ["## Flight: Table 5", "",
            f"Scenes {', '.join(st['scenes'])}; each planner's shortest path of {st['best_of']} planner seeds, flown on"
            f" the paper-AUV preset (10 kg, 8 T200; the planner keeps the danger gap from its 0.46 m bounding radius,"
-           " not the BlueROV2's 0.37 m written in the scene files) in AUTO by the companion's AUTO executor against the in-process"
-           f" emulator (lockstep, MAVLink frames encoded and parsed), mean current {st['current_ne_m_s'][0]:g} N /"
+           " not the BlueROV2's 0.37 m written in the scene files) in AUTO by the companion's AUTO executor against"
+           f" {_flown_how(st)}, mean current {st['current_ne_m_s'][0]:g} N /"
            f" {st['current_ne_m_s'][1]:g} E m/s with the emulator's turbulence and sensor noise, emulator seeds"
            f" {st['seed'] + 1}..{st['seed'] + st['flight_seeds']}. `apf-ac + adrc` = the same APF-AC path flown by"
            " the companion's ADRC executor (RC overrides in MANUAL) instead of the autopilot's PID (AUTO)."
@@ -239,14 +246,19 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
     out = ["## Scaling: the paper's open question", "",
            "Random maps (20 % blocked in 2x2 blocks, seeded, start SW corner, goal NE corner) and the Berlin_1_256"
            " MovingAI map (its longest scenario row) when present; 40 ants x 100 iterations, step limit 4 x (rows +"
-           " cols); time = one run after a warm-up run (wall s, contended machine); memory = peak traced by"
-           " tracemalloc over a third identical run (the planner's own allocations).", "",
-           "| planner | map | cells | time s | peak MB | dense pheromone MB | found | length | A* | lost ants |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           f" cols); time = the fastest of {TIMED_RUNS} runs after a warm-up run (wall s, contended machine); memory = peak traced by"
+           " tracemalloc over another identical run (the planner's own allocations).", "",
+           "`apf-ac sparse` is the same APF-AC with the sparse pheromone store (companion.planning.pheromone:"
+           " rows only for cells whose edges differ from the evaporated background, released when they return"
+           " to it); it plans the identical path for the same seed. Pheromone MB = what the store allocated at"
+           " most (APF-AC: pheromone + eq. 4/9/10 accumulators; ACO: its one dense table); rows = cells with"
+           " stored edges at most.", "",
+           "| planner | map | cells | time s | peak MB | pheromone MB | rows | found | length | A* | lost ants |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['planner']} | {r['map']} | {r['cells']} | {r['time_s']:.3f} | {r['peak_mb']:.1f} | "
-                   f"{r['dense_pheromone_mb']:.2f} | {'yes' if r['success'] else 'no'} | {_n(r['length'], 1)} | "
-                   f"{_n(r['optimum'], 1)} | {r['lost_ants']} |")
+                   f"{r['pheromone_mb']:.2f} | {r['pheromone_rows']} | {'yes' if r['success'] else 'no'} | "
+                   f"{_n(r['length'], 1)} | {_n(r['optimum'], 1)} | {r['lost_ants']} |")
     out.append("")
     for p, f in fits.items():
         out.append(f"- {p}: run time grows as cells^{_n(f['time_vs_cells'])} and peak memory as cells^"
@@ -254,25 +266,52 @@ def scaling_section(res: dict[str, Any]) -> list[str]:
                    " cells^2 at fixed Nc and m; ours is far below it because an ant's walk is bounded by the step"
                    " limit (4 x the side, i.e. cells^0.5) and each step looks at 8 neighbours, not all n nodes."
                    " Fitted over the runs that found a path (a colony that loses every ant stops its walks early).")
-    big = max((r for r in rows), key=lambda r: r["cells"], default=None)
-    if big is not None:
-        share = big["dense_pheromone_mb"] / big["peak_mb"] if big["peak_mb"] else None
-        out.append(f"- Sparse pheromone store (paper's suggestion), on the largest map ({big['map']}, {big['planner']}):"
-                   f" the dense store is {big['dense_pheromone_mb']:.2f} MB of a {big['peak_mb']:.1f} MB peak "
-                   f"({_n(share * 100 if share is not None else None, 0)} %), so a sparse store could save at most that"
-                   " share; measured as an upper bound, no sparse store was built.")
+    out += sparse_verdict(rows)
     out.append("")
     return out
 
 
+def sparse_verdict(rows: list[dict[str, Any]]) -> list[str]:
+    """The answer to "does a sparse pheromone store save memory on the largest map", from the rows."""
+    by = {(r["planner"], r["map"]): r for r in rows}
+    maps = [r["map"] for r in sorted(rows, key=lambda r: r["cells"]) if (("apf-ac sparse", r["map"]) in by)]
+    if not maps:
+        return []
+    big = maps[-1]
+    d, s = by.get(("apf-ac", big)), by[("apf-ac sparse", big)]
+    if d is None:
+        return []
+    saved = d["peak_mb"] - s["peak_mb"]
+    shrinks = s["pheromone_mb"] < 0.5 * d["pheromone_mb"]
+    verdict = ("**reproduced**" if saved > 0.1 * d["peak_mb"] else "**partly**: the pheromone matrix does become"
+               " sparse, but the peak memory hardly drops" if shrinks else "**not reproduced**")
+    same = d["length"] == s["length"] and d["lost_ants"] == s["lost_ants"]
+    return [f"- \"It is also feasible to use sparsity for memory release\" (section 2.4), largest map {big}: {verdict}. Peak"
+            f" traced memory {d['peak_mb']:.1f} MB dense vs {s['peak_mb']:.1f} MB sparse ({_change(-saved, d['peak_mb'])});"
+            f" the store itself {d['pheromone_mb']:.2f} MB vs {s['pheromone_mb']:.2f} MB"
+            f" ({s['pheromone_rows']} of {d['pheromone_rows']} cells stored at most); run time {d['time_s']:.2f} s vs"
+            f" {s['time_s']:.2f} s ({_change(s['time_s'] - d['time_s'], d['time_s'])}, fastest of {TIMED_RUNS} runs each on a"
+            f" contended machine). {'Same path and lost ants.' if same else 'PLANS DIFFER: a defect.'}"
+            + (f" Why the peak stays: the set-up alone (move graph, potential-field distances, angle term: dense"
+               f" per-cell arrays every run builds before the first ant walks) peaks at {s['setup_peak_mb']:.1f} MB;"
+               " the sparse store lowers what the planner holds while the ants walk, not that."
+               if s.get("setup_peak_mb") and s["setup_peak_mb"] >= 0.85 * s["peak_mb"] else "")]
+
+
+def _change(delta: float, base: float) -> str:
+    return _pct(delta / base * 100 if base else None)
+
+
 def markdown(res: dict[str, Any], paper: dict[str, Any] | None, command: str, figures: list[str]) -> str:
     rtf = res.get("trial_real_time_factor")
+    how = "over UDP, emulator + companion" if res["settings"].get("processes") else "in process"
     lines = ["# The paper, reproduced with our stack", "",
              f"Command: `{command}`  ", f"Machine: {machine()}; load (1/5/15 min) at start {res['load_start']}, at end "
              f"{res['load_end']}; workers {res['workers']}; wall {res['wall_s']:.0f} s.  ",
              f"Trials: {len(res['flights'])} flights, {res['trial_sim_s']:.0f} s of vehicle time in {res['trial_cpu_s']:.1f}"
-             f" CPU s = {_n(rtf, 0)}x real time per core in process (target >= 150x: "
-             f"{'met' if rtf and rtf >= 150 else 'UNMET'}).", ""]
+             f" CPU s = {_n(rtf, 0)}x real time per core {how}" + (
+                 "." if res["settings"].get("processes") else
+                 f" (target >= 150x: {'met' if rtf and rtf >= 150 else 'UNMET'})."), ""]
     if paper is None:
         lines += ["The paper's tables (../shared/paper/tables.json) are absent: paper columns are empty.", ""]
     lines += planning_section(res, paper) + flight_section(res, paper) + scaling_section(res)
