@@ -30,7 +30,7 @@ import time
 from concurrent.futures import Future
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 from companion.errors import CompanionError, LinkError
 from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
@@ -39,8 +39,8 @@ from companion.executors.base import (BASE_STREAMS_HZ, GCS_TOOK_CONTROL, LINK_LO
 from companion.executors.hold import HoldExecutor
 from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
-from companion.mavlink.link import Link, mavlink
-from companion.mavlink.router import COUNTERS_TOPIC, Router, target_of
+from companion.mavlink.link import Link, Peer, mavlink
+from companion.mavlink.router import COUNTERS_TOPIC, Decision, Router, target_of
 from companion.routes import RoutePlanner, check_path  # noqa: F401 (check_path: re-exported)
 from companion.vehicle_state import MODE_NAMES, MODES, VehicleState  # noqa: F401 (MODES: re-exported)
 
@@ -271,11 +271,11 @@ class Companion:
         if self.routes is not None:
             self.routes.attach_recorder(recorder)
 
-    def _record_frame(self, peer, msg, raw, t, direction) -> None:
+    def _record_frame(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float, direction: str) -> None:
         self.recorder.record_frame(peer.link, direction, raw, msg, int(t * 1e9))
 
     # -- incoming --------------------------------------------------------------------------------
-    def _on_message(self, peer, msg, from_master: bool, decision) -> None:
+    def _on_message(self, peer: Peer, msg: mavlink.MAVLink_message, from_master: bool, decision: Decision) -> None:
         mtype = msg.get_type()
         now = self.clock()
         if from_master:
@@ -298,7 +298,7 @@ class Companion:
             ex.stop(GCS_TOOK_CONTROL)
             self._finish_executor()
 
-    def _on_vehicle_message(self, msg, mtype: str, now: float, for_us: bool = True) -> None:
+    def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us
         (not the ACKs and mission requests meant for a ground station)."""
         st = self.state
@@ -336,7 +336,7 @@ class Companion:
             self._send(self.executor.on_message(msg, now, changed))
             self._finish_if_done()
 
-    def _on_param(self, msg) -> None:
+    def _on_param(self, msg: mavlink.MAVLink_message) -> None:
         """Collect the parameter set (whoever asked for it) and log it once complete."""
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
@@ -349,7 +349,7 @@ class Companion:
             self._params_logged = True
             self.recorder.record_params(dict(self.params), types=dict(self._param_types))
 
-    def _ack(self, msg, result: int) -> None:
+    def _ack(self, msg: mavlink.MAVLink_message, result: int) -> None:
         ack = mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         self.router.send_own(ack, to="gcs")
 
@@ -357,7 +357,7 @@ class Companion:
     def flying(self) -> bool:
         return self.executor is not None and not self.executor.done and not isinstance(self.executor, HoldExecutor)
 
-    def _on_own_command(self, msg, mtype: str) -> None:
+    def _on_own_command(self, msg: mavlink.MAVLink_message, mtype: str) -> None:
         cmd = msg.command
         if cmd == mavlink.MAV_CMD_USER_1:
             if mtype == "COMMAND_INT":
@@ -394,10 +394,10 @@ class Companion:
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
 
     # -- outgoing --------------------------------------------------------------------------------
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink.MAVLink_message) -> None:
         self.router.send_own(msg, to="master")
 
-    def _send(self, msgs) -> None:
+    def _send(self, msgs: Iterable[mavlink.MAVLink_message]) -> None:
         for msg in msgs:
             mtype = msg.get_type()
             if mtype in PILOT_INPUT_TYPES:
@@ -407,7 +407,7 @@ class Companion:
                 self.setpoints_sent += 1
             self.send(msg)
 
-    def _send_pilot_input(self, msg) -> None:
+    def _send_pilot_input(self, msg: mavlink.MAVLink_message) -> None:
         """Encode under the override system id and write to the autopilot link only."""
         self.router.send_as(msg, self._pilot_mav)
         self.overrides_sent += 1
@@ -435,8 +435,8 @@ class Companion:
             self._request_streams(now)
 
     # -- the executor ------------------------------------------------------------------------------
-    def start_executor(self, goal) -> None:
-        """Plan ``goal`` (None: the mission file's) and fly it with the configured executor."""
+    def start_executor(self, goal: tuple[float, float, float | None] | None) -> None:
+        """Plan ``goal`` (latitude, longitude in degrees, depth in metres or None; None: the mission file's) and fly it with the configured executor."""
         from companion.executors.adrc import AdrcSettings
 
         self.track.clear()
@@ -459,7 +459,7 @@ class Companion:
                  **kw)
         self._start(ex)
 
-    def _plan_in_worker(self, goal, state: VehicleState, *, mission_items: bool) -> Future:
+    def _plan_in_worker(self, goal: tuple[float, float, float | None] | None, state: VehicleState, *, mission_items: bool) -> Future:
         """The route to ``goal`` planned in a worker thread, as a Future: the loop keeps routing
         meanwhile (a plan can take seconds, and a GCS's heartbeats stalled for FS_GCS_TIMEOUT, 5 s,
         trigger the autopilot's GCS failsafe). The planner's log lines wait for the loop (:meth:`tick`)."""
@@ -484,7 +484,7 @@ class Companion:
 
         return tuple(items_for_mission(self.routes.startup[1], self.mission))
 
-    def _record_control(self, axis: str, reference: float, measurement: float, eso, output: float) -> None:
+    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float) -> None:
         self.recorder.record_control(axis, reference, measurement, eso, output)
 
     def _start(self, ex: Executor) -> None:
