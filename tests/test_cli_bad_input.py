@@ -1,5 +1,6 @@
 """Bad input to every CLI, as a careless user types it: exit code 2, one clear line, no traceback,
-no hang and nothing lost. One behaviour per test; each one is a single short subprocess."""
+no hang and nothing lost. One behaviour per test; each one is a single short command, run in
+process (``main``) except a few per entry point that start the real process (``real=True``)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
@@ -17,14 +19,17 @@ NO_HOST = "udpout:nonexistent-host.invalid:14550"  # .invalid never resolves (RF
 os.environ.setdefault("MAVLINK20", "1")
 
 
-def _cli(*args: str, module: str = "companion", timeout: float = 30) -> subprocess.CompletedProcess:
+def _cli(*args: str, module: str = "companion", timeout: float = 30, real: bool = False) -> subprocess.CompletedProcess:
+    if not real:
+        return run_cli(*args, module=module, cwd=REPO)
     return subprocess.run([sys.executable, "-m", module, *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout)
 
 
-def _sitl(*args: str) -> subprocess.CompletedProcess:
+def _sitl(*args: str, real: bool = False) -> subprocess.CompletedProcess:
     # If a check ever regresses the emulator starts, runs 0.1 simulated seconds and exits (exit 0 fails).
-    return _cli("--listen", "127.0.0.1:14599", "--speedup", "max", "--duration", "0.1", *args, module="sitl")
+    return _cli("--listen", "127.0.0.1:14599", "--speedup", "max", "--duration", "0.1", *args, module="sitl",
+                real=real)
 
 
 def _one_line_error(proc: subprocess.CompletedProcess, prefix: str, *needles: str) -> str:
@@ -106,7 +111,7 @@ def test_plan_movingai_header_size_is_checked_before_allocating(tmp_path):
 
 # --- companion run / demo -------------------------------------------------------------------------
 def test_run_once_without_mission_is_a_usage_error():
-    _one_line_error(_cli("run", "--no-log", "--once"), "companion", "--once needs --mission")
+    _one_line_error(_cli("run", "--no-log", "--once", real=True), "companion", "--once needs --mission")
 
 
 def test_run_bad_timeout_names_the_flag():
@@ -115,7 +120,7 @@ def test_run_bad_timeout_names_the_flag():
 
 
 def test_demo_bad_speedup_fails_before_starting_anything():
-    _usage_error(_cli("demo", "--no-log", "--speedup", "abc"), "companion demo", "--speedup")
+    _usage_error(_cli("demo", "--no-log", "--speedup", "abc", real=True), "companion demo", "--speedup")
 
 
 def test_demo_negative_seed_fails_before_starting_anything():
@@ -162,7 +167,7 @@ def test_sitl_negative_seed_is_a_usage_error():
 def test_sitl_binary_params_file(tmp_path):
     parm = tmp_path / "bad.parm"
     parm.write_bytes(bytes(range(128, 256)))
-    _one_line_error(_sitl("--params", str(parm)), "companion-sitl", "not a text file")
+    _one_line_error(_sitl("--params", str(parm), real=True), "companion-sitl", "not a text file")
 
 
 def test_sitl_out_unknown_host():
@@ -179,7 +184,7 @@ def test_sitl_negative_numbers_are_usage_errors(flag):
 
 
 def test_sitl_unknown_flag_is_one_line():
-    line = _one_line_error(_cli("--speedupp", "2", module="sitl"), "companion-sitl", "unrecognized arguments")
+    line = _one_line_error(_cli("--speedupp", "2", module="sitl", real=True), "companion-sitl", "unrecognized arguments")
     assert line.endswith("(see 'companion-sitl --help')")
 
 

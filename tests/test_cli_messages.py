@@ -10,14 +10,20 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("matplotlib", "scipy", "mcap", "pymavlink", "numpy")
 
 
-def _cli(*args: str, cwd: Path = REPO, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "companion", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+def _cli(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    return run_cli(*args, cwd=cwd)
+
+
+def _process(*args: str) -> subprocess.CompletedProcess:
+    """The real entry point (``python -m companion``), for what only a process shows."""
+    return subprocess.run([sys.executable, "-m", "companion", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=60)
 
 
 @pytest.mark.parametrize("command", [[], ["plan"], ["demo"], ["run"], ["log"], ["replay"], ["bench"]])
@@ -36,7 +42,7 @@ def test_help_loads_none_of_the_heavy_libraries(command):
 
 
 def test_an_argument_error_is_one_line_naming_the_option_and_the_help():
-    proc = _cli("plan", "simple-20", "--algorithm", "dijkstra")
+    proc = _process("plan", "simple-20", "--algorithm", "dijkstra")
     assert proc.returncode == 2 and proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr

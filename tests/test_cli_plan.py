@@ -8,13 +8,19 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
 
 
 def _run(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "companion", "plan", *args], cwd=cwd, capture_output=True,
+    return run_cli("plan", *args, cwd=cwd)
+
+
+def _process(*args: str) -> subprocess.CompletedProcess:
+    """The real entry point (``python -m companion plan``)."""
+    return subprocess.run([sys.executable, "-m", "companion", "plan", *args], cwd=REPO, capture_output=True,
                           text=True, timeout=60)
 
 
@@ -37,7 +43,7 @@ def small_map(tmp_path: Path) -> Path:
 
 
 def test_json_for_a_mission_has_the_documented_keys():
-    proc = _run(str(MISSIONS / "simple-20.toml"), "--algorithm", "astar", "--json")
+    proc = _process(str(MISSIONS / "simple-20.toml"), "--algorithm", "astar", "--json")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     for key in ("algorithm", "path", "length", "lost_ants", "convergence_iteration", "runtime_s", "waypoints",

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 from pymavlink import mavutil
+from cli_harness import run_cli
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
@@ -382,7 +383,10 @@ def test_autopilot_heartbeat_loss_stops_setpoints_and_recovery_resumes(emulator)
 
 # -- the command line: bad input is one line and exit 2 (no emulator needed) -----------------------
 
-def _cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+def _cli(*args: str, timeout_s: float = 30.0, real: bool = False) -> subprocess.CompletedProcess:
+    """``companion ARGS``: in process (``main``), or the real process with ``real=True``."""
+    if not real:
+        return run_cli(*args, cwd=REPO)
     return subprocess.run([sys.executable, "-m", "companion", *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout_s)
 
@@ -413,7 +417,7 @@ def test_unreachable_goal_is_refused_before_flying(tmp_path):
 
 
 def test_overrides_under_the_vehicles_own_system_id_are_refused():
-    r = _cli("run", "--no-log", "--execute", "adrc", "--override-sysid", "1")
+    r = _cli("run", "--no-log", "--execute", "adrc", "--override-sysid", "1", real=True)
     assert r.returncode == 2 and "--override-sysid 1 is the vehicle's system id" in r.stderr
 
 
@@ -531,7 +535,7 @@ def test_leg_cutting_across_an_obstacle_is_refused():
 
 def test_demo_prints_a_summary_and_writes_the_plot(tmp_path):
     r = _cli("demo", "--speedup", "20", "--no-log", "--out", str(tmp_path), "--gcs-listen", "none",
-             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120)
+             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120, real=True)
     assert r.returncode == 0, r.stderr[-500:]
     for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
                    "dangerous passes", "min clearance"):

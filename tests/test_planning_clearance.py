@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_harness import run_cli
 
 from companion.errors import MissionFileError, NoPathError
 from companion.mavlink.link import free_udp_port
@@ -138,8 +139,7 @@ def test_close_passes_follow_the_polyline_between_waypoints():
 
 
 def _plan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "companion", "plan", *args], cwd=REPO, capture_output=True,
-                          text=True, timeout=60)
+    return run_cli("plan", *args, cwd=REPO)
 
 
 def test_plan_warns_about_the_narrow_route_and_exits_0(narrow):
