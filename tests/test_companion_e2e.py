@@ -73,10 +73,10 @@ def _config(port: int, **kw) -> CompanionConfig:
     return CompanionConfig(**base)
 
 
-def _goal_distance(summary: dict) -> float:
+def _goal_distance(summary: dict, mission: str = MISSION) -> float:
     from companion.mission.spec import load_mission
 
-    gn, ge = load_mission(MISSION).goal_ned()
+    gn, ge = load_mission(mission).goal_ned()
     pose = summary["final_pose"]
     return math.hypot(pose["north_m"] - gn, pose["east_m"] - ge)
 
@@ -91,12 +91,26 @@ def _goal_distance(summary: dict) -> float:
 FLOWN_SPEEDUP = {"auto": SPEEDUP, "guided": 5.0, "adrc": 2.0}
 
 
+@pytest.fixture(scope="module")
+def through_the_door(tmp_path_factory) -> str:
+    """scene-2's map with a shorter leg that still goes through the wall's door: from 5 m west of
+    the wall to 4 m east of it (a 14 m waypoint line instead of 25 m; the vehicle seconds of a flight
+    at 2x are the slowest part of this file)."""
+    text = (REPO / "missions" / "scene-2.toml").read_text()
+    text = text.replace('map = "maps/scene-2.txt"', f'map = "{REPO / "missions" / "maps" / "scene-2.txt"}"')
+    text = text.replace("cell = [12, 2]", "cell = [12, 14]").replace("cell = [12, 47]", "cell = [12, 33]")
+    path = tmp_path_factory.mktemp("mission") / "door.toml"
+    path.write_text(text)
+    return str(path)
+
+
 @pytest.fixture(scope="module", params=["auto", "guided", "adrc"])
-def flown(request):
+def flown(request, through_the_door):
     """One mission flown per mode against a fresh emulator: (mode, Running, emulator summary)."""
-    proc = SitlProcess("--mission", MISSION, "--seed", "1", speedup=FLOWN_SPEEDUP[request.param])
+    mission = through_the_door
+    proc = SitlProcess("--mission", mission, "--seed", "1", speedup=FLOWN_SPEEDUP[request.param])
     try:
-        run = Running(_config(proc.port, mission=MISSION, execute=request.param, once=True))
+        run = Running(_config(proc.port, mission=mission, execute=request.param, once=True))
         code = run.wait(60)
     finally:
         summary = proc.stop()
@@ -104,11 +118,11 @@ def flown(request):
     return request.param, run, summary
 
 
-def test_mission_reaches_the_goal(flown):
+def test_mission_reaches_the_goal(flown, through_the_door):
     mode, run, summary = flown
     report = run.companion.reports[-1]
     assert report.success and report.mode == mode, report.reason
-    assert _goal_distance(summary) < (2.0 if mode == "auto" else 1.5)
+    assert _goal_distance(summary, through_the_door) < (2.0 if mode == "auto" else 1.5)
     if mode == "auto":
         assert any("uploaded and verified" in line for line in run.lines)
     elif mode == "guided":
