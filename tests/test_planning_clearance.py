@@ -196,9 +196,22 @@ def _flight_ok(row: dict) -> None:
 
 
 def test_a_shipped_mission_flown_in_auto_with_a_current_has_no_dangerous_pass():
-    from companion.bench.missions import fly
+    """The companion's plan and AUTO executor against the emulator in process, in lockstep (vehicle
+    time only): what is checked is the plan, the autopilot and the physics, not the processes
+    (``companion bench missions`` flies through them: the --slow test below)."""
+    from companion.campaign.trial import TrialSpec, run_trial
+    from companion.routes import RoutePlanner
 
-    _flight_ok(fly(str(MISSIONS / "scene-3.toml"), "auto", 2, (0.1, 0.0)))
+    path = MISSIONS / "scene-3.toml"
+    mission = load_mission(path)  # planned as `companion run` plans it (the file's hull radius)
+    assert mission.danger_clearance_m == 0.5
+    planned, _ = RoutePlanner(mission).make_plan(mission.start, mission.goal, mission.cruise_depth_m)
+    assert len(planned.close_passes) == 0
+    r = run_trial(TrialSpec(mission=str(path), path=tuple(map(tuple, planned.path)), vehicle="bluerov2-heavy",
+                            executor="auto", seed=2, current_ne_m_s=(0.1, 0.0), max_s=300.0))
+    assert r.success, r.reason
+    assert (r.collisions, r.dangerous_passes) == (0, 0), r
+    assert r.min_clearance_m >= 0.5, r
 
 
 @pytest.mark.slow
