@@ -11,12 +11,13 @@ from companion.mavlink.link import mavlink as M
 from companion.vehicle_state import MODES
 
 SIMPLE = "missions/simple-20.toml"
+SCENE = "missions/scene-2.toml"  # the full flight: 25 m through a door, a third of simple-20's 71 m
 OVERRIDE = "RC_CHANNELS_OVERRIDE"
 
 
-def _flight(adrc: AdrcSettings = AdrcSettings(), **kw):
-    route, spec = route_for(SIMPLE)
-    ls = Lockstep(SIMPLE, **kw)
+def _flight(adrc: AdrcSettings = AdrcSettings(), mission: str = SIMPLE, **kw):
+    route, spec = route_for(mission)
+    ls = Lockstep(mission, **kw)
     ls.origin = spec.origin
     controls: list = []
     ex = AdrcExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
@@ -32,7 +33,7 @@ def _overrides(ls, since: int = 0) -> list:
 
 @pytest.fixture(scope="module")
 def flown():
-    ls, ex, route, controls = _flight()
+    ls, ex, route, controls = _flight(mission=SCENE)
     ls.run(200.0)
     return ls, ex, route, controls
 
