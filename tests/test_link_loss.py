@@ -13,7 +13,7 @@ from companion.executors.guided import GuidedExecutor
 from companion.mavlink.link import mavlink as M
 from companion.vehicle_state import MODES
 
-SIMPLE = "missions/simple-20.toml"
+MISSION = "missions/scene-2.toml"  # 25 m through a door (simple-20: 71 m, three times the vehicle seconds)
 
 
 def _route() -> Route:
@@ -94,9 +94,9 @@ def _auto_flying(ls: Lockstep, route, spec, **kw) -> tuple[AutoExecutor, list[st
 
 
 def test_auto_carries_on_after_a_cut_and_rereads_the_mission_state():
-    route, spec = route_for(SIMPLE, auto_items=True)
+    route, spec = route_for(MISSION, auto_items=True)
     cut = {"on": False}
-    ls = Lockstep(SIMPLE, drop=lambda direction, msg: cut["on"])
+    ls = Lockstep(MISSION, drop=lambda direction, msg: cut["on"])
     ls.origin = spec.origin
     ex, lines = _auto_flying(ls, route, spec)
     ls.run(120.0, until=lambda: ls.state.armed and (ls.state.mission_current or 0) >= 2)
@@ -134,7 +134,7 @@ def _restarted(ls: Lockstep, route, spec) -> tuple[BareLockstep, AutoExecutor, l
 
 
 def _fly_then_lose_the_companion(route, spec) -> Lockstep:
-    ls = Lockstep(SIMPLE)
+    ls = Lockstep(MISSION)
     ls.origin = spec.origin
     first, _ = _auto_flying(ls, route, spec)
     ls.run(120.0, until=lambda: ls.state.armed and (ls.state.mission_current or 0) >= 2)
@@ -145,7 +145,7 @@ def _fly_then_lose_the_companion(route, spec) -> Lockstep:
 
 
 def test_a_restarted_companion_attaches_without_reuploading_and_follows_to_the_goal():
-    route, spec = route_for(SIMPLE, auto_items=True)
+    route, spec = route_for(MISSION, auto_items=True)
     ls = _fly_then_lose_the_companion(route, spec)
     again, ex, lines, missions = _restarted(ls, route, spec)
     again.run(200.0)
@@ -160,7 +160,7 @@ def test_a_restarted_companion_attaches_without_reuploading_and_follows_to_the_g
 
 
 def test_a_restarted_companion_leaves_a_different_mission_alone():
-    route, spec = route_for(SIMPLE, auto_items=True)
+    route, spec = route_for(MISSION, auto_items=True)
     ls = _fly_then_lose_the_companion(route, spec)
     other = Route(waypoints_ned=route.waypoints_ned, acceptance_radius_m=route.acceptance_radius_m,
                   cruise_speed_m_s=route.cruise_speed_m_s, items=route.items[:-1])
@@ -177,7 +177,7 @@ def test_a_restarted_companion_leaves_a_different_mission_alone():
 def _adrc_cut(params: dict[str, float] | None = None):
     from companion.executors.adrc import AdrcExecutor
 
-    route, spec = route_for(SIMPLE)
+    route, spec = route_for(MISSION)
     cut = {"on": False}
     said: list[str] = []
 
@@ -186,7 +186,7 @@ def _adrc_cut(params: dict[str, float] | None = None):
             said.append(msg.text)  # what the autopilot said while nobody heard
         return cut["on"]
 
-    ls = Lockstep(SIMPLE, drop=drop, params=params)
+    ls = Lockstep(MISSION, drop=drop, params=params)
     ls.origin = spec.origin
     ex = AdrcExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
                       settings=ExecutorSettings(mission_timeout_s=200.0))
@@ -233,7 +233,7 @@ def test_the_emulators_gcs_contact_is_only_sysid_mygcs():
     from sitl.emulator import Emulator, EmulatorConfig
     from sitl_harness import REPO
 
-    emu = Emulator(EmulatorConfig(mission_file=REPO / SIMPLE, seed=1))
+    emu = Emulator(EmulatorConfig(mission_file=REPO / MISSION, seed=1))
     wire = Wire()
     emu.handle(wire(companion_heartbeat(), (1, 191)))       # ours: vehicle id, component 191
     emu.handle(wire(_heartbeat(M.MAV_TYPE_GCS), (254, 190)))  # a GCS that is not SYSID_MYGCS (255)
@@ -248,7 +248,7 @@ def test_the_companions_heartbeats_do_not_hold_off_the_gcs_failsafe():
     from sitl.emulator import Emulator, EmulatorConfig
     from sitl_harness import REPO
 
-    emu = Emulator(EmulatorConfig(mission_file=REPO / SIMPLE, seed=1))  # FS_GCS_ENABLE 2, FS_GCS_TIMEOUT 5 s
+    emu = Emulator(EmulatorConfig(mission_file=REPO / MISSION, seed=1))  # FS_GCS_ENABLE 2, FS_GCS_TIMEOUT 5 s
     wire = Wire()
     emu.handle(wire(_heartbeat(M.MAV_TYPE_GCS), (255, 190)))  # the GCS was there once ...
     assert emu.ap.arm(force=True)
