@@ -16,6 +16,7 @@ from companion.mavlink.link import mavlink as M
 from companion.vehicle_state import MODES, VehicleState
 
 SIMPLE = "missions/simple-20.toml"
+SCENE = "missions/scene-2.toml"  # a whole flight: 25 m through a door (simple-20: 71 m, 3x the vehicle seconds)
 
 
 # -- the command client ------------------------------------------------------------------------------
@@ -218,8 +219,8 @@ def test_auto_mission_upload_survives_30_percent_loss_each_way_and_reaches_the_g
 
 
 def test_guided_in_lockstep_reaches_the_goal_without_wall_clock():
-    route, spec = route_for(SIMPLE)
-    ls = Lockstep(SIMPLE)
+    route, spec = route_for(SCENE)
+    ls = Lockstep(SCENE)
     ls.origin = spec.origin
     ex = GuidedExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
                         settings=ExecutorSettings(mission_timeout_s=200.0, setpoint_rate_hz=10.0))
