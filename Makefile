@@ -30,8 +30,11 @@ install: $(TEST_STAMP)
 demo: $(DEMO_STAMP)
 	$(BIN)/companion demo
 
+# Bytecode caches on for the tests even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1): without them pytest rewrites every test module again in every worker
+# (about 4 s of CPU each) and every emulator child recompiles the project (0.1 s each, ~150 of them).
 test: $(TEST_STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 bench: $(TEST_STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
