@@ -11,7 +11,7 @@ from companion.recording.reader import open_log, vehicle_mission
 from companion.recording.replay import frame_ids
 from companion.runtime import Companion, CompanionConfig
 
-MISSION = str(REPO / "missions" / "simple-20.toml")
+MISSION = str(REPO / "missions" / "scene-2.toml")  # 25 m (simple-20: 71 m, 3x the frames to record)
 
 
 def test_a_real_runs_log_has_every_frame_the_links_carried(tmp_path):
