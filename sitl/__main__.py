@@ -110,9 +110,21 @@ def _open_recorder(log_dir: Path):
     return TruthLogger.open(log_dir)
 
 
+def emulator_config(args: argparse.Namespace):
+    """The :class:`sitl.emulator.EmulatorConfig` the parsed command line asks for (the tests build
+    an in-process emulator from the same flags)."""
+    from sitl.emulator import EmulatorConfig
+
+    return EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
+                          current_std_m_s=args.current_std, no_position=args.no_position,
+                          params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
+                          danger_clearance_m=args.danger_clearance, physics_hz=args.physics_hz,
+                          unix_time_at_boot_s=time.time())
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from sitl.emulator import Emulator, EmulatorConfig
+    from sitl.emulator import Emulator
     from companion.mavlink.signing import signing_from_options
     from sitl.server import ServerConfig, UdpServer, parse_address
 
@@ -122,12 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                                        program="sitl")
         listen = parse_address(args.listen, what="--listen")
         outs = tuple(parse_address(o, what="--out") for o in args.out)
-        config = EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
-                                current_std_m_s=args.current_std, no_position=args.no_position,
-                                params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
-                                danger_clearance_m=args.danger_clearance, physics_hz=args.physics_hz,
-                                unix_time_at_boot_s=time.time())
-        emulator = Emulator(config)
+        emulator = Emulator(emulator_config(args))
         if args.log_dir is not None:
             emulator.recorder = _open_recorder(args.log_dir)
         server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,

@@ -53,6 +53,22 @@ def sitl(request):
         proc.stop()
 
 
+@pytest.fixture
+def sitl_local(request):
+    """As ``sitl`` (same markers), but the emulator runs in this process and advances only while
+    the GCS waits (:class:`sitl_harness.LocalGcs`): for tests of the autopilot's behaviour, where
+    the process boundary proves nothing and wall-clock pacing only adds time and load-flakiness."""
+    from sitl_harness import LocalGcs, LocalVehicle
+
+    marker = request.node.get_closest_marker("sitl_args")
+    speed = request.node.get_closest_marker("sitl_speedup")
+    vehicle = LocalVehicle(*(marker.args if marker else ()))
+    gcs = LocalGcs(vehicle, speedup=speed.args[0] if speed else 20.0)
+    assert gcs.wait_heartbeat(timeout_s=5.0) is not None, "the in-process emulator sent no HEARTBEAT"
+    yield vehicle, gcs
+    gcs.close()
+
+
 @pytest.fixture(scope="module")
 def _sitl_module():
     proc, gcs = _start_sitl((), 20.0)

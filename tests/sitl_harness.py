@@ -117,3 +117,102 @@ class Gcs:
 
 def angle_diff(a: float, b: float) -> float:
     return (a - b + math.pi) % (2 * math.pi) - math.pi
+
+
+class LocalVehicle:
+    """The emulator in this process (:class:`sitl.emulator.Emulator`, sans-I/O), built from the same
+    command-line flags as ``python -m sitl``; it advances only while a :class:`LocalGcs` waits.
+    ``stop()`` returns its summary like :meth:`SitlProcess.stop`."""
+
+    def __init__(self, *args: str) -> None:
+        from sitl.__main__ import build_parser, emulator_config
+        from sitl.emulator import Emulator
+
+        self.emu = Emulator(emulator_config(build_parser().parse_args(["--listen", "127.0.0.1:0", *args])))
+
+    def stop(self):
+        from sitl.launch import EmulatorSummary
+
+        return EmulatorSummary.from_json(self.emu.summary())
+
+
+class _Uplink:
+    """What the test GCS "sends": decoded and handed to the emulator, its replies queued back."""
+
+    def __init__(self, gcs: "LocalGcs") -> None:
+        self.gcs = gcs
+        self.parser = mavutil.mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+
+    def write(self, buf: bytes) -> None:
+        for msg in self.parser.parse_buffer(bytes(buf)) or []:
+            self.gcs._deliver(self.gcs.vehicle.emu.handle(msg))
+
+
+class LocalGcs(Gcs):
+    """:class:`Gcs` against a :class:`LocalVehicle`: same calls, but waiting steps the emulator
+    instead of reading a socket, so time is the vehicle's alone and a loaded machine cannot stall
+    the GCS heartbeat into a failsafe. A wait of ``timeout_s`` is ``timeout_s * speedup`` vehicle
+    seconds (what the same wait lets a real emulator at that speed-up fly); the heartbeat (with
+    ``manual`` input) goes every ``hb_interval_s * speedup`` vehicle seconds, 1 s as a real GCS.
+    Every frame crosses a real MAVLink encode/decode, as on the wire."""
+
+    def __init__(self, vehicle: LocalVehicle, *, sysid: int = 255, compid: int = 190, speedup: float = 10.0) -> None:
+        import collections
+        from types import SimpleNamespace
+
+        self.vehicle = vehicle
+        self.speedup = speedup
+        self._inbox: collections.deque = collections.deque()
+        self._down = mavutil.mavlink.MAVLink(None, vehicle.emu.ap.sysid, 1)  # the emulator's link packs as 1/1
+        self._down_parser = mavutil.mavlink.MAVLink(None)
+        self._down_parser.robust_parsing = True
+        uplink = _Uplink(self)
+        self.mav = mavutil.mavlink.MAVLink(uplink, srcSystem=sysid, srcComponent=compid)
+        self.conn = SimpleNamespace(mav=self.mav, write=uplink.write, target_system=1, target_component=1)
+        self.hb_interval_s = min(0.5, 1.0 / max(speedup, 1.0))
+        self._last_hb = -math.inf
+        self.manual = None
+
+    def _deliver(self, msgs) -> None:
+        for m in msgs:
+            raw = bytes(m.pack(self._down))
+            self._down.seq = (self._down.seq + 1) % 256
+            self._inbox.extend(self._down_parser.parse_buffer(raw) or [])
+
+    def flush(self) -> None:
+        self._inbox.clear()
+        self.heartbeat()
+
+    def heartbeat(self) -> None:
+        self.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        if self.manual is not None:
+            x, y, z, r = self.manual
+            self.mav.manual_control_send(1, x, y, z, r, 0)
+        self._last_hb = self.vehicle.emu.time_s
+
+    def _keepalive(self) -> None:
+        if self.vehicle.emu.time_s - self._last_hb >= self.hb_interval_s * self.speedup:
+            self.heartbeat()
+
+    def recv(self, types, timeout_s: float = 10.0, cond=None):
+        """The next message of ``types`` satisfying ``cond``, or None after ``timeout_s * speedup`` vehicle s."""
+        emu = self.vehicle.emu
+        deadline = emu.time_s + timeout_s * self.speedup
+        types = [types] if isinstance(types, str) else list(types)
+        while True:
+            while self._inbox:
+                msg = self._inbox.popleft()
+                if msg.get_type() in types and msg.get_srcSystem() == 1 and (cond is None or cond(msg)):
+                    return msg
+            if emu.time_s >= deadline:
+                return None
+            self._keepalive()
+            self._deliver(emu.step())
+
+    def wait_heartbeat(self, timeout_s: float = 20.0):
+        self.heartbeat()
+        return self.recv("HEARTBEAT", timeout_s)
+
+    def close(self) -> None:
+        self._inbox.clear()

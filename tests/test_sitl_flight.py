@@ -1,4 +1,6 @@
-"""The emulated vehicle flies: GUIDED, AUTO, MANUAL, depth hold, battery, failsafes (real process).
+"""The emulated vehicle flies: GUIDED, AUTO, MANUAL, depth hold, battery, failsafes. The emulator
+runs in process (``sitl_local``): these are the autopilot's behaviours over MAVLink; the process and
+its UDP link are tested in tests/test_sitl_link.py, test_sitl_mavproxy.py and test_sitl_mavsdk.py.
 
 Positions come from LOCAL_POSITION_NED (metres from the EKF origin = home), headings from ATTITUDE.
 """
@@ -35,8 +37,8 @@ def _fly_until(gcs, predicate, sim_s, speedup):
 
 
 @pytest.mark.sitl_speedup(20)
-def test_guided_position_target_is_reached_within_the_acceptance_radius(sitl):
-    _, gcs = sitl
+def test_guided_position_target_is_reached_within_the_acceptance_radius(sitl_local):
+    _, gcs = sitl_local
     assert gcs.arm().result == M.MAV_RESULT_ACCEPTED
     assert gcs.set_mode("GUIDED").result == M.MAV_RESULT_ACCEPTED
     target = (8.0, -4.0, 2.0)
@@ -53,8 +55,8 @@ def test_guided_position_target_is_reached_within_the_acceptance_radius(sitl):
 
 
 @pytest.mark.sitl_speedup(20)
-def test_guided_velocity_target_times_out_after_three_seconds(sitl):
-    _, gcs = sitl
+def test_guided_velocity_target_times_out_after_three_seconds(sitl_local):
+    _, gcs = sitl_local
     gcs.arm()
     gcs.set_mode("GUIDED")
     gcs.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, VEL_ONLY, 0, 0, 0,
@@ -68,8 +70,8 @@ def test_guided_velocity_target_times_out_after_three_seconds(sitl):
 
 
 @pytest.mark.sitl_speedup(20)
-def test_auto_flies_the_mission_to_the_end_reporting_each_item(sitl):
-    _, gcs = sitl
+def test_auto_flies_the_mission_to_the_end_reporting_each_item(sitl_local):
+    _, gcs = sitl_local
     home = gcs.recv("HOME_POSITION", 3) or (gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
                                            and gcs.recv("HOME_POSITION", 3))
     lat0, lon0 = home.latitude, home.longitude
@@ -101,8 +103,8 @@ def test_auto_flies_the_mission_to_the_end_reporting_each_item(sitl):
     assert math.hypot(pos.x, pos.y) < 2.5 and abs(pos.z - 1.0) < 0.6
 
 
-def test_manual_forward_thrust_moves_along_the_heading(sitl):
-    _, gcs = sitl
+def test_manual_forward_thrust_moves_along_the_heading(sitl_local):
+    _, gcs = sitl_local
     att = gcs.recv("ATTITUDE", 3)
     start = _position(gcs)
     gcs.arm()
@@ -114,8 +116,8 @@ def test_manual_forward_thrust_moves_along_the_heading(sitl):
     assert abs(angle_diff(course, att.yaw)) < math.radians(15)
 
 
-def test_manual_down_throttle_dives(sitl):
-    _, gcs = sitl
+def test_manual_down_throttle_dives(sitl_local):
+    _, gcs = sitl_local
     start = _position(gcs)
     gcs.arm()
     gcs.manual = (0, 0, 100, 0)     # z < 500: descend
@@ -128,8 +130,8 @@ def test_manual_down_throttle_dives(sitl):
 
 @pytest.mark.sitl_args("--current", "0.3,0.2", "--current-std", "0")
 @pytest.mark.sitl_speedup(20)
-def test_depth_hold_holds_under_a_current(sitl):
-    _, gcs = sitl
+def test_depth_hold_holds_under_a_current(sitl_local):
+    _, gcs = sitl_local
     gcs.arm()
     assert gcs.set_mode("ALT_HOLD").result == M.MAV_RESULT_ACCEPTED
     # ArduSub takes a depth target in ALT_HOLD from SET_POSITION_TARGET_GLOBAL_INT (alt only).
@@ -146,8 +148,8 @@ def test_depth_hold_holds_under_a_current(sitl):
     assert math.hypot(msg.x - drift0[0], msg.y - drift0[1]) > 3.0   # the current did push it
 
 
-def test_battery_drains_under_thrust(sitl):
-    _, gcs = sitl
+def test_battery_drains_under_thrust(sitl_local):
+    _, gcs = sitl_local
     first = gcs.recv("BATTERY_STATUS", 3)
     gcs.arm()
     gcs.manual = (1000, 0, 500, 0)
@@ -161,8 +163,8 @@ def test_battery_drains_under_thrust(sitl):
     assert later.voltages[0] < first.voltages[0] and later.current_battery > first.current_battery
 
 
-def test_gcs_heartbeat_loss_disarms_with_ardusub_text(sitl):
-    _, gcs = sitl
+def test_gcs_heartbeat_loss_disarms_with_ardusub_text(sitl_local):
+    _, gcs = sitl_local
     gcs.arm()
     assert gcs.recv("HEARTBEAT", 3, cond=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED) is not None
     gcs.hb_interval_s = math.inf    # go silent
@@ -171,8 +173,8 @@ def test_gcs_heartbeat_loss_disarms_with_ardusub_text(sitl):
     assert gcs.recv("HEARTBEAT", 5, cond=lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED) is not None
 
 
-def test_pilot_input_timeout_disarms(sitl):
-    _, gcs = sitl
+def test_pilot_input_timeout_disarms(sitl_local):
+    _, gcs = sitl_local
     gcs.arm()
     for _ in range(3):
         gcs.mav.manual_control_send(1, 300, 0, 500, 0, 0)
@@ -184,8 +186,8 @@ def test_pilot_input_timeout_disarms(sitl):
     assert hb is not None
 
 
-def test_low_battery_warns_and_reports_critical(sitl):
-    _, gcs = sitl
+def test_low_battery_warns_and_reports_critical(sitl_local):
+    _, gcs = sitl_local
     assert gcs.set_param("BATT_LOW_VOLT", 20.0).param_value == 20.0
     text = gcs.recv("STATUSTEXT", 15, cond=lambda m: m.text.startswith("Battery 1 is low"))
     assert text is not None
@@ -197,13 +199,13 @@ def test_mission_file_places_home_at_the_start_and_reports_dangerous_passes():
     from companion.mission.spec import load_mission
     from companion.planning.geo import ned_to_geodetic
     from conftest import MISSIONS
-    from sitl_harness import Gcs, SitlProcess
+    from sitl_harness import LocalGcs, LocalVehicle
 
     mission = MISSIONS / "complex-30.toml"
     spec = load_mission(mission)
     lat, lon, _ = ned_to_geodetic(*spec.start_ned(), 0.0, spec.origin)
-    proc = SitlProcess("--mission", str(mission), speedup=20)
-    gcs = Gcs(proc.port, speedup=20)
+    proc = LocalVehicle("--mission", str(mission))
+    gcs = LocalGcs(proc, speedup=20)
     try:
         assert gcs.wait_heartbeat() is not None
         assert gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION).result == M.MAV_RESULT_ACCEPTED
@@ -221,8 +223,8 @@ def test_mission_file_places_home_at_the_start_and_reports_dangerous_passes():
     assert summary["min_clearance_m"] < 0.5 and summary["final_pose"]["north_m"] > spec.start_ned()[0]
 
 
-def test_guided_global_int_target_is_reached(sitl):
-    _, gcs = sitl
+def test_guided_global_int_target_is_reached(sitl_local):
+    _, gcs = sitl_local
     gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     home = gcs.recv("HOME_POSITION", 3)
     gcs.arm()
