@@ -8,9 +8,10 @@ BIN    := $(VENV)/bin
 DEMO_STAMP := $(VENV)/.demo-stamp
 TEST_STAMP := $(VENV)/.test-stamp
 PYTEST_ARGS ?=
-# Four test processes on two cores: many tests wait on emulator processes, sockets and vehicle
-# time paced to the wall clock, so the cores stay busy while two of them wait.
-TEST_WORKERS ?= 4
+# Three test processes on two cores: most tests wait on emulator processes and sockets, so the
+# cores stay busy while one test waits. Four are faster on a quiet machine, but on a loaded one the
+# real-process link-cut tests (wall-clock paced at 5x) then miss their timing.
+TEST_WORKERS ?= 3
 
 .PHONY: demo test install bench clean
 
