@@ -55,10 +55,15 @@ class Gcs:
         if self.manual is not None:
             x, y, z, r = self.manual
             self.mav.manual_control_send(1, x, y, z, r, 0)
-        self._last_hb = time.monotonic()
+        self._last_hb = self._now()
+
+    _clock_scale = 1.0  # seconds of _now() per second of hb_interval_s
+
+    def _now(self) -> float:
+        return time.monotonic()
 
     def _keepalive(self) -> None:
-        if time.monotonic() - self._last_hb >= self.hb_interval_s:
+        if self._now() - self._last_hb >= self.hb_interval_s * self._clock_scale:
             self.heartbeat()
 
     def recv(self, types, timeout_s: float = 10.0, cond=None):
@@ -162,7 +167,7 @@ class LocalGcs(Gcs):
         from types import SimpleNamespace
 
         self.vehicle = vehicle
-        self.speedup = speedup
+        self.speedup = self._clock_scale = speedup
         self._inbox: collections.deque = collections.deque()
         self._down = mavutil.mavlink.MAVLink(None, vehicle.emu.ap.sysid, 1)  # the emulator's link packs as 1/1
         self._down_parser = mavutil.mavlink.MAVLink(None)
@@ -184,16 +189,8 @@ class LocalGcs(Gcs):
         self._inbox.clear()
         self.heartbeat()
 
-    def heartbeat(self) -> None:
-        self.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        if self.manual is not None:
-            x, y, z, r = self.manual
-            self.mav.manual_control_send(1, x, y, z, r, 0)
-        self._last_hb = self.vehicle.emu.time_s
-
-    def _keepalive(self) -> None:
-        if self.vehicle.emu.time_s - self._last_hb >= self.hb_interval_s * self.speedup:
-            self.heartbeat()
+    def _now(self) -> float:
+        return self.vehicle.emu.time_s  # vehicle seconds
 
     def recv(self, types, timeout_s: float = 10.0, cond=None):
         """The next message of ``types`` satisfying ``cond``, or None after ``timeout_s * speedup`` vehicle s."""
