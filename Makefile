@@ -9,7 +9,8 @@ DEMO_STAMP := $(VENV)/.demo-stamp
 TEST_STAMP := $(VENV)/.test-stamp
 PYTEST_ARGS ?=
 # Three test processes on two cores: most tests wait on emulator processes and sockets, so the
-# cores stay busy while one test waits.
+# cores stay busy while one test waits. Four are faster on a quiet machine, but on a loaded one the
+# real-process link-cut tests (wall-clock paced at 5x) then miss their timing.
 TEST_WORKERS ?= 3
 
 .PHONY: demo test install bench clean
@@ -30,8 +31,11 @@ install: $(TEST_STAMP)
 demo: $(DEMO_STAMP)
 	$(BIN)/companion demo
 
+# Bytecode caches on for the tests even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1): without them pytest rewrites every test module again in every worker
+# (about 4 s of CPU each) and every emulator child recompiles the project (0.1 s each, ~150 of them).
 test: $(TEST_STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 bench: $(TEST_STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

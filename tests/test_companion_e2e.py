@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 from pymavlink import mavutil
+from cli_harness import run_cli
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
@@ -72,10 +73,10 @@ def _config(port: int, **kw) -> CompanionConfig:
     return CompanionConfig(**base)
 
 
-def _goal_distance(summary: dict) -> float:
+def _goal_distance(summary: dict, mission: str = MISSION) -> float:
     from companion.mission.spec import load_mission
 
-    gn, ge = load_mission(MISSION).goal_ned()
+    gn, ge = load_mission(mission).goal_ned()
     pose = summary["final_pose"]
     return math.hypot(pose["north_m"] - gn, pose["east_m"] - ge)
 
@@ -90,12 +91,26 @@ def _goal_distance(summary: dict) -> float:
 FLOWN_SPEEDUP = {"auto": SPEEDUP, "guided": 5.0, "adrc": 2.0}
 
 
+@pytest.fixture(scope="module")
+def through_the_door(tmp_path_factory) -> str:
+    """scene-2's map with a shorter leg that still goes through the wall's door: from 5 m west of
+    the wall to 4 m east of it (a 14 m waypoint line instead of 25 m; the vehicle seconds of a flight
+    at 2x are the slowest part of this file)."""
+    text = (REPO / "missions" / "scene-2.toml").read_text()
+    text = text.replace('map = "maps/scene-2.txt"', f'map = "{REPO / "missions" / "maps" / "scene-2.txt"}"')
+    text = text.replace("cell = [12, 2]", "cell = [12, 14]").replace("cell = [12, 47]", "cell = [12, 33]")
+    path = tmp_path_factory.mktemp("mission") / "door.toml"
+    path.write_text(text)
+    return str(path)
+
+
 @pytest.fixture(scope="module", params=["auto", "guided", "adrc"])
-def flown(request):
+def flown(request, through_the_door):
     """One mission flown per mode against a fresh emulator: (mode, Running, emulator summary)."""
-    proc = SitlProcess("--mission", MISSION, "--seed", "1", speedup=FLOWN_SPEEDUP[request.param])
+    mission = through_the_door
+    proc = SitlProcess("--mission", mission, "--seed", "1", speedup=FLOWN_SPEEDUP[request.param])
     try:
-        run = Running(_config(proc.port, mission=MISSION, execute=request.param, once=True))
+        run = Running(_config(proc.port, mission=mission, execute=request.param, once=True))
         code = run.wait(60)
     finally:
         summary = proc.stop()
@@ -103,11 +118,11 @@ def flown(request):
     return request.param, run, summary
 
 
-def test_mission_reaches_the_goal(flown):
+def test_mission_reaches_the_goal(flown, through_the_door):
     mode, run, summary = flown
     report = run.companion.reports[-1]
     assert report.success and report.mode == mode, report.reason
-    assert _goal_distance(summary) < (2.0 if mode == "auto" else 1.5)
+    assert _goal_distance(summary, through_the_door) < (2.0 if mode == "auto" else 1.5)
     if mode == "auto":
         assert any("uploaded and verified" in line for line in run.lines)
     elif mode == "guided":
@@ -382,7 +397,10 @@ def test_autopilot_heartbeat_loss_stops_setpoints_and_recovery_resumes(emulator)
 
 # -- the command line: bad input is one line and exit 2 (no emulator needed) -----------------------
 
-def _cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+def _cli(*args: str, timeout_s: float = 30.0, real: bool = False) -> subprocess.CompletedProcess:
+    """``companion ARGS``: in process (``main``), or the real process with ``real=True``."""
+    if not real:
+        return run_cli(*args, cwd=REPO)
     return subprocess.run([sys.executable, "-m", "companion", *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout_s)
 
@@ -413,7 +431,7 @@ def test_unreachable_goal_is_refused_before_flying(tmp_path):
 
 
 def test_overrides_under_the_vehicles_own_system_id_are_refused():
-    r = _cli("run", "--no-log", "--execute", "adrc", "--override-sysid", "1")
+    r = _cli("run", "--no-log", "--execute", "adrc", "--override-sysid", "1", real=True)
     assert r.returncode == 2 and "--override-sysid 1 is the vehicle's system id" in r.stderr
 
 
@@ -531,7 +549,7 @@ def test_leg_cutting_across_an_obstacle_is_refused():
 
 def test_demo_prints_a_summary_and_writes_the_plot(tmp_path):
     r = _cli("demo", "--speedup", "20", "--no-log", "--out", str(tmp_path), "--gcs-listen", "none",
-             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120)
+             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120, real=True)
     assert r.returncode == 0, r.stderr[-500:]
     for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
                    "dangerous passes", "min clearance"):
