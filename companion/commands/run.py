@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -193,11 +194,27 @@ def run(args: argparse.Namespace) -> int:
     try:
         if recorder is not None:
             companion.attach_recorder(recorder)
+        # Ctrl-C stops the loop where it is safe, as SIGTERM does: an exception raised at any
+        # bytecode could fall between sending a frame and logging it. A second Ctrl-C stops at once.
+        interrupted: list[int] = []
+
+        def on_sigint(*_: object) -> None:
+            if interrupted:
+                raise KeyboardInterrupt
+            interrupted.append(1)
+            companion.stop()
+
         previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
+        previous_int = signal.signal(signal.SIGINT, on_sigint)
         try:
-            return companion.run()
+            code = companion.run()
         finally:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
+        if interrupted:
+            print("companion: interrupted; stopped cleanly", file=sys.stderr)
+            return 130
+        return code
     finally:
         if recorder is not None:
             recorder.close()
