@@ -204,7 +204,7 @@ class LogReader:
             with open(self.path, "rb") as f:
                 reader = SeekingReader(f)
                 for schema, channel, record in reader.iter_messages(
-                        topics=topics, start_time=start_ns, end_time=end_ns, log_time_order=True):
+                        topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True):
                     yield LogMessage(channel.topic, record.log_time, record.data, schema.name if schema else "",
                                      channel.message_encoding)
         except (McapError, ValueError, OSError) as exc:
