@@ -40,6 +40,7 @@ from companion.executors.hold import HoldExecutor
 from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
 from companion.mavlink.link import Link, Peer, mavlink
+from companion.mavlink.param_fetch import param_name
 from companion.mavlink.router import COUNTERS_TOPIC, Decision, Router, target_of
 from companion.routes import RoutePlanner, check_path  # noqa: F401 (check_path: re-exported)
 from companion.vehicle_state import MODE_NAMES, MODES, VehicleState  # noqa: F401 (MODES: re-exported)
@@ -338,8 +339,7 @@ class Companion:
 
     def _on_param(self, msg: mavlink.MAVLink_message) -> None:
         """Collect the parameter set (whoever asked for it) and log it once complete."""
-        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-        name = name.rstrip("\x00")
+        name = param_name(msg.param_id)
         self.params[name] = float(msg.param_value)
         self._param_types[name] = int(msg.param_type)
         if msg.param_count > 0:
