@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", type=Path, default=None, metavar="DIR", help="write the ground-truth log here")
     p.add_argument("--summary", type=Path, default=None, metavar="FILE",
                    help="also write the final JSON summary to FILE (as sitl.launch reads it)")
+    p.add_argument("--wait-for-connection", action="store_true",
+                   help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
+                        "waits for its first connection), so a companion that starts late finds it unmoved")
     add_signing_arguments(p)
     return p
 
@@ -155,12 +158,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"companion-sitl: {args.vehicle} listening on udp {host}:{port}, speedup {speed}, home "
           f"{home.lat_deg:.7f},{home.lon_deg:.7f}{', no position' if args.no_position else ''}"
           f"{', signing required' if signing is not None and signing.require else ''}"
-          f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}",
+          f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}"
+          f"{', waiting for a connection' if args.wait_for_connection else ''}",
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
     try:
-        server.run()
+        if args.wait_for_connection:
+            connected = server.wait_for_connection()
+            emulator.link.unix_time_at_boot_s = time.time()  # the vehicle boots now (SYSTEM_TIME)
+        else:
+            connected = True
+        if connected:
+            server.run()
     except CompanionError as exc:
         print(f"companion-sitl: error: {exc}", file=sys.stderr)
         return 2

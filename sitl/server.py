@@ -182,6 +182,16 @@ class UdpServer:
         return bool(readable)
 
     # -- loop -------------------------------------------------------------------------------------------
+    def wait_for_connection(self) -> bool:
+        """Block until the first datagram arrives (left unread: the loop handles it), with the
+        vehicle's clock held at boot, as ArduPilot SITL waits for its first connection. False when
+        :attr:`stop_requested` was set first (checked every 0.2 s)."""
+        while not self.stop_requested:
+            readable, _, _ = select.select([self.sock], [], [], 0.2)
+            if readable:
+                return True
+        return False
+
     def run(self) -> None:
         """Until :attr:`stop_requested` or ``duration_s`` of simulated time."""
         emu, cfg = self.emu, self.config

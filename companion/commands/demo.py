@@ -50,41 +50,31 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from companion.commands.run import open_recorder
-    from companion.mavlink.link import free_udp_port
-    from sitl.launch import EmulatorProcess
+    from companion.mavlink.ports import free_udp_port
     from companion.mission.spec import load_mission
-    from companion.runtime import Companion, CompanionConfig
+    from sitl.launch import EmulatorProcess
 
     if args.mission_arg and args.mission and args.mission_arg != args.mission:
         raise UsageError(f"two missions given: {args.mission_arg} and --mission {args.mission}")
     mission = load_mission(args.mission_arg or args.mission or DEFAULT_MISSION)  # bad mission: exit 2 first
     mission_file = str(mission.path.resolve())  # what the companion and the emulator child both load
     port = free_udp_port()
-    listen = () if args.gcs_listen in ("", "none") else (args.gcs_listen,)
-    config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(args.gcs,), gcs_listen=listen,
-                             mission=mission_file, execute=args.execute, once=True,
-                             mission_timeout_s=args.timeout)
-    recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
-    emulator = None
-    try:
-        # The companion plans when it is made, before the emulator starts: at a speed-up, seconds of
-        # planning on a busy machine are minutes of vehicle time in which the waiting vehicle drifts.
-        # It watches the emulator child: a dead autopilot fails the mission at once, with its words.
-        companion = Companion(config, recorder=recorder,
-                              autopilot_exit=lambda: None if emulator is None else emulator.exit_reason())
-    except BaseException:
-        if recorder is not None:
-            recorder.close()
-        raise
-    # The emulator writes its ground-truth MCAP beside the companion's log (same folder, same clock).
+    # The emulator starts first, before our own heavy imports: its start-up (imports, and on a first
+    # run its kernel compile) takes seconds of CPU and runs on the other core while we plan. It holds
+    # its vehicle's clock at boot until we connect, so nothing drifts while we plan, even at a speed-up.
+    # Its ground-truth MCAP goes beside the companion's log (same folder, same clock).
     truth = () if args.no_log else ("--log-dir", str(Path(args.log_dir).resolve()))
-    emulator = EmulatorProcess("--mission", mission_file, "--seed", str(args.seed), *truth,
+    emulator = EmulatorProcess("--mission", mission_file, "--seed", str(args.seed), *truth, "--wait-for-connection",
                                port=port, speedup=speedup_text(args.speedup))
+    try:
+        companion, recorder, listen = _make_companion(args, mission, port, emulator)
+    except BaseException:
+        emulator.stop()
+        raise
     print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {speedup_text(args.speedup)}), mission {mission.name}, "
           f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
     # The companion's 20 s heartbeat wait starts when it runs: let a first start's kernel compile
-    # (seconds on a busy machine) happen before it; a dead emulator ends this wait at once.
+    # (seconds on a busy machine) end before it; a dead emulator ends this wait at once.
     emulator.wait_started(timeout_s=120.0)
     previous = signal.signal(signal.SIGTERM, lambda *_: companion.stop())
     t0 = time.monotonic()
@@ -115,6 +105,27 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"demo: cannot write the plot {plot_path}: {exc}", file=sys.stderr)
     return 0 if report.success else 1
+
+
+def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
+    """The companion for the emulator on ``port`` (it plans when made: a bad mission raises here),
+    its recorder (None with --no-log) and the listening ground-station links."""
+    from companion.commands.run import open_recorder
+    from companion.runtime import Companion, CompanionConfig
+
+    listen = () if args.gcs_listen in ("", "none") else (args.gcs_listen,)
+    config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(args.gcs,), gcs_listen=listen,
+                             mission=str(mission.path.resolve()), execute=args.execute, once=True,
+                             mission_timeout_s=args.timeout)
+    recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
+    try:
+        # It watches the emulator child: a dead autopilot fails the mission at once, with its words.
+        companion = Companion(config, recorder=recorder, autopilot_exit=emulator.exit_reason)
+    except BaseException:
+        if recorder is not None:
+            recorder.close()
+        raise
+    return companion, recorder, listen
 
 
 def _fmt(v, unit: str = "", digits: int = 2) -> str:

@@ -36,6 +36,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import LinkError
+from companion.mavlink.ports import free_udp_port  # noqa: F401 - re-exported: the launchers' import
 
 #: The dialect module every part of the companion uses (MAVLink 2 framing, ardupilotmega).
 mavlink = mavlink2
@@ -44,13 +45,6 @@ _HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(?P<port
 _SERIAL = re.compile(r"^(?P<dev>(/dev/|COM)[^:,]+)(?:[:,](?P<baud>\d+))?$")
 
 UDP_MAX = 65535
-
-
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port on ``host`` that nothing is bound to right now (for a child to listen on)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
 
 
 @dataclass(frozen=True)
