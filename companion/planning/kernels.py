@@ -296,15 +296,18 @@ def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill
 
 
 def warm_up() -> None:
-    """Compile (or load from the on-disk cache) every kernel on a 2x2 problem."""
+    """Compile (or load from the on-disk cache) every kernel on a 2x2 problem, with the argument
+    types the planners pass (numba compiles, and caches, one specialisation per set of types)."""
     nb = np.array([[1, 4, 4, 4, 4, 4, 4, 4, 4], [4, 4, 4, 4, 4, 4, 0, 4, 4],
                    [4] * 9, [4] * 9, [4] * 9], dtype=np.int64)
+    nb.setflags(write=False)  # as the colony graph's table (colony.py): a writable one compiles apart
     wt = np.ones((5, 8))
     u = np.full((4, 2), 0.5)
     batch_walk(nb, wt, 0, 1, 4, u, u, 0.0, np.ones((9, 8)), False,
                np.full((2, 4), STOP, dtype=np.int8), np.full((2, 4), 4, dtype=np.int64), np.zeros(5, dtype=np.int64))
-    edge_sum(np.zeros((2, 4), dtype=np.int64), np.zeros((2, 4), dtype=np.int8), np.zeros(2, dtype=np.int64),
-             np.ones(2), np.zeros((5, 8)))
+    for used in (4, 2):  # whole walk tables, and the first columns (ACO's deposit: non-contiguous views)
+        edge_sum(np.zeros((2, 4), dtype=np.int64)[:, :used], np.zeros((2, 4), dtype=np.int8)[:, :used],
+                 np.zeros(2, dtype=np.int64), np.ones(2), np.zeros((5, 8)))
     apf_ac_iteration(nb, np.ones(8), wt.copy(), wt, np.zeros(5), np.full(5, np.inf), 0, 1, 4, u,
                      1.0, 8.0, 1, 3.0, True, True, 1.0, 1.0, 0.05, 20.0,
                      np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
@@ -315,3 +318,7 @@ def warm_up() -> None:
                 1.0, 0.05, 20.0, np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
                 np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), 0, np.zeros(2, dtype=np.int64),
                 np.zeros(2, dtype=np.bool_), np.zeros(2), np.full((2, 4), 4, dtype=np.int64))
+
+
+if __name__ == "__main__":  # python -m companion.planning.kernels: compile (or load) them now
+    warm_up()

@@ -1,0 +1,45 @@
+"""``python -m sitl.warm_up``: compile (or load from numba's on-disk cache) the emulator's kernels
+now, with the argument types an emulator start uses, so its first start only loads them.
+
+``make demo`` runs it in the background while pip installs the rest of the project (pip keeps one
+core busy at most): the ~4 s of CPU a fresh install's first emulator start spends compiling moves
+onto the idle core. It needs only numpy, scipy and numba (and our own sources on the path). The
+kernels are the ones a real start compiles: the physics step (through a real :class:`Simulation`
+with a world that has an obstacle), the clearance search and the 6-DOF mixer.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+
+def warm_up() -> None:
+    """Build what an emulator start builds that calls a compiled kernel (nothing is kept)."""
+    from companion.planning.grid import GridMap
+    from sitl.autopilot.motors import make_mixer
+    from sitl.environment import EnvironmentParams, World
+    from sitl.simulation import Simulation
+    from sitl.vehicle import preset
+
+    occupied = np.zeros((3, 3), dtype=bool)
+    occupied[0, 0] = True
+    world = World(GridMap(occupied=occupied, inflated=occupied.copy(), cell_size_m=1.0))
+    vehicle = preset("bluerov2-heavy")
+    Simulation(vehicle, EnvironmentParams(), np.random.default_rng(0), world=world, north_m=1.5, east_m=1.5)
+    make_mixer(vehicle.frame)
+
+
+def main() -> int:
+    from sitl.kernel import AVAILABLE
+
+    if not AVAILABLE:
+        print("sitl.warm_up: numba is not installed; the emulator runs its kernels as plain Python", file=sys.stderr)
+        return 0
+    warm_up()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
