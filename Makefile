@@ -20,6 +20,7 @@ PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check 
 DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(*(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))'
 # What the numba kernels need to compile (scipy: the emulator's world, and numba imports it).
 KERNEL_DEPS := numpy scipy numba
+WARM_UP := import companion.planning.kernels, sitl.warm_up; companion.planning.kernels.warm_up(); sitl.warm_up.main()
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -31,7 +32,7 @@ $(BIN)/python:
 $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(PIP_INSTALL) $$($(DEPS_OF) $(KERNEL_DEPS))
 	@echo "installing the rest; compiling the numba kernels meanwhile"
-	@(PYTHONPATH=. $(BIN)/python -m companion.planning.kernels && PYTHONPATH=. $(BIN)/python -m sitl.warm_up) & \
+	@PYTHONPATH=. $(BIN)/python -c "$(WARM_UP)" & \
 	warm=$$!; $(PIP_INSTALL) -e .; rc=$$?; \
 	wait $$warm || echo "the kernels did not compile ahead (the first run compiles them)" >&2; \
 	exit $$rc

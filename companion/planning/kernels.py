@@ -316,9 +316,6 @@ def warm_up() -> None:
     apf_ac_ants(nb, np.ones(8), np.zeros((5, 8)), slot, np.zeros(5, dtype=np.int64), np.zeros(1, dtype=np.int64),
                 np.ones(5), 1.0, wt, np.zeros(5), np.full(5, np.inf), 0, 1, 4, u, 1.0, 8.0, 1, 3.0, True, True, 1.0,
                 1.0, 0.05, 20.0, np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
-                np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), 0, np.zeros(2, dtype=np.int64),
+                np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), np.int64(0), np.zeros(2, dtype=np.int64),
                 np.zeros(2, dtype=np.bool_), np.zeros(2), np.full((2, 4), 4, dtype=np.int64))
 
-
-if __name__ == "__main__":  # python -m companion.planning.kernels: compile (or load) them now
-    warm_up()
