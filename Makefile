@@ -20,7 +20,7 @@ PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check 
 DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(*(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))'
 # What the numba kernels need to compile (scipy: the emulator's world, and numba imports it).
 KERNEL_DEPS := numpy scipy numba
-WARM_UP := import companion.planning.kernels, sitl.warm_up; companion.planning.kernels.warm_up(); sitl.warm_up.main()
+WARM_UP := from companion.commands.demo import warm_up; warm_up()
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)

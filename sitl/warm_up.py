@@ -1,11 +1,11 @@
 """``python -m sitl.warm_up``: compile (or load from numba's on-disk cache) the emulator's kernels
 now, with the argument types an emulator start uses, so its first start only loads them.
 
-``make demo`` runs it in the background while pip installs the rest of the project (pip keeps one
-core busy at most): the ~4 s of CPU a fresh install's first emulator start spends compiling moves
-onto the idle core. It needs only numpy, scipy and numba (and our own sources on the path). The
-kernels are the ones a real start compiles: the physics step (through a real :class:`Simulation`
-with a world that has an obstacle), the clearance search and the 6-DOF mixer.
+``make demo`` runs it (through :func:`companion.commands.demo.warm_up`) in the background while pip
+installs the rest of the project: the ~3 s of CPU a fresh install's first emulator start spends
+compiling moves onto the core pip leaves idle. It needs only numpy, scipy and numba (and our own
+sources on the path). The kernels are the ones a real start compiles: the physics step (through a
+real :class:`Simulation` with a world that has an obstacle), the clearance search and the 6-DOF mixer.
 """
 
 from __future__ import annotations

@@ -107,6 +107,21 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report.success else 1
 
 
+def warm_up(mission_name: str = DEFAULT_MISSION) -> None:
+    """Compile (or load from numba's cache) what a first ``companion demo`` run compiles, by doing
+    it: plan the mission (the planner's kernels, with exactly its argument types) and build what an
+    emulator start builds (:mod:`sitl.warm_up`). Needs only numpy, scipy and numba: ``make demo``
+    runs it beside pip while pip installs the rest."""
+    from companion.mission.spec import load_mission
+    from companion.planning.registry import plan
+    from sitl import warm_up as emulator_kernels
+
+    mission = load_mission(mission_name)
+    grid = mission.safe_grid(mission.start, mission.goal).grid  # the grid the companion plans on
+    plan(grid, mission.start, mission.goal, mission.algorithm, params=dict(mission.planner))
+    emulator_kernels.warm_up()
+
+
 def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
     """The companion for the emulator on ``port`` (it plans when made: a bad mission raises here),
     its recorder (None with --no-log) and the listening ground-station links."""

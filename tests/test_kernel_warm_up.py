@@ -1,0 +1,93 @@
+"""The kernels' warm-ups compile what a real run compiles (``make demo`` runs the demo's beside pip,
+the benchmarks the planner's before they time anything): numba
+compiles one specialisation per set of argument types, so a warm-up with other types (a writable
+array where the planner passes a read-only one) compiles for nothing and the first run compiles again.
+
+Each check runs in a fresh interpreter (the suite's workers have compiled kernels already):
+warm up, note every kernel's specialisations, run the real thing, and list what it added.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+pytest.importorskip("numba")
+
+_NEW_SPECIALISATIONS = """
+import json
+from numba.core.registry import CPUDispatcher
+
+def kernels(*modules):
+    return {f"{m.__name__}.{n}": d for m in modules for n, d in vars(m).items() if isinstance(d, CPUDispatcher)}
+
+def added(found, before):
+    return {n: [str(s) for s in d.signatures if s not in before[n]] for n, d in found.items()
+            if set(d.signatures) - set(before[n])}
+"""
+
+
+def _run(script: str) -> dict:
+    r = subprocess.run([sys.executable, "-c", _NEW_SPECIALISATIONS + script], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_the_planner_warm_up_leaves_nothing_for_the_shipped_planners_to_compile():
+    added = _run("""
+from companion.mission.spec import load_mission
+from companion.planning import kernels as K
+from companion.planning.registry import plan
+K.warm_up()
+found = kernels(K)
+before = {n: list(d.signatures) for n, d in found.items()}
+m = load_mission("scene-2")
+for algorithm in ("apf-ac", "aco", "iaco"):
+    plan(m.load_grid(), m.start, m.goal, algorithm, params=dict(m.planner) if algorithm == m.algorithm else {})
+print(json.dumps(added(found, before)))
+""")
+    assert added == {}
+
+
+def test_the_emulator_warm_up_leaves_nothing_for_an_emulator_start_and_flight_to_compile():
+    added = _run("""
+from sitl import environment, kernel, warm_up
+from sitl.autopilot import motors
+from sitl.emulator import Emulator, EmulatorConfig
+warm_up.warm_up()
+found = kernels(kernel, environment, motors)
+before = {n: list(d.signatures) for n, d in found.items()}
+emu = Emulator(EmulatorConfig(mission_file="missions/scene-2.toml", seed=1))
+for _ in range(300):  # 3 s of vehicle time
+    emu.step()
+print(json.dumps(added(found, before)))
+""")
+    assert added == {}
+
+
+def test_the_demo_warm_up_leaves_nothing_for_the_demo_s_first_plan_and_emulator_to_compile():
+    added = _run("""
+from companion.commands.demo import DEFAULT_MISSION, warm_up
+from companion.mission.spec import load_mission
+from companion.planning import kernels as P
+from companion.routes import RoutePlanner
+from sitl import environment, kernel
+from sitl.autopilot import motors
+from sitl.emulator import Emulator, EmulatorConfig
+warm_up()
+found = kernels(P, kernel, environment, motors)
+before = {n: list(d.signatures) for n, d in found.items()}
+mission = load_mission(DEFAULT_MISSION)
+RoutePlanner(mission).plan_startup()  # what the companion does when made
+emu = Emulator(EmulatorConfig(mission_file=str(mission.path), seed=1))
+for _ in range(300):
+    emu.step()
+print(json.dumps(added(found, before)))
+""")
+    assert added == {}
