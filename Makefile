@@ -25,14 +25,15 @@ WARM_UP := from companion.commands.demo import warm_up; warm_up()
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-# A first run compiles the planner's and the emulator's numba kernels (~8 s of CPU; numba caches
+# A first run compiles the planner's and the emulator's numba kernels (~6 s of CPU; numba caches
 # them beside the sources). pip keeps one core busy at most, so the kernels' packages go in first
 # and the kernels compile on the other core while pip installs the rest: the same compile, the
-# same cache, at a time nobody waits for it. Should it fail, the first run compiles them instead.
+# same cache, at a time nobody waits for it (and the bytecode of the modules it imports, which the
+# demo imports too). Should it fail, the first run compiles them instead.
 $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(PIP_INSTALL) $$($(DEPS_OF) $(KERNEL_DEPS))
 	@echo "installing the rest; compiling the numba kernels meanwhile"
-	@PYTHONPATH=. $(BIN)/python -c "$(WARM_UP)" & \
+	@PYTHONDONTWRITEBYTECODE= PYTHONPATH=. $(BIN)/python -c "$(WARM_UP)" & \
 	warm=$$!; $(PIP_INSTALL) -e .; rc=$$?; \
 	wait $$warm || echo "the kernels did not compile ahead (the first run compiles them)" >&2; \
 	exit $$rc
@@ -44,8 +45,9 @@ $(TEST_STAMP): pyproject.toml setup.py | $(BIN)/python
 
 install: $(TEST_STAMP)
 
+# Bytecode caches on, as for the tests (below): the second run then starts faster.
 demo: $(DEMO_STAMP)
-	$(BIN)/companion demo
+	PYTHONDONTWRITEBYTECODE= $(BIN)/companion demo
 
 # Bytecode caches on for the tests even where the environment turns them off
 # (PYTHONDONTWRITEBYTECODE=1): without them pytest rewrites every test module again in every worker
