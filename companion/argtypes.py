@@ -92,5 +92,12 @@ class OneLineParser(argparse.ArgumentParser):
     ``companion plan: error:`` prefix; the line ends with where to read the usage.
     """
 
+    def __init__(self, *args, **kwargs) -> None:
+        # No prefix abbreviations: `--connect udp:...` must be named as unknown, not be taken for
+        # `--connect-timeout` and fail as "invalid float value" (abbreviations also break when an
+        # option is added later).
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"companion: error: {message} (see '{self.prog} --help')\n")

@@ -61,6 +61,13 @@ class OneLineParser(argparse.ArgumentParser):
     """Argument errors as one line ``companion-sitl: error: ... (see 'companion-sitl --help')``,
     exit 2: the shape of every other bad input (the companion's own parser looks the same)."""
 
+    def __init__(self, *args, **kwargs) -> None:
+        # No prefix abbreviations: `--connect udp:...` must be named as unknown, not be taken for
+        # `--connect-timeout` and fail as "invalid float value" (abbreviations also break when an
+        # option is added later).
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 

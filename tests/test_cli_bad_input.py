@@ -119,6 +119,18 @@ def test_run_bad_timeout_names_the_flag():
                     "--heartbeat-timeout must be a positive number")
 
 
+def test_run_a_prefix_of_an_option_is_unknown_not_taken_for_the_longer_option():
+    # `--connect` is a prefix of `--connect-timeout`; with abbreviations it failed as "invalid float value".
+    line = _one_line_error(_cli("run", "--no-log", "--connect", "udp:127.0.0.1:14550"), "companion",
+                           "unrecognized arguments: --connect")
+    assert "--connect-timeout" not in line
+
+
+def test_sitl_a_prefix_of_an_option_is_unknown():
+    # Were `--dur` taken for `--duration`, the emulator would run its 0.1 s and exit 0.
+    _one_line_error(_sitl("--dur", "0.1"), "companion-sitl", "unrecognized arguments: --dur")
+
+
 def test_demo_bad_speedup_fails_before_starting_anything():
     _usage_error(_cli("demo", "--no-log", "--speedup", "abc", real=True), "companion demo", "--speedup")
 
