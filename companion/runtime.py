@@ -538,8 +538,8 @@ class Companion:
                 self.tick(self.clock())
                 if self._autopilot_gone():
                     break
-                if self.cfg.once and self.reports and not self.flying:
-                    break
+                if self.cfg.once and self.reports and (self.executor is None or self.executor.done):
+                    break  # not before a hold that followed the mission is in place (POSHOLD confirmed)
         finally:
             self._stopping = True
             ex = self.executor

@@ -12,12 +12,13 @@ at once; an all-zero key with timestamp 0 turns signing off. No reply is sent.
 
 Time: the loop advances the emulator one control period at a time and paces it against an
 injected clock: real time by default, ``speedup`` times faster, or as fast as possible
-(``speedup = inf``, never sleeps). The physics step is fixed whatever the pacing.
+(``speedup = inf``, never sleeps). The physics step is fixed whatever the pacing. After a stall
+longer than 0.1 s of wall clock vehicle time resumes where it was (:mod:`sitl.pacing`, as
+ArduPilot's SITL), said on stderr from :data:`STALL_REPORT_S` on.
 """
 
 from __future__ import annotations
 
-import math
 import select
 import socket
 import sys
@@ -28,6 +29,8 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl.pacing import Pacer
+
 from companion.errors import LinkError
 from companion.mavlink.link import DatagramLink
 from companion.mavlink.signing import Signing, SigningKey, SigningState
@@ -35,6 +38,8 @@ from sitl.emulator import Emulator
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
+#: A stall (wall seconds not replayed) this long is said on stderr; shorter ones are a busy machine's.
+STALL_REPORT_S = 0.5
 
 
 def parse_address(text: str, *, what: str = "address") -> Address:
@@ -85,6 +90,7 @@ class UdpServer:
         self.stop_requested = False
         self.sent = 0
         self.received = 0
+        self.pacer = Pacer(config.speedup)  # vehicle time against ``clock``; a stall is not replayed
         self.wall_s = 0.0   # wall-clock and CPU seconds spent in run()
         self.cpu_s = 0.0
         outs = [_resolve(a) for a in config.outs]
@@ -184,29 +190,29 @@ class UdpServer:
     # -- loop -------------------------------------------------------------------------------------------
     def run(self) -> None:
         """Until :attr:`stop_requested` or ``duration_s`` of simulated time."""
-        emu, cfg = self.emu, self.config
-        speedup = cfg.speedup
-        paced = math.isfinite(speedup)
         wall0 = self.clock()
         cpu0 = time.process_time()
-        sim0 = emu.time_s
+        self.pacer.start(wall0, self.emu.time_s)
         try:
-            self._loop(wall0, sim0, speedup, paced)
+            self._loop()
         finally:
             self.wall_s = self.clock() - wall0
             self.cpu_s = time.process_time() - cpu0
 
-    def _loop(self, wall0: float, sim0: float, speedup: float, paced: bool) -> None:
-        emu, cfg = self.emu, self.config
+    def _loop(self) -> None:
+        emu, cfg, pacer = self.emu, self.config, self.pacer
         while not self.stop_requested:
             if cfg.duration_s is not None and emu.time_s >= cfg.duration_s - 1e-9:
                 break
             self.poll()
             self.send(emu.step())
-            if paced:
-                target = wall0 + (emu.time_s - sim0) / speedup
+            if pacer.paced:
                 while not self.stop_requested:
-                    wait = target - self.clock()
+                    dropped = pacer.dropped_s
+                    wait = pacer.wait_s(self.clock(), emu.time_s)
+                    if pacer.dropped_s - dropped >= STALL_REPORT_S:
+                        print(f"companion-sitl: the loop stalled {pacer.dropped_s - dropped:.1f} s (wall clock): "
+                              "vehicle time resumes where it was", file=sys.stderr, flush=True)
                     if wait <= 0:
                         break
                     # Sleep on the socket so commands are answered as soon as they arrive.

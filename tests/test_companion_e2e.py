@@ -349,8 +349,10 @@ def test_adrc_overrides_stop_while_the_autopilot_is_silent_and_resume_after(slow
         stalled = c.overrides_sent
         time.sleep(0.5)
         assert c.overrides_sent == stalled
+        # The emulator resumes where it was in vehicle time (sitl.pacing): the stall is not replayed
+        # as a burst that would trip its pilot-input failsafe (3 s) before our overrides are back.
         os.kill(slow_emulator.proc.pid, signal.SIGCONT)
-        assert run.wait_for(lambda: c.overrides_sent > stalled + 20, 10)
+        assert run.wait_for(lambda: c.overrides_sent > stalled + 20, 10), run.lines[-4:]
         assert any("overrides resumed" in line for line in run.lines)
     finally:
         os.kill(slow_emulator.proc.pid, signal.SIGCONT)

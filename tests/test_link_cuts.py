@@ -31,6 +31,8 @@ def test_on_link_loss_hold_holds_position_when_the_link_is_back():
     assert not r.completed and r.code == 1
     assert "holding position (--on-link-loss hold)" in r.report.reason
     assert r.said("mission stopped: the autopilot link was lost during the mission")
+    # --once ends only once the hold is in place: POSHOLD ACKed and shown by the autopilot's HEARTBEAT.
+    assert r.said("holding position (POSHOLD)"), r.lines[-6:]
     assert r.summary["mode"] == "POSHOLD" and r.summary["armed"], r.summary
 
 

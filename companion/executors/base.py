@@ -222,8 +222,9 @@ class Executor:
         yield Wait(lambda: pending.done)
         return pending.result
 
-    def set_mode(self, name: str) -> Generator[Wait, bool, None]:
-        """DO_SET_MODE and wait (up to 3 s) for the heartbeat to show it; raises if refused."""
+    def set_mode(self, name: str) -> Generator[Wait, bool, bool]:
+        """DO_SET_MODE and wait (up to 3 s) for the heartbeat to show it; raises if refused.
+        Returns whether the heartbeat confirmed it (as ArduSub and QGC do, by HEARTBEAT.custom_mode)."""
         mode = MODES[name]
         t0 = self.now
         self._requested_mode = mode  # its heartbeat may overtake the ACK: not a takeover
@@ -233,7 +234,7 @@ class Executor:
             why = self.state.recent_text(t0 - 0.5, "Mode change failed") or result.name
             raise ExecutorError(f"autopilot refused {name}: {why}", result)
         self.expected_mode = mode
-        yield from self.wait(lambda: self.state.custom_mode == mode, 3.0)
+        return (yield from self.wait(lambda: self.state.custom_mode == mode, 3.0))
 
     def arm(self) -> Generator[Wait, bool, None]:
         if self.state.armed:
