@@ -3,7 +3,8 @@
 Each turn of :meth:`Companion.run` routes whatever frames arrived (the router's select loop),
 updates :class:`~companion.vehicle_state.VehicleState` from the autopilot's telemetry, hands the
 message to the running executor and sends what it returns, then ticks: the 1 Hz heartbeat, the
-autopilot link watchdog, stream requests and the executor's timers. Executors
+autopilot link watchdog, stream requests, the log's parameter download
+(:class:`~companion.mavlink.param_fetch.ParamFetch`) and the executor's timers. Executors
 (:mod:`companion.executors`) hold the flight logic without I/O:
 
     mission file / MAV_CMD_USER_1 goal -> planner -> waypoints -> checks -> executor
@@ -40,7 +41,7 @@ from companion.executors.hold import HoldExecutor
 from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
 from companion.mavlink.link import Link, Peer, mavlink
-from companion.mavlink.param_fetch import param_name
+from companion.mavlink.param_fetch import ParamFetch, param_name
 from companion.mavlink.router import COUNTERS_TOPIC, Decision, Router, target_of
 from companion.routes import RoutePlanner, check_path  # noqa: F401 (check_path: re-exported)
 from companion.vehicle_state import MODE_NAMES, MODES, VehicleState  # noqa: F401 (MODES: re-exported)
@@ -225,9 +226,9 @@ class Companion:
         self._streams_hz: dict[int, float] = dict(STREAMS_HZ)
         self._streams_sent_s: float | None = None
         self._hb_refused = False
-        self.params: dict[str, float] = {}
+        self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
-        self._param_count = 0
+        self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
         self._params_logged = False
         self.setpoints_sent = 0
         self.overrides_sent = 0
@@ -332,22 +333,34 @@ class Companion:
         if mtype == "GLOBAL_POSITION_INT" and st.north_m is not None:
             self.track.append((msg.time_boot_ms / 1000.0, st.north_m, st.east_m))
         elif mtype == "PARAM_VALUE":
-            self._on_param(msg)
+            self._on_param(msg, now)
         if self.executor is not None and not self.executor.done and (for_us or mtype == "HEARTBEAT"):
             self._send(self.executor.on_message(msg, now, changed))
             self._finish_if_done()
 
-    def _on_param(self, msg: mavlink.MAVLink_message) -> None:
-        """Collect the parameter set (whoever asked for it) and log it once complete."""
+    def _on_param(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        """Collect the parameter set (whoever asked for it: a GCS's download fills gaps too) and
+        log it once the download has every index."""
         name = param_name(msg.param_id)
         self.params[name] = float(msg.param_value)
         self._param_types[name] = int(msg.param_type)
-        if msg.param_count > 0:
-            self._param_count = int(msg.param_count)
-        if (self.recorder is not None and not self._params_logged and self._param_count
-                and len(self.params) >= self._param_count):
-            self._params_logged = True
-            self.recorder.record_params(dict(self.params), types=dict(self._param_types))
+        fetch = self._param_fetch
+        if fetch is not None and not fetch.done:
+            self._send(fetch.on_message(msg, now))
+            self._log_params_when_fetched()
+
+    def _log_params_when_fetched(self) -> None:
+        fetch = self._param_fetch
+        if fetch is None or not fetch.done or self._params_logged:
+            return
+        self._params_logged = True
+        if fetch.error is not None:
+            self.log(f"vehicle parameters not logged: {fetch.error}", level="warning")
+            return
+        names = list(fetch.by_index.values())
+        self.recorder.record_params({n: self.params[n] for n in names},
+                                    types={n: self._param_types[n] for n in names})
+        self.log(f"vehicle parameters logged: {len(names)} ({fetch.read_requests} read again by index)")
 
     def _ack(self, msg: mavlink.MAVLink_message, result: int) -> None:
         ack = mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
@@ -423,9 +436,11 @@ class Companion:
         if self._streams_sent_s is None:
             self.send(mavlink.MAVLink_command_long_message(ts, tc, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
                                                            mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 0, 0, 0, 0, 0, 0))
-            if self.recorder is not None and not self._params_logged and not self.params:
-                # The log keeps the vehicle's parameter set (replay serves it to ground stations).
-                self.send(mavlink.MAVLink_param_request_list_message(ts, tc))
+            if self.recorder is not None and self._param_fetch is None:
+                # The log keeps the vehicle's parameter set (replay serves it to ground stations),
+                # downloaded in full as a GCS does: the list, then the gaps by index (a lossy link).
+                self._param_fetch = ParamFetch(target_system=ts, target_component=tc)
+                self._send(self._param_fetch.start(now))
         self._streams_sent_s = now
 
     def _set_streams(self, rates: dict[int, float], now: float) -> None:
@@ -595,6 +610,10 @@ class Companion:
                 self.record_counters()
         if self.monitor.alive and (self._streams_sent_s is None or now - self._streams_sent_s >= STREAM_REFRESH_S):
             self._request_streams(now)
+        fetch = self._param_fetch
+        if fetch is not None and not fetch.done and self.monitor.alive:
+            self._send(fetch.on_tick(now))  # re-asks after 1 s of quiet; gives up after its rounds
+            self._log_params_when_fetched()
         ex = self.executor
         if ex is not None and not ex.done and not self._stopping:
             self._send(ex.tick(now))
