@@ -17,6 +17,7 @@ from cli_harness import run_cli
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
+from companion.testing.wait import first_match, wait_until
 
 M = mavutil.mavlink
 MISSION = str(REPO / "missions" / "scene-2.toml")
@@ -41,12 +42,7 @@ class Running:
         return self.code
 
     def wait_for(self, cond, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if cond():
-                return True
-            time.sleep(0.02)
-        return cond()
+        return wait_until(cond, timeout_s, poll_s=0.02)
 
     def stop(self) -> None:
         self.companion.stop()
@@ -192,15 +188,13 @@ class Gcs:
         """The next queued message of type ``mtype`` satisfying ``cond`` (others are discarded)."""
         import queue
 
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        def receive():
             try:
-                m = self._queue.get(timeout=0.05)
+                return self._queue.get(timeout=0.05)
             except queue.Empty:
-                continue
-            if m.get_type() == mtype and cond(m):
-                return m
-        return None
+                return None
+
+        return first_match(receive, timeout_s, lambda m: m.get_type() == mtype and cond(m))
 
     def close(self) -> None:
         self._closed.set()
@@ -489,22 +483,14 @@ def test_mavproxy_and_a_script_share_the_companion(emulator, tmp_path):
     script = mavutil.mavlink_connection(f"udpin:127.0.0.1:{behind}", source_system=253, source_component=190)
     direct = Gcs(listen, 254)
     try:
-        hb = None
-        deadline = time.monotonic() + 20
-        while hb is None and time.monotonic() < deadline:
-            m = script.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
-            if m is not None and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
-                hb = m
+        hb = first_match(lambda: script.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2), 20,
+                         lambda m: m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
         assert hb is not None and hb.type == M.MAV_TYPE_SUBMARINE  # vehicle -> companion -> MAVProxy -> script
         assert direct.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1) is not None
         assert 255 in run.companion.router.gcs_sysids and 254 in run.companion.router.gcs_sysids
         script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
-        pv = None
-        deadline = time.monotonic() + 10
-        while pv is None and time.monotonic() < deadline:
-            m = script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if m is not None and m.param_id == "WPNAV_RADIUS":
-                pv = m
+        pv = first_match(lambda: script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2), 10,
+                         lambda m: m.param_id == "WPNAV_RADIUS")
         assert pv is not None and pv.param_value == pytest.approx(200.0)
     finally:
         proxy.terminate()

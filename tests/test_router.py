@@ -13,6 +13,7 @@ from companion.mavlink.heartbeat import (HeartbeatMonitor, Periodic, check_own_s
                                          is_autopilot_heartbeat)
 from companion.mavlink.link import Link, Peer, free_udp_port, mavlink, new_parser, parse_endpoint
 from companion.mavlink.router import RoutingTable, Router, decide
+from companion.testing.wait import first_match, wait_until
 
 OWN = (1, 191)
 GCS_A = Peer("gcs", ("127.0.0.1", 5001))
@@ -146,10 +147,8 @@ class _Rig:
             g.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         wait_for(self.autopilot, "HEARTBEAT")
         self.autopilot.mav.heartbeat_send(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 81, 19, 3)
-        deadline = time.time() + 3
-        while len(self.router.gcs_peers()) < 2 or (1, 1) not in self.router.table.components:
-            assert time.time() < deadline, "router did not learn both GCS peers and the autopilot"
-            time.sleep(0.01)
+        assert wait_until(lambda: len(self.router.gcs_peers()) >= 2 and (1, 1) in self.router.table.components, 3), \
+            "router did not learn both GCS peers and the autopilot"
 
     def _run(self):
         while not self._stop.is_set():
@@ -165,12 +164,7 @@ class _Rig:
 
 
 def wait_for(conn, mtype: str, timeout_s: float = 2.0, cond=lambda m: True):
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        m = conn.recv_match(type=mtype, blocking=True, timeout=0.1)
-        if m is not None and cond(m):
-            return m
-    return None
+    return first_match(lambda: conn.recv_match(type=mtype, blocking=True, timeout=0.1), timeout_s, cond)
 
 
 def raw_frames(sock_conn, timeout_s: float = 1.0) -> list[bytes]:
@@ -221,9 +215,7 @@ def test_targeted_ack_goes_only_to_the_gcs_that_asked(rig):
 def test_frames_for_own_component_are_not_forwarded(rig):
     rig.gcs[0].mav.command_long_send(1, 191, mavlink.MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)
     assert wait_for(rig.autopilot, "COMMAND_LONG", 0.5) is None
-    deadline = time.time() + 1
-    while not any(m.get_type() == "COMMAND_LONG" for m in rig.local) and time.time() < deadline:
-        time.sleep(0.01)
+    wait_until(lambda: any(m.get_type() == "COMMAND_LONG" for m in rig.local), 1)
     assert any(m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_USER_2 for m in rig.local)
 
 
@@ -252,9 +244,7 @@ def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=1, source_component=190)
     try:
         gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        deadline = time.time() + 2.5
-        while 1 not in c.router.gcs_sysids and time.time() < deadline:
-            time.sleep(0.01)
+        wait_until(lambda: 1 in c.router.gcs_sysids, 2.5)
         time.sleep(0.1)
         while gcs.recv_match(blocking=False):  # drop what was sent before the GCS was heard
             pass

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from companion.testing.faults import FaultProxy, Faults
+from companion.testing.wait import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MISSION = str(REPO / "missions" / "scene-2.toml")
@@ -178,15 +179,6 @@ def _params_file(params: dict[str, float] | None, tmp: Path) -> tuple[str, ...]:
     return ("--params", str(p))
 
 
-def _wait(cond: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
-
-
 def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.0, speedup: float = 5.0,
             mission: str = DEFAULT_MISSION, on_link_loss: str = "resume", params: dict[str, float] | None = None,
             gcs_heartbeat: bool = False, fly_before_s: float = 8.0, seed: int = 1, log_dir: str | None = None,
@@ -243,7 +235,7 @@ def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.
                 return 0.0
             return (c.state.time_boot_ms - ex.started_boot_ms) / 1000.0
 
-        if not _wait(lambda: flown_s() >= fly_before_s or not thread.is_alive(), wall_timeout_s):
+        if not wait_until(lambda: flown_s() >= fly_before_s or not thread.is_alive(), wall_timeout_s):
             raise RuntimeError(f"the mission did not fly {fly_before_s:g} s: " + " | ".join(result.lines[-5:]))
         if not thread.is_alive():
             raise RuntimeError("the companion ended before the cut: " + " | ".join(result.lines[-5:]))
