@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from companion.testing.link_cut import DEFAULT_MISSION, REPO
+from companion.testing.wait import wait_until
 
 COUNTERS = "/companion/link_counters"
 
@@ -119,11 +120,9 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
         seen: list[str] = []
         try:
             _until(err, seen, kill_at, timeout_s)
-            deadline = time.monotonic() + 30
-            while not counters_on_disk(first):  # recorded while running: the point of periodic counters
-                if time.monotonic() > deadline:
-                    raise RuntimeError("no link counters reached the log while the companion ran")
-                time.sleep(0.2)
+            # Recorded while running: the point of periodic counters.
+            if not wait_until(lambda: counters_on_disk(first), 30, poll_s=0.2):
+                raise RuntimeError("no link counters reached the log while the companion ran")
         finally:
             _kill_group(proc)  # the companion and its log writer, mid-mission
         out.killed_log = next(first.glob("*.mcap"))
