@@ -16,12 +16,27 @@ TEST_WORKERS ?= 3
 .PHONY: demo test install bench clean
 
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile
+# The named dependencies as pyproject.toml pins them (one list of versions).
+DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(*(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))'
+# What the numba kernels need to compile (scipy: the emulator's world, and numba imports it).
+KERNEL_DEPS := numpy scipy numba
+WARM_UP := from companion.commands.demo import warm_up; warm_up()
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# A first run compiles the planner's and the emulator's numba kernels (~6 s of CPU; numba caches
+# them beside the sources, each file written whole). pip keeps one core busy at most, so the
+# kernels' packages go in first and the kernels compile on spare CPU (nice 19) while pip installs
+# the rest: the same compile, the same cache (and the bytecode of the modules it imports, which the
+# demo imports too). It only ever uses what is idle: whatever it has not finished when pip ends is
+# stopped, and the first run compiles that part, as without it (on a busy machine, all of it).
 $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
-	$(PIP_INSTALL) -e .
+	$(PIP_INSTALL) $$($(DEPS_OF) $(KERNEL_DEPS))
+	@PYTHONDONTWRITEBYTECODE= PYTHONPATH=. nice -n 19 $(BIN)/python -c "$(WARM_UP)" & \
+	warm=$$!; $(PIP_INSTALL) -e .; rc=$$?; \
+	kill $$warm 2>/dev/null; wait $$warm 2>/dev/null; \
+	exit $$rc
 	@touch $@
 
 $(TEST_STAMP): pyproject.toml setup.py | $(BIN)/python
