@@ -25,7 +25,7 @@ WARM_UP := from companion.commands.demo import warm_up; warm_up()
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-# A first run compiles the planner's and the emulator's numba kernels (~6 s of CPU; numba caches
+# A first run compiles the planner's and the emulator's numba kernels (6-9 s of CPU; numba caches
 # them beside the sources, each file written whole). pip keeps one core busy at most, so the
 # kernels' packages go in first and the kernels compile on spare CPU (nice 19) while pip installs
 # the rest: the same compile, the same cache (and the bytecode of the modules it imports, which the
