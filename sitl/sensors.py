@@ -70,7 +70,14 @@ def sample(eta: list[float], nu: list[float], vel: list[float], rng: np.random.G
            water_temperature_c: float = 15.0) -> Measurement:
     """:func:`measure` on the true eta, nu and NED velocity as Python floats (the per-step path:
     the same arithmetic as on numpy scalars, several times faster)."""
-    n = rng.standard_normal(14).tolist()
+    return sample_with(rng.standard_normal(14).tolist(), eta, nu, vel, params, water_density_kg_m3=water_density_kg_m3,
+                       gravity_m_s2=gravity_m_s2, water_temperature_c=water_temperature_c)
+
+
+def sample_with(n: list[float], eta: list[float], nu: list[float], vel: list[float], params: SensorParams, *,
+                water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
+                water_temperature_c: float = 15.0) -> Measurement:
+    """:func:`sample` given its 14 standard normals ``n`` (drawn in that order)."""
     depth = eta[2] + params.depth_offset_m + params.depth_noise_m * n[0]
     pa, pos, vs = params.attitude_noise_rad, params.position_noise_m, params.velocity_noise_m_s
     gy = params.gyro_noise_rad_s

@@ -32,7 +32,8 @@ from sitl.dynamics import model_array, seabed_limit
 from sitl.environment import CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
-from sitl.sensors import Measurement, SensorParams, sample
+from sitl.normals import NormalStream
+from sitl.sensors import Measurement, SensorParams, sample_with
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
 
@@ -72,6 +73,7 @@ class Simulation:
         self.env = env
         self.rng = rng
         current_rng, self._sensor_rng = rng.spawn(2)
+        self._sensor_normals = NormalStream(self._sensor_rng)  # the sensors' only use of their stream
         self.world = world
         self.sensor_params = sensors or SensorParams()
         self.dt_s = float(dt_s)
@@ -277,9 +279,9 @@ class Simulation:
         """One noisy sample of every sensor (uses the simulation's generator)."""
         env = self.env
         s = self._S.tolist()
-        return sample(s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6], s[K.S_VEL:K.S_VEL + 3], self._sensor_rng,
-                      self.sensor_params, water_density_kg_m3=env.water_density_kg_m3,
-                      gravity_m_s2=env.gravity_m_s2, water_temperature_c=env.water_temperature_c)
+        return sample_with(self._sensor_normals.take(14), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
+                           s[K.S_VEL:K.S_VEL + 3], self.sensor_params, water_density_kg_m3=env.water_density_kg_m3,
+                           gravity_m_s2=env.gravity_m_s2, water_temperature_c=env.water_temperature_c)
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without

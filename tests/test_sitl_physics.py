@@ -17,6 +17,7 @@ from companion.planning.grid import make_grid
 from sitl import battery
 from sitl.dynamics import FastModel, derivative, rotation_body_to_ned
 from sitl.environment import CurrentProcess, EnvironmentParams, World
+from sitl.normals import NormalStream
 from sitl.sensors import SensorParams, measure
 from sitl.simulation import Simulation
 from sitl.thrusters import (FACTORS, T200_FWD_MAX_N, T200_REV_MAX_N, mix, mix_outputs, pwm_list_to_thrust,
@@ -237,6 +238,16 @@ def test_battery_interpolation_is_numpys():
     soc = np.concatenate([np.linspace(-0.1, 1.1, 997), battery.CELL_OCV_SOC])
     got = [battery.interp(float(x), battery.CELL_OCV_SOC, battery.CELL_OCV_V) for x in soc]
     np.testing.assert_array_equal(got, np.interp(soc, battery.CELL_OCV_SOC, battery.CELL_OCV_V))
+
+
+def test_normals_drawn_ahead_are_the_per_call_draws():
+    # The sensors and the current take a few normals at a time from blocks drawn ahead: the values
+    # must be those of one standard_normal(k) call per take, whatever the block boundaries.
+    sizes = [14, 2, 3, 14, 1, 0, 14, 7] * 40
+    direct = np.random.default_rng(7)
+    stream = NormalStream(np.random.default_rng(7), block=50)
+    for k in sizes:
+        assert stream.take(k) == direct.standard_normal(k).tolist()
 
 
 def test_thrust_to_power_follows_the_workbook_fit():

@@ -39,12 +39,15 @@ class Wire:
         mav = self._enc.get(src)
         if mav is None:
             mav = self._enc[src] = mavlink.MAVLink(None, *src)
-        raw = bytes(msg.pack(mav))
+        raw = msg.pack(mav)
         mav.seq = (mav.seq + 1) % 256
-        out = self._dec.parse_buffer(raw) or []
-        if len(out) != 1:
+        # One frame in, one message out: the byte parser once (parse_buffer would call it a second
+        # time only to find the buffer empty).
+        dec = self._dec
+        out = dec.parse_char(raw)
+        if out is None or dec.buf_len() != 0:
             raise RuntimeError(f"{msg.get_type()} did not survive the wire")
-        return out[0]
+        return out
 
 
 class Lockstep:
@@ -81,15 +84,18 @@ class Lockstep:
             self._from_vehicle(self.emu.handle(self.wire(m, src)))
 
     def _from_vehicle(self, msgs) -> None:
+        state, wire, drop = self.state, self.wire, self.drop
         for m in msgs:
-            if self.drop("down", m):
+            if drop("down", m):
                 continue
-            d = self.wire(m, VEHICLE)
-            if d.get_type() == "HEARTBEAT" and self.state.sysid is None:
-                self.state.sysid, self.state.compid = d.get_srcSystem(), d.get_srcComponent()
-            changed = self.state.update(d, self.now, mission_origin=self.origin)
-            if self.executor is not None and not self.executor.done:
-                self._to_vehicle(self.executor.on_message(d, self.now, changed))
+            d = wire(m, VEHICLE)
+            if state.sysid is None and d.get_type() == "HEARTBEAT":
+                state.sysid, state.compid = d.get_srcSystem(), d.get_srcComponent()
+            now = self.emu.time_s
+            changed = state.update(d, now, mission_origin=self.origin)
+            ex = self.executor
+            if ex is not None and ex.outcome is None:
+                self._to_vehicle(ex.on_message(d, now, changed))
 
     def start(self, executor) -> None:
         """Ask for the executor's streams (SET_MESSAGE_INTERVAL, as the run loop) and start it."""
@@ -101,11 +107,15 @@ class Lockstep:
 
     def run(self, max_s: float, until: Callable[[], bool] = lambda: False) -> None:
         """Step until ``max_s`` vehicle seconds passed, ``until()`` holds or the executor is done."""
-        t_end = self.now + max_s
-        while self.now < t_end and not until() and not (self.executor is not None and self.executor.done):
-            self._from_vehicle(self.emu.step())
-            if self.executor is not None and not self.executor.done:
-                self._to_vehicle(self.executor.tick(self.now))
+        emu = self.emu
+        t_end = emu.time_s + max_s
+        # ``outcome is None`` is the executor's ``not done``, read without the property call (every
+        # step); the executor and the hook are read afresh each step (a test may drop either).
+        while emu.time_s < t_end and not until() and (self.executor is None or self.executor.outcome is None):
+            self._from_vehicle(emu.step())
+            ex = self.executor
+            if ex is not None and ex.outcome is None:
+                self._to_vehicle(ex.tick(emu.time_s))
             if self.on_step is not None:
                 self.on_step()
 

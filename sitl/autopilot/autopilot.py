@@ -345,7 +345,8 @@ class Autopilot:
             return self.pwm
         cmd = self.mode.update(dt)
         self.motor_cmd = cmd
-        lo, hi = self.params["MOT_PWM_MIN"], self.params["MOT_PWM_MAX"]
+        p = self.params.values
+        lo, hi = p["MOT_PWM_MIN"], p["MOT_PWM_MAX"]
         pwm = self.mix(cmd.roll, cmd.pitch, cmd.yaw, cmd.throttle, cmd.forward, cmd.lateral)
         pwm = pwm.tolist() if hasattr(pwm, "tolist") else [float(v) for v in pwm]
         if lo > 1100 or hi < 1900:  # the mixer already limits to 1100..1900

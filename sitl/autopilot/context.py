@@ -38,7 +38,7 @@ class ModeContext:
     @property
     def surface_depth_m(self) -> float:
         """SURFACE_DEPTH (cm, negative) as a positive depth in metres."""
-        return -self.params["SURFACE_DEPTH"] / 100.0
+        return -self.params.values["SURFACE_DEPTH"] / 100.0
 
     def clamp_depth(self, depth_m: float) -> float:
         """Depth targets are kept below the surface depth (ArduSub will not aim above it)."""

@@ -31,10 +31,11 @@ def clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(kw_only=True, slots=True)
 class MotorCommand:
     """The six mixer inputs, each -1..1: roll/pitch/yaw torque (right-hand body FRD, yaw +1 clockwise),
-    throttle +1 ascend, forward +1 ahead, lateral +1 right."""
+    throttle +1 ascend, forward +1 ahead, lateral +1 right. Built every control step: a slots
+    class, not frozen (a frozen init costs twice as much); treat it as a value, never mutate it."""
 
     roll: float = 0.0
     pitch: float = 0.0
@@ -196,7 +197,7 @@ class DepthController:
                speed_dn_cm_s: float | None = None) -> float:
         """Hold ``target_depth_m`` (with ``climb_rate_cm_s`` as feed-forward), or, when it is None,
         track the climb rate ``climb_rate_cm_s`` (up positive)."""
-        p = self.params
+        p = self.params.values
         up = speed_up_cm_s if speed_up_cm_s is not None else p["PILOT_SPEED_UP"]
         dn = speed_dn_cm_s if speed_dn_cm_s is not None else (p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"])
         if target_depth_m is None:
@@ -237,7 +238,7 @@ class HorizontalController:
                vel_ff_ne_m_s: tuple[float, float] = (0.0, 0.0), speed_max_cm_s: float | None = None
                ) -> tuple[float, float]:
         """Returns (forward, lateral). With ``target_ne_m=None`` only the velocity ``vel_ff_ne_m_s`` is tracked."""
-        p = self.params
+        p = self.params.values
         vmax = speed_max_cm_s if speed_max_cm_s is not None else p["WPNAV_SPEED"]
         vn_t = vel_ff_ne_m_s[0] * 100.0
         ve_t = vel_ff_ne_m_s[1] * 100.0

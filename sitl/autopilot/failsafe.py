@@ -15,6 +15,7 @@ from sitl.autopilot.params import Params
 WARN, DISARM, ALT_HOLD, SURFACE, NEUTRAL_STICKS, NONE = "warn", "disarm", "alt_hold", "surface", "neutral", "none"
 GCS_WARN_INTERVAL_S = 30.0
 BATT_LOW_TIMER_S = 10.0  # BATT_LOW_TIMER default: the voltage must stay low this long
+BATT_ACTIONS = {1: WARN, 2: DISARM, 3: SURFACE}  # BATT_FS_*_ACT
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,7 +46,7 @@ class Failsafes:
 
     def update(self, now_s: float, *, armed: bool, gcs_last_s: float | None, pilot_last_s: float | None,
                voltage_v: float, consumed_mah: float) -> list[FailsafeEvent]:
-        p = self.params
+        p = self.params.values
         events: list[FailsafeEvent] = []
         # GCS: only after the GCS (SYSID_MYGCS) was seen, only while armed.
         enable = int(p["FS_GCS_ENABLE"])
@@ -80,7 +81,7 @@ class Failsafes:
         is_crt = 0 < crt_v and voltage_v < crt_v
         self._batt_low_since = (self._batt_low_since if self._batt_low_since is not None else now_s) if is_low else None
         self._batt_crit_since = (self._batt_crit_since if self._batt_crit_since is not None else now_s) if is_crt else None
-        batt_action = {1: WARN, 2: DISARM, 3: SURFACE}
+        batt_action = BATT_ACTIONS
         if (not self.battery_critical and self._batt_crit_since is not None
                 and now_s - self._batt_crit_since >= BATT_LOW_TIMER_S):
             self.battery_critical = True

@@ -9,9 +9,10 @@ import math
 from dataclasses import dataclass
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(kw_only=True, slots=True)
 class NavTarget:
-    """What the position controllers should track this step."""
+    """What the position controllers should track this step (a value: built every control step,
+    so a slots class rather than a frozen one, whose init costs twice as much; never mutated)."""
 
     north_m: float
     east_m: float

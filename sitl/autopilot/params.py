@@ -12,7 +12,8 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Container, Iterable
+from types import MappingProxyType
+from typing import Callable, Container, Iterable, Mapping
 
 from companion.errors import ParamFileError
 
@@ -124,6 +125,9 @@ class Params:
         self._names = list(self._specs)
         self._values = {s.name: s.default for s in self._specs.values()}
         self._listeners: list[Callable[[str, float], None]] = []
+        #: Name -> value, live and read-only: the per-step paths index it directly (a C-level
+        #: lookup; ``params[name]`` is a Python method call, ~0.1 us, and they make ~20 a step).
+        self.values: Mapping[str, float] = MappingProxyType(self._values)
         for name, value in (overrides or {}).items():
             self.set(name, value)
 

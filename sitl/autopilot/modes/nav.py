@@ -95,7 +95,7 @@ class NavMode(Mode):
         self.depth_target_m = self.ctx.clamp_depth(e.depth_m)
 
     def _nav_update(self, dt: float) -> MotorCommand:
-        ctx, e, p = self.ctx, self.ctx.est, self.ctx.params
+        ctx, e, p = self.ctx, self.ctx.est, self.ctx.params.values
         if self.nav_active:
             t = ctx.nav.update(e.north_m, e.east_m, e.depth_m)
             self.last_nav = t
