@@ -21,11 +21,15 @@ from dataclasses import dataclass, field
 
 from companion.mavlink.heartbeat import is_autopilot_heartbeat
 from companion.mavlink.link import mavlink
+from companion.planning.geo import geodetic_to_ned
 
 #: ArduSub custom_mode numbers (ArduSub/mode.h).
 MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
          "POSHOLD": 16, "MANUAL": 19}
 MODE_NAMES = {v: k for k, v in MODES.items()}
+# What update() returns, built once (it runs for every telemetry message).
+NOTHING, ATTITUDE, POSITION, LOCAL = frozenset(), frozenset({"attitude"}), frozenset({"position"}), frozenset({"local"})
+TIMED = frozenset({"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"})
 
 
 def mode_name(mode: int | None) -> str:
@@ -89,7 +93,7 @@ class VehicleState:
         mtype = msg.get_type()
         if mtype == "HEARTBEAT":
             if not is_autopilot_heartbeat(msg):
-                return frozenset()
+                return NOTHING
             changed = set()
             mode = int(msg.custom_mode)
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -99,16 +103,17 @@ class VehicleState:
                 changed.add("armed")
             self.custom_mode, self.armed = mode, armed
             return frozenset(changed)
-        boot_ms = getattr(msg, "time_boot_ms", None)
-        if boot_ms is not None and mtype in ("ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"):
-            self.time_boot_ms = max(self.time_boot_ms, int(boot_ms))
+        if mtype in TIMED:
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self.time_boot_ms = max(self.time_boot_ms, int(boot_ms))
         if mtype == "ATTITUDE":
             self.roll_rad, self.pitch_rad, self.yaw_rad = float(msg.roll), float(msg.pitch), float(msg.yaw)
             self.roll_rate_rad_s = float(msg.rollspeed)
             self.pitch_rate_rad_s = float(msg.pitchspeed)
             self.yaw_rate_rad_s = float(msg.yawspeed)
             self.attitude_boot_ms = int(msg.time_boot_ms)
-            return frozenset({"attitude"})
+            return ATTITUDE
         if mtype == "GLOBAL_POSITION_INT":
             self.global_boot_ms = int(msg.time_boot_ms)
             self.lat_deg, self.lon_deg = msg.lat / 1e7, msg.lon / 1e7
@@ -116,15 +121,13 @@ class VehicleState:
             self.depth_rate_m_s = msg.vz / 100.0  # cm/s, positive down
             self.position_seen_s = now
             if mission_origin is not None:
-                from companion.planning.geo import geodetic_to_ned
-
                 self.north_m, self.east_m, _ = geodetic_to_ned(self.lat_deg, self.lon_deg, 0.0, mission_origin)
-            return frozenset({"position"})
+            return POSITION
         if mtype == "LOCAL_POSITION_NED":
             self.local_north_m, self.local_east_m, self.local_down_m = float(msg.x), float(msg.y), float(msg.z)
             self.vn_m_s, self.ve_m_s, self.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
             self.local_boot_ms = int(msg.time_boot_ms)
-            return frozenset({"local"})
+            return LOCAL
         if mtype == "MISSION_CURRENT":
             self.mission_current = int(msg.seq)
             self.mission_state = getattr(msg, "mission_state", None)
@@ -136,7 +139,7 @@ class VehicleState:
             self.statustexts = [*self.statustexts[-20:], (now, text.rstrip("\x00"), int(msg.severity))]
         elif mtype == "GPS_GLOBAL_ORIGIN":
             self.origin = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
-        return frozenset()
+        return NOTHING
 
     def recent_text(self, since: float, *prefixes: str) -> str:
         """The newest STATUSTEXT received at or after ``since`` (companion clock) with a prefix."""

@@ -16,6 +16,7 @@ approximation), so the round trip is far below 1 cm within 5 km of the origin.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,22 @@ def _rotation_ecef_to_ned(origin: GeoOrigin) -> np.ndarray:
     )
 
 
+def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
+    """The origin's ECEF position and its ECEF -> NED rotation (read-only): the same values on
+    every call, so computed once per origin (a companion converts every position fix)."""
+    try:
+        return _origin_frame_cached(origin)
+    except TypeError:  # an unhashable origin-like object
+        return _origin_frame_cached.__wrapped__(origin)
+
+
+@functools.lru_cache(maxsize=64)
+def _origin_frame_cached(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
+    r = _rotation_ecef_to_ned(origin)
+    r.setflags(write=False)
+    return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
+
+
 def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
     """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
     r = _rotation_ecef_to_ned(origin)
@@ -97,9 +114,12 @@ def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
 def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
     """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
     x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
-    x0, y0, z0 = _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
-    d = np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0))
-    ned = np.tensordot(_rotation_ecef_to_ned(origin), d, axes=1)
+    (x0, y0, z0), r = _origin_frame(origin)
+    if np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0:
+        # One point: what tensordot does for it (R @ d as a 3x1 product), without its reshaping.
+        ned = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).reshape(3)
+    else:
+        ned = np.tensordot(r, np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0)), axes=1)
     if ned.ndim == 1:
         return float(ned[0]), float(ned[1]), float(ned[2])
     return ned[0], ned[1], ned[2]
