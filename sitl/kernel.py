@@ -8,8 +8,10 @@ near 80x real time. In machine code a step costs well under a microsecond and th
 paid once per control period.
 
 The loop only does what needs no Python: it stops after the step where the simulation must act
-(the battery / current sub-rate is due, or the obstacle clearance band needs an exact KD-tree query:
-:meth:`sitl.simulation.Simulation._check_world`), and the caller continues it. The operations are
+(the obstacle clearance band needs an exact query: :meth:`sitl.simulation.Simulation._check_world`,
+or the battery voltage moved enough for a new thrust curve), and the caller continues it. The
+slow sub-rate (battery, Gauss-Markov current: :func:`slow_update`) runs inside it, on standard
+normals the caller draws ahead from the current's generator. The operations are
 those of the pure-Python formulation it replaced, in the same order, without fast-math, so a flight
 is reproduced to rounding (the tests compare it with :func:`sitl.dynamics.derivative`).
 
@@ -52,7 +54,17 @@ P_ALPHA = 94     # thruster lag factor per step
 P_SEABED = 95    # deepest centre depth (m)
 P_HOTEL = 96     # hotel load (W)
 P_DANGER = 97    # danger clearance (m)
-P_SIZE = 98
+# battery (sitl.battery.BatteryParams) and current (sitl.environment.CurrentProcess) constants
+P_BAT_CELLS = 98
+P_BAT_CAP_AH = 99
+P_BAT_R = 100
+P_BAT_SOC0 = 101
+P_CUR_MU = 102
+P_CUR_SIGMA = 103
+P_CUR_AXES = 104
+P_CUR_MEAN = 105  # 3
+P_OCV_N = 108     # table length n, then n states of charge, then n cell voltages
+P_OCV = 109
 
 # -- state S (float64)
 S_ETA = 0        # north, east, down, roll, pitch, yaw
@@ -69,7 +81,13 @@ S_K_FWD = 39
 S_K_REV = 40
 S_GAP = 41       # clearance band reference: gap (m), north, east
 S_MIN_GAP = 44
-S_SIZE = 45
+S_BAT_V = 45     # battery (sitl.battery.BatteryState): terminal voltage (V), current (A),
+S_BAT_I = 46     # charge used (mAh), energy delivered (Wh), remaining (%)
+S_BAT_MAH = 47
+S_BAT_WH = 48
+S_BAT_PCT = 49
+S_CURVE_V = 50   # the voltage the thrust curve C was evaluated at
+S_SIZE = 51
 
 # -- counters I (int64)
 I_STEPS = 0
@@ -79,7 +97,12 @@ I_ON_SEABED = 3
 I_SLOW = 4       # slow update every this many steps
 I_WORLD = 5      # 1: check the clearance band after every step
 I_NEED_WORLD = 6  # set by the loop: the band needs an exact query now
-I_SIZE = 7
+I_NEED_CURVE = 7  # set by the loop: the voltage moved >= CURVE_STEP_V from the curve's
+I_NOISE = 8       # next unused normal in the caller's noise array
+I_SLOW_COUNT = 9  # slow updates so far (the battery reading changes only then)
+I_SIZE = 10
+
+CURVE_STEP_V = 0.02  # re-evaluate the thrust curve once the voltage moved 20 mV (0.15 % of thrust)
 
 
 # -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
@@ -167,11 +190,87 @@ def accel(P, down, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, out):  # pragma: no
 
 
 @njit(cache=True)
-def advance(P, S, I, thrust, target, signs, pwm, C, alloc, n):  # pragma: no cover - compiled
+def ocv(P, soc):  # pragma: no cover - compiled
+    """Open-circuit pack voltage at ``soc``: :func:`sitl.battery.open_circuit_voltage` (its
+    ``interp``, bisect included, operation for operation)."""
+    n = int(P[P_OCV_N])
+    xs = P_OCV
+    fs = P_OCV + n
+    if soc < P[xs]:
+        v = P[fs]
+    else:
+        lo = 0
+        hi = n
+        while lo < hi:  # bisect_right
+            mid = (lo + hi) // 2
+            if soc < P[xs + mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        j = lo - 1
+        if j >= n - 1:
+            v = P[fs + n - 1]
+        elif P[xs + j] == soc:
+            v = P[fs + j]
+        else:
+            slope = (P[fs + j + 1] - P[fs + j]) / (P[xs + j + 1] - P[xs + j])
+            v = slope * (soc - P[xs + j]) + P[fs + j]
+    return P[P_BAT_CELLS] * v
+
+
+@njit(cache=True)
+def slow_update(P, S, I, N):  # pragma: no cover - compiled
+    """The slow sub-rate: the battery drawn at the mean power since the last one
+    (:func:`sitl.battery.step`), then the current advanced by that interval
+    (:meth:`sitl.environment.CurrentProcess.step`, its normals from ``N`` at ``I[I_NOISE]``);
+    flags a new thrust curve when the voltage moved :data:`CURVE_STEP_V`."""
+    interval = I[I_ACC] * P[P_H]
+    power = S[S_ENERGY] / interval
+    R = P[P_BAT_R]
+    soc = S[S_BAT_PCT] / 100.0
+    voc = ocv(P, soc)
+    if power <= 0.0:
+        current = 0.0
+    else:
+        disc = voc * voc - 4.0 * R * power
+        if disc < 0.0:
+            disc = 0.0
+        current = (voc - math.sqrt(disc)) / (2.0 * R)
+    delivered = (voc - current * R) * current if power > 0 else 0.0
+    mah = S[S_BAT_MAH] + current * interval / 3.6
+    S[S_BAT_MAH] = mah
+    S[S_BAT_WH] = S[S_BAT_WH] + delivered * interval / 3600.0
+    soc_new = P[P_BAT_SOC0] - mah / (1000.0 * P[P_BAT_CAP_AH])
+    soc_new = 0.0 if soc_new < 0.0 else soc_new
+    S[S_BAT_V] = ocv(P, soc_new) - current * R
+    S[S_BAT_I] = current
+    S[S_BAT_PCT] = 100.0 * soc_new
+    S[S_ENERGY] = 0.0
+    I[I_ACC] = 0
+    I[I_SLOW_COUNT] += 1
+    if abs(S[S_BAT_V] - S[S_CURVE_V]) >= CURVE_STEP_V:
+        I[I_NEED_CURVE] = 1
+    mu = P[P_CUR_MU]
+    sigma = P[P_CUR_SIGMA]
+    k = int(P[P_CUR_AXES])
+    if sigma > 0.0:
+        s = sigma * math.sqrt(interval)
+        j = I[I_NOISE]
+        for i in range(k):
+            S[S_CURRENT + i] += -mu * (S[S_CURRENT + i] - P[P_CUR_MEAN + i]) * interval + s * N[j + i]
+        I[I_NOISE] = j + k
+    else:
+        for i in range(k):
+            S[S_CURRENT + i] += -mu * (S[S_CURRENT + i] - P[P_CUR_MEAN + i]) * interval
+
+
+@njit(cache=True)
+def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no cover - compiled
     """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us) held on thrust curve ``C``; returns the
-    steps taken, or -1 (nothing done) when a PWM is not finite. Stops early after a step that
-    leaves the slow update due (``I[I_ACC] >= I[I_SLOW]``) or sets ``I[I_NEED_WORLD]`` (the
-    clearance band could hold a new minimum or a threshold)."""
+    steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due
+    (``N`` must hold a current step's normals for each); stops early after a step that sets
+    ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a threshold) or
+    ``I[I_NEED_CURVE]``."""
     for k in range(pwm.shape[0]):
         if not math.isfinite(pwm[k]):
             return -1
@@ -263,10 +362,11 @@ def advance(P, S, I, thrust, target, signs, pwm, C, alloc, n):  # pragma: no cov
         S[S_DIST] += h * math.sqrt(vn * vn + ve * ve + vd * vd)
         I[I_STEPS] += 1
         taken += 1
+        if I[I_ACC] >= I[I_SLOW]:
+            slow_update(P, S, I, N)
         if I[I_WORLD] != 0 and band_needs_query(S, P[P_DANGER], n_, e_):
             I[I_NEED_WORLD] = 1
-            return taken
-        if I[I_ACC] >= I[I_SLOW]:
+        if I[I_NEED_WORLD] != 0 or I[I_NEED_CURVE] != 0:
             return taken
     return taken
 

@@ -4,7 +4,7 @@ No sockets, no clocks: the caller (the emulator's autopilot loop) holds motor PW
 :meth:`Simulation.step` / :meth:`Simulation.advance`; time only advances by ``dt_s`` per step.
 
 The per-step loop is compiled (:mod:`sitl.kernel`); this class holds its state arrays and does
-what needs Python between its calls (battery, current, obstacle queries, events).
+what needs Python between its calls (obstacle queries, events, a new thrust curve).
 
 Integration: semi-implicit (symplectic) Euler at 400 Hz by default: nu_{k+1} = nu_k + h nu_dot(eta_k,
 nu_k), then eta_{k+1} = eta_k + h J(eta_k) nu_{k+1}. One model evaluation per step (RK4 needs four),
@@ -84,14 +84,25 @@ class Simulation:
         self._signs = vehicle.propeller_sign_array
         self._alloc = np.ascontiguousarray(vehicle.allocation())
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
+        # The current's constants and first value; the compiled loop steps it (kernel.slow_update)
+        # on normals drawn ahead from its own generator (``_noise``, next unused at I[I_NOISE]).
         self._current = CurrentProcess(env, current_rng)
-        self._battery_params = vehicle.battery
-        self.battery: BatteryState = battery_model.initial_state(vehicle.battery)
+        self._current_rng = current_rng
+        self._noise = np.zeros(0)
+        self._battery_params = bp = vehicle.battery
+        battery0 = battery_model.initial_state(bp)
         # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
+        cur = self._current
+        ocv_table = [float(len(battery_model.CELL_OCV_SOC)), *battery_model.CELL_OCV_SOC, *battery_model.CELL_OCV_V]
         self._P = np.concatenate([model_array(vehicle), [self.dt_s, lag_factor(self.dt_s, vehicle.thruster_time_constant_s),
                                                          self._seabed_down, float(vehicle.hotel_load_w),
-                                                         self.danger_clearance_m]])
+                                                         self.danger_clearance_m, float(bp.cells), bp.capacity_ah,
+                                                         bp.internal_resistance_ohm, bp.initial_soc, cur.mu, cur.sigma,
+                                                         float(cur.axes), *cur.mean.tolist()], ocv_table])
         S = self._S = np.zeros(K.S_SIZE)
+        S[K.S_BAT_V:K.S_BAT_PCT + 1] = (battery0.voltage_v, battery0.current_a, battery0.consumed_mah,
+                                        battery0.consumed_wh, battery0.remaining_pct)
+        self._battery, self._battery_count = battery0, 0
         S[K.S_ETA:K.S_ETA + 6] = (float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
                                   wrap_pi(float(yaw_rad)))
         S[K.S_POWER] = float(vehicle.hotel_load_w)
@@ -101,7 +112,7 @@ class Simulation:
         self._I[K.I_SLOW] = self._slow_steps
         self._thrust = np.zeros(self.n_thrusters)
         self._target = np.zeros(self.n_thrusters)
-        self._set_curve(t200_curve(self.battery.voltage_v))
+        self._set_curve(t200_curve(battery0.voltage_v))
         self.steps = 0
         self.time_s = 0.0
         self.collisions = 0
@@ -112,7 +123,7 @@ class Simulation:
         # Load (or, on a fresh install, compile) the kernel now, not in the first control period:
         # a 0-step call with neutral PWMs changes no state.
         K.advance(self._P, S, self._I, self._thrust, self._target, self._signs, np.full(self.n_thrusters, 1500.0),
-                  self._curve_array, self._alloc, 0)
+                  self._curve_array, self._alloc, self._noise, 0)
         self._check_world()
 
     # ----------------------------------------------------------------- state views
@@ -149,7 +160,17 @@ class Simulation:
 
     @property
     def current_ned_m_s(self) -> np.ndarray:
-        return self._current.value.copy()
+        return self._S[K.S_CURRENT:K.S_CURRENT + 3].copy()
+
+    @property
+    def battery(self) -> BatteryState:
+        """The battery as of the last slow update (a new record only when it changed)."""
+        count = int(self._I[K.I_SLOW_COUNT])
+        if count != self._battery_count:
+            v, i, mah, wh, pct = self._S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist()
+            self._battery = BatteryState(voltage_v=v, current_a=i, consumed_mah=mah, consumed_wh=wh, remaining_pct=pct)
+            self._battery_count = count
+        return self._battery
 
     @property
     def power_w(self) -> float:
@@ -178,6 +199,7 @@ class Simulation:
         self._curve_array = curve_array(curve)
         self._S[K.S_K_FWD] = curve.k_fwd
         self._S[K.S_K_REV] = curve.k_rev
+        self._S[K.S_CURVE_V] = curve.voltage_v
 
     def step(self, pwm_us) -> None:
         """Advance one fixed step with these motor PWMs (us, one per thruster, held for the step)."""
@@ -199,13 +221,15 @@ class Simulation:
         S, I = self._S, self._I
         world = self.world is not None and self.world.has_obstacles
         while n > 0:
+            self._draw_noise(n)
             taken = K.advance(self._P, S, I, self._thrust, self._target, self._signs, pwm, self._curve_array,
-                              self._alloc, n)
+                              self._alloc, self._noise, n)
             if taken < 0:
                 raise SimulationError(f"motor PWMs must be finite, got {pwm.tolist()}")
             n -= taken
-            if I[K.I_ACC] >= self._slow_steps:
-                self._slow_update()
+            if I[K.I_NEED_CURVE]:
+                I[K.I_NEED_CURVE] = 0
+                self._set_curve(t200_curve(float(S[K.S_BAT_V])))
             if world and I[K.I_NEED_WORLD]:
                 I[K.I_NEED_WORLD] = 0
                 self._sync_time()
@@ -217,17 +241,17 @@ class Simulation:
         self.steps = int(self._I[K.I_STEPS])
         self.time_s = self.steps * self.dt_s
 
-    def _slow_update(self) -> None:
-        S, I = self._S, self._I
-        interval = int(I[K.I_ACC]) * self.dt_s
-        mean_power = float(S[K.S_ENERGY]) / interval
-        self.battery = battery_model.step(self.battery, mean_power, interval, self._battery_params)
-        S[K.S_ENERGY] = 0.0
-        I[K.I_ACC] = 0
-        # Re-evaluate the thrust curve once the voltage has moved 20 mV (0.15 % of thrust).
-        if abs(self.battery.voltage_v - self._curve.voltage_v) >= 0.02:
-            self._set_curve(t200_curve(self.battery.voltage_v))
-        S[K.S_CURRENT:K.S_CURRENT + 3] = self._current.step(interval)
+    def _draw_noise(self, n: int) -> None:
+        """Enough of the current's normals for the slow updates of ``n`` more steps, drawn ahead in
+        blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update."""
+        cur = self._current
+        if cur.sigma <= 0.0:
+            return
+        need = (n // self._slow_steps + 1) * cur.axes
+        j = int(self._I[K.I_NOISE])
+        if self._noise.size - j < need:
+            self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(max(1024, need))])
+            self._I[K.I_NOISE] = 0
 
     def _check_world(self) -> None:
         """Exact clearance (KD-tree) at the current position: minimum, collisions, dangerous passes.

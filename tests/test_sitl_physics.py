@@ -240,6 +240,31 @@ def test_battery_interpolation_is_numpys():
     np.testing.assert_array_equal(got, np.interp(soc, battery.CELL_OCV_SOC, battery.CELL_OCV_V))
 
 
+def test_compiled_slow_update_is_the_battery_and_current_models():
+    # The kernel's slow sub-rate against sitl.battery.step and CurrentProcess.step: the same numbers,
+    # bit for bit, over a discharge with varying load (incl. idle) and a gusty current.
+    from sitl import kernel as K
+
+    vehicle = paper_auv()
+    env = EnvironmentParams(current_mean_ned_m_s=(0.2, -0.1, 0.0), current_std_m_s=0.05)
+    sim = Simulation(vehicle, env, np.random.default_rng(3), slow_update_steps=10)
+    P, S, I = sim._P, sim._S.copy(), sim._I.copy()
+    state = battery.initial_state(vehicle.battery)
+    current = CurrentProcess(env, np.random.default_rng(11))
+    noise = np.random.default_rng(11).standard_normal(3 * 400)
+    h = sim.dt_s
+    for k in range(400):
+        power = 0.0 if k % 7 == 0 else 50.0 + 40.0 * math.sin(k / 9.0)
+        I[K.I_ACC] = 10
+        S[K.S_ENERGY] = power * 10 * h
+        mean_power = S[K.S_ENERGY] / (10 * h)  # as the kernel averages it
+        K.slow_update(P, S, I, noise)
+        state = battery.step(state, mean_power, 10 * h, vehicle.battery)
+        assert S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist() == [state.voltage_v, state.current_a, state.consumed_mah,
+                                                          state.consumed_wh, state.remaining_pct]
+        assert S[K.S_CURRENT:K.S_CURRENT + 3].tolist() == current.step(10 * h).tolist()
+
+
 def test_normals_drawn_ahead_are_the_per_call_draws():
     # The sensors and the current take a few normals at a time from blocks drawn ahead: the values
     # must be those of one standard_normal(k) call per take, whatever the block boundaries.
