@@ -131,6 +131,8 @@ class Emulator:
         self._estimate_time_s: float | None = None
         self._collisions = 0
         self._dangerous = 0
+        self._battery_state = None
+        self._battery_reading = BatteryReading()
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
 
     @property
@@ -160,9 +162,14 @@ class Emulator:
                         position_ok=not self.config.no_position)
 
     def battery_reading(self) -> BatteryReading:
+        """The battery monitor's reading: a new one only when the battery state changed (the
+        simulation updates it at its slow sub-rate, not every control step)."""
         b = self.sim.battery
-        return BatteryReading(voltage_v=b.voltage_v, current_a=b.current_a, consumed_mah=b.consumed_mah,
-                              consumed_wh=b.consumed_wh)
+        if b is not self._battery_state:
+            self._battery_state = b
+            self._battery_reading = BatteryReading(voltage_v=b.voltage_v, current_a=b.current_a,
+                                                   consumed_mah=b.consumed_mah, consumed_wh=b.consumed_wh)
+        return self._battery_reading
 
     def handle(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         """One decoded incoming message -> messages to send."""

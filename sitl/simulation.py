@@ -89,6 +89,7 @@ class Simulation:
         self._current = CurrentProcess(env, current_rng)
         self._current_rng = current_rng
         self._noise = np.zeros(0)
+        self._noise_per_update = self._current.axes if self._current.sigma > 0.0 else 0
         self._battery_params = bp = vehicle.battery
         battery0 = battery_model.initial_state(bp)
         # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
@@ -244,14 +245,13 @@ class Simulation:
     def _draw_noise(self, n: int) -> None:
         """Enough of the current's normals for the slow updates of ``n`` more steps, drawn ahead in
         blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update."""
-        cur = self._current
-        if cur.sigma <= 0.0:
-            return
-        need = (n // self._slow_steps + 1) * cur.axes
-        j = int(self._I[K.I_NOISE])
-        if self._noise.size - j < need:
-            self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(max(1024, need))])
-            self._I[K.I_NOISE] = 0
+        per_update = self._noise_per_update
+        if per_update:
+            need = (n // self._slow_steps + 1) * per_update
+            j = int(self._I[K.I_NOISE])
+            if self._noise.size - j < need:
+                self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(max(1024, need))])
+                self._I[K.I_NOISE] = 0
 
     def _check_world(self) -> None:
         """Exact clearance (KD-tree) at the current position: minimum, collisions, dangerous passes.

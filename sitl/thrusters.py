@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.battery import interp
 from sitl.errors import SimulationError
 
 PWM_MIN_US = 1100.0
@@ -90,14 +91,16 @@ def t200_curve(voltage_v: float) -> T200Curve:
     v = min(max(float(voltage_v), T200_VOLTAGES_V[0]), T200_VOLTAGES_V[-1])
     vs = T200_VOLTAGES_V
 
+    # numpy.interp's arithmetic on one float (sitl.battery.interp): the simulation re-evaluates
+    # the curve whenever the pack voltage moved 20 mV, a few times a second under load.
     def at(col) -> float:
-        return float(np.interp(v, vs, col))
+        return interp(v, vs, col)
 
     return T200Curve(
         voltage_v=v,
         deadband_low_us=at(T200_DEADBAND_LOW_US), deadband_high_us=at(T200_DEADBAND_HIGH_US),
         fwd_max_n=at(T200_FWD_MAX_N), rev_max_n=at(T200_REV_MAX_N),
-        c_fwd=float(np.interp(v, _SHAPE_V, _SHAPE_C_FWD)), c_rev=float(np.interp(v, _SHAPE_V, _SHAPE_C_REV)),
+        c_fwd=interp(v, _SHAPE_V, _SHAPE_C_FWD), c_rev=interp(v, _SHAPE_V, _SHAPE_C_REV),
         k_fwd=at(T200_K_FWD), k_rev=at(T200_K_REV),
     )
 

@@ -234,6 +234,18 @@ def test_the_compiled_thrust_targets_are_the_reference_curve_and_allocation():
     np.testing.assert_allclose(state[kernel.S_TAU_TARGET:kernel.S_TAU_TARGET + 6], alloc @ expected, rtol=1e-12, atol=1e-12)
 
 
+def test_t200_curve_is_numpys_interpolation_of_the_workbook():
+    from sitl import thrusters as T
+
+    for v in [*np.linspace(9.0, 21.0, 601), *T.T200_VOLTAGES_V, *T._SHAPE_V]:
+        c, x = t200_curve(float(v)), min(max(float(v), 10.0), 20.0)
+        assert (c.deadband_low_us, c.deadband_high_us, c.fwd_max_n, c.rev_max_n, c.k_fwd, c.k_rev, c.c_fwd, c.c_rev) == (
+            *(float(np.interp(x, T.T200_VOLTAGES_V, col)) for col in (
+                T.T200_DEADBAND_LOW_US, T.T200_DEADBAND_HIGH_US, T.T200_FWD_MAX_N, T.T200_REV_MAX_N, T.T200_K_FWD,
+                T.T200_K_REV)),
+            float(np.interp(x, T._SHAPE_V, T._SHAPE_C_FWD)), float(np.interp(x, T._SHAPE_V, T._SHAPE_C_REV)))
+
+
 def test_battery_interpolation_is_numpys():
     soc = np.concatenate([np.linspace(-0.1, 1.1, 997), battery.CELL_OCV_SOC])
     got = [battery.interp(float(x), battery.CELL_OCV_SOC, battery.CELL_OCV_V) for x in soc]
