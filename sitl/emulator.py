@@ -145,21 +145,20 @@ class Emulator:
     def estimate(self) -> Estimate:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
         filtered with the velocity (:class:`PositionFilter`, as ArduSub's EKF fuses DVL and fix)."""
-        s = self.sim.sense()
+        # The sensor sample as values (the Measurement record's fields, in its order): no record per step.
+        (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, north, east, _down,
+         vn, ve, vd) = self.sim.sense_values()
         now = self.sim.time_s
         dt = 0.0 if self._estimate_time_s is None else now - self._estimate_time_s
         self._estimate_time_s = now
         if self.config.no_position:
             n = e = vn = ve = 0.0
         else:
-            vn, ve = s.velocity_north_m_s, s.velocity_east_m_s
-            n, e = self.position_filter.update(north_m=s.north_m - self.start_ne[0], east_m=s.east_m - self.start_ne[1],
+            n, e = self.position_filter.update(north_m=north - self.start_ne[0], east_m=east - self.start_ne[1],
                                                vn_m_s=vn, ve_m_s=ve, dt_s=dt)
-        return Estimate(time_s=self.sim.time_s, depth_m=s.depth_m, roll_rad=s.roll_rad, pitch_rad=s.pitch_rad,
-                        yaw_rad=s.yaw_rad, p_rad_s=s.gyro_p_rad_s, q_rad_s=s.gyro_q_rad_s, r_rad_s=s.gyro_r_rad_s,
-                        north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=s.velocity_down_m_s,
-                        pressure_pa=s.pressure_pa, temperature_c=s.temperature_c,
-                        position_ok=not self.config.no_position)
+        return Estimate(time_s=now, depth_m=depth, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, p_rad_s=gyro_p,
+                        q_rad_s=gyro_q, r_rad_s=gyro_r, north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=vd,
+                        pressure_pa=pressure, temperature_c=temperature, position_ok=not self.config.no_position)
 
     def battery_reading(self) -> BatteryReading:
         """The battery monitor's reading: a new one only when the battery state changed (the

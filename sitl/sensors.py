@@ -26,10 +26,11 @@ class SensorParams:
     temperature_noise_c: float = 0.01
 
 
-@dataclass(kw_only=True, slots=True)
+@dataclass(slots=True)
 class Measurement:
     """One noisy sample. Depth positive down (m); pressure absolute (Pa); angles ZYX Euler (rad,
-    yaw wrapped to -pi..pi); gyro body rates (rad/s); position local NED (m); velocity NED (m/s)."""
+    yaw wrapped to -pi..pi); gyro body rates (rad/s); position local NED (m); velocity NED (m/s).
+    The field order is :func:`sample_values`'s."""
 
     depth_m: float
     pressure_pa: float
@@ -70,33 +71,33 @@ def sample(eta: list[float], nu: list[float], vel: list[float], rng: np.random.G
            water_temperature_c: float = 15.0) -> Measurement:
     """:func:`measure` on the true eta, nu and NED velocity as Python floats (the per-step path:
     the same arithmetic as on numpy scalars, several times faster)."""
-    return sample_with(rng.standard_normal(14).tolist(), eta, nu, vel, params, water_density_kg_m3=water_density_kg_m3,
-                       gravity_m_s2=gravity_m_s2, water_temperature_c=water_temperature_c)
+    return Measurement(*sample_values(rng.standard_normal(14).tolist(), eta, nu, vel, params, water_density_kg_m3,
+                                      gravity_m_s2, water_temperature_c))
 
 
-def sample_with(n: list[float], eta: list[float], nu: list[float], vel: list[float], params: SensorParams, *,
-                water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
-                water_temperature_c: float = 15.0) -> Measurement:
-    """:func:`sample` given its 14 standard normals ``n`` (drawn in that order)."""
+def sample_values(n: list[float], eta: list[float], nu: list[float], vel: list[float], params: SensorParams,
+                  water_density_kg_m3: float, gravity_m_s2: float, water_temperature_c: float) -> tuple[float, ...]:
+    """:func:`sample` given its 14 standard normals ``n`` (drawn in that order), as a tuple in
+    :class:`Measurement`'s field order (the emulator's per-step path reads it without the record)."""
     depth = eta[2] + params.depth_offset_m + params.depth_noise_m * n[0]
     pa, pos, vs = params.attitude_noise_rad, params.position_noise_m, params.velocity_noise_m_s
     gy = params.gyro_noise_rad_s
-    return Measurement(
-        depth_m=depth,
-        pressure_pa=SURFACE_PRESSURE_PA + water_density_kg_m3 * gravity_m_s2 * max(depth, 0.0),
-        temperature_c=water_temperature_c + params.temperature_noise_c * n[1],
-        roll_rad=eta[3] + pa * n[2],
-        pitch_rad=eta[4] + pa * n[3],
-        yaw_rad=wrap_pi(eta[5] + pa * n[4]),
-        gyro_p_rad_s=nu[3] + gy * n[5],
-        gyro_q_rad_s=nu[4] + gy * n[6],
-        gyro_r_rad_s=nu[5] + gy * n[7],
-        north_m=eta[0] + pos * n[8],
-        east_m=eta[1] + pos * n[9],
-        down_m=eta[2] + pos * n[10],
-        velocity_north_m_s=vel[0] + vs * n[11],
-        velocity_east_m_s=vel[1] + vs * n[12],
-        velocity_down_m_s=vel[2] + vs * n[13],
+    return (
+        depth,
+        SURFACE_PRESSURE_PA + water_density_kg_m3 * gravity_m_s2 * max(depth, 0.0),
+        water_temperature_c + params.temperature_noise_c * n[1],
+        eta[3] + pa * n[2],
+        eta[4] + pa * n[3],
+        wrap_pi(eta[5] + pa * n[4]),
+        nu[3] + gy * n[5],
+        nu[4] + gy * n[6],
+        nu[5] + gy * n[7],
+        eta[0] + pos * n[8],
+        eta[1] + pos * n[9],
+        eta[2] + pos * n[10],
+        vel[0] + vs * n[11],
+        vel[1] + vs * n[12],
+        vel[2] + vs * n[13],
     )
 
 

@@ -33,7 +33,7 @@ from sitl.environment import CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
 from sitl.normals import NormalStream
-from sitl.sensors import Measurement, SensorParams, sample_with
+from sitl.sensors import Measurement, SensorParams, sample_values
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
 
@@ -301,11 +301,15 @@ class Simulation:
     # ----------------------------------------------------------------- outputs
     def sense(self) -> Measurement:
         """One noisy sample of every sensor (uses the simulation's generator)."""
+        return Measurement(*self.sense_values())
+
+    def sense_values(self) -> tuple[float, ...]:
+        """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
         env = self.env
-        s = self._S.tolist()
-        return sample_with(self._sensor_normals.take(14), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
-                           s[K.S_VEL:K.S_VEL + 3], self.sensor_params, water_density_kg_m3=env.water_density_kg_m3,
-                           gravity_m_s2=env.gravity_m_s2, water_temperature_c=env.water_temperature_c)
+        s = self._S[:K.S_VEL + 3].tolist()
+        return sample_values(self._sensor_normals.take(14), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
+                             s[K.S_VEL:K.S_VEL + 3], self.sensor_params, env.water_density_kg_m3, env.gravity_m_s2,
+                             env.water_temperature_c)
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without

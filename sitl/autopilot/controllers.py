@@ -21,10 +21,10 @@ import math
 from dataclasses import dataclass
 
 from sitl.autopilot.params import Params
-from sitl.geodesy import wrap_pi
 
 GRAVITY_CM_S2 = 980.665
 MAX_RATE_RAD_S = math.radians(90.0)
+_PI, _TWO_PI = math.pi, 2.0 * math.pi  # sitl.geodesy.wrap_pi's constants (inlined in the attitude loop)
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
@@ -162,13 +162,18 @@ class AttitudeController:
                yaw_rate_target_rad_s: float = 0.0, roll_rad: float, pitch_rad: float, yaw_rad: float,
                p_rad_s: float, q_rad_s: float, r_rad_s: float, dt: float) -> tuple[float, float, float]:
         """Returns (roll, pitch, yaw) commands -1..1. ``yaw_target_rad=None`` means rate control."""
-        roll_rate_t = clamp(self.ang_p[0] * wrap_pi(roll_target_rad - roll_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
-        pitch_rate_t = clamp(self.ang_p[1] * wrap_pi(pitch_target_rad - pitch_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+        # clamp() and wrap_pi() written out: the same operations, without six calls every step.
+        lim = MAX_RATE_RAD_S
+        kr, kp, ky = self.ang_p
+        t = kr * ((roll_target_rad - roll_rad + _PI) % _TWO_PI - _PI)
+        roll_rate_t = -lim if t < -lim else lim if t > lim else t
+        t = kp * ((pitch_target_rad - pitch_rad + _PI) % _TWO_PI - _PI)
+        pitch_rate_t = -lim if t < -lim else lim if t > lim else t
         if yaw_target_rad is None:
-            yaw_rate_t = yaw_rate_target_rad_s
+            t = yaw_rate_target_rad_s
         else:
-            yaw_rate_t = self.ang_p[2] * wrap_pi(yaw_target_rad - yaw_rad) + yaw_rate_target_rad_s
-        yaw_rate_t = clamp(yaw_rate_t, -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+            t = ky * ((yaw_target_rad - yaw_rad + _PI) % _TWO_PI - _PI) + yaw_rate_target_rad_s
+        yaw_rate_t = -lim if t < -lim else lim if t > lim else t
         return self.update_rates(roll_rate_t, pitch_rate_t, yaw_rate_t, p_rad_s, q_rad_s, r_rad_s, dt)
 
     def update_rates(self, p_target: float, q_target: float, r_target: float, p_rad_s: float, q_rad_s: float,
