@@ -237,9 +237,9 @@ def run_trial(spec: TrialSpec) -> TrialResult:
 
     def on_step() -> None:
         steps[0] += 1
-        if "armed_t" not in marks and ls.state.armed:
+        if not marks and ls.state.armed:
             marks["armed_t"], marks["armed_wh"] = emu.time_s, sim.battery.consumed_wh
-        if "armed_t" in marks and steps[0] % every == 0:
+        if marks and steps[0] % every == 0:
             track.append((float(sim._eta[0]), float(sim._eta[1])))
 
     ls = Lockstep(emu, on_step=on_step)

@@ -117,6 +117,8 @@ class CommandClient:
 
     def on_tick(self, now: float) -> list:
         """Resend timed-out commands (confirmation + 1); end those out of retries."""
+        if not self._pending:
+            return []
         out = []
         for command, pending in list(self._pending.items()):
             if now < pending.deadline:

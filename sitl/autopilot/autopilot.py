@@ -348,7 +348,8 @@ class Autopilot:
         p = self.params.values
         lo, hi = p["MOT_PWM_MIN"], p["MOT_PWM_MAX"]
         pwm = self.mix(cmd.roll, cmd.pitch, cmd.yaw, cmd.throttle, cmd.forward, cmd.lateral)
-        pwm = pwm.tolist() if hasattr(pwm, "tolist") else [float(v) for v in pwm]
+        if type(pwm) is not list:  # the frame mixers return fresh lists of floats (sitl.autopilot.motors)
+            pwm = pwm.tolist() if hasattr(pwm, "tolist") else [float(v) for v in pwm]
         if lo > 1100 or hi < 1900:  # the mixer already limits to 1100..1900
             pwm = [min(max(v, lo), hi) for v in pwm]
         self.pwm = pwm
