@@ -80,6 +80,10 @@ class Pid:
     ready-made error (the target filter then does not apply).
     """
 
+    # Five of these run every control step: slots make their many attribute reads cheaper.
+    __slots__ = ("gains", "_alpha_dt", "_alpha_t", "_alpha_e", "_alpha_d", "_target", "_error", "_deriv",
+                 "integrator", "_primed")
+
     def __init__(self, gains: PidGains) -> None:
         self.gains = gains
         self._alpha_dt = -1.0  # the filter gains below are for this dt (the control period is fixed)
