@@ -53,10 +53,11 @@ def make_mixer(frame: str) -> Callable[..., list[float]]:
     factors = np.ascontiguousarray(FACTORS[frame], dtype=float)
     n = len(factors)
     out = np.empty(2 * n)
+    pwm = out[:n]  # the result's view, made once
 
     def mixer(roll: float, pitch: float, yaw: float, throttle: float, forward: float, lateral: float) -> list[float]:
         _mix_6dof(factors, float(roll), float(pitch), float(yaw), float(throttle), float(forward), float(lateral), out)
-        return out[:n].tolist()
+        return pwm.tolist()
 
     mixer(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # load or compile the kernel now, not in the first control period
     return mixer
