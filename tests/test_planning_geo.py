@@ -55,3 +55,14 @@ def test_cell_ned_round_trip_everywhere():
 def test_bad_origin_rejected():
     with pytest.raises(ValueError, match="latitude"):
         GeoOrigin(lat_deg=91.0, lon_deg=0.0)
+
+
+def test_one_point_converts_as_a_one_point_array(rng):
+    # The companion converts every position fix one at a time (a fast path without tensordot's
+    # reshaping): the same numbers, bit for bit, as the general path gives for that one point.
+    origin = GeoOrigin(lat_deg=33.81, lon_deg=-118.39, alt_m=0.0)
+    for _ in range(300):
+        lat, lon = origin.lat_deg + rng.normal(0.0, 1e-3), origin.lon_deg + rng.normal(0.0, 1e-3)
+        alt = rng.uniform(-30.0, 0.0)
+        n, e, d = geodetic_to_ned(np.array([lat]), np.array([lon]), np.array([alt]), origin)
+        assert geodetic_to_ned(lat, lon, alt, origin) == (n[0], e[0], d[0])
