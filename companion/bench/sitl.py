@@ -126,6 +126,7 @@ def measure_trial(runs: int = 3) -> dict:
     best = max(results, key=lambda r: r.real_time_factor)
     return {"mission": TRIAL_MISSION, "runs": runs, "sim_s": best.sim_s, "cpu_s": best.cpu_s,
             "real_time_factor_per_cpu_s": round(best.real_time_factor, 1), "success": best.success,
+            "worst_real_time_factor_per_cpu_s": round(min(r.real_time_factor for r in results), 1),
             "load": round(os.getloadavg()[0], 1)}
 
 
@@ -167,5 +168,6 @@ def run(args: argparse.Namespace) -> int:
     if trial is not None:
         print(f"  in-process lockstep trial ({trial['mission']}, paper-auv AUTO 0.8 m/s, best of {trial['runs']}): "
               f"{trial['real_time_factor_per_cpu_s']:.1f}x real time per CPU second (target >= {TARGET_TRIAL_RTF:.0f}x "
-              f"per core: {_verdict(trial['real_time_factor_per_cpu_s'], TARGET_TRIAL_RTF)}; load {trial['load']:.1f})")
+              f"per core: {_verdict(trial['real_time_factor_per_cpu_s'], TARGET_TRIAL_RTF)}; worst run "
+              f"{trial['worst_real_time_factor_per_cpu_s']:.1f}x; load {trial['load']:.1f})")
     return 0
