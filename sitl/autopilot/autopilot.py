@@ -317,8 +317,9 @@ class Autopilot:
     # -- the loop -------------------------------------------------------------------------------------
     def update(self, now_s: float, dt: float, est: Estimate, battery: BatteryReading) -> list[float]:
         """One control step at time ``now_s`` (s since boot): returns the motor PWM (us)."""
-        self.now_s = now_s
-        self.est = est
+        ctx = self.ctx  # the modes' view of the time and the estimate (``now_s``/``est`` are its properties)
+        ctx.now_s = now_s
+        ctx.est = est
         self.battery = battery
         if self.pilot.last_s is not None and now_s - self.pilot.last_s > RC_OVERRIDE_TIMEOUT_S:
             self.pilot.neutral()
