@@ -61,7 +61,7 @@ class CurrentProcess:
         self.sigma = env.current_std_m_s * math.sqrt(2.0 * self.mu)
         self.axes = 3 if env.current_vertical else 2
         self.rng = rng
-        self._normals = NormalStream(rng)  # the current's only use of its generator
+        self._normals = NormalStream(rng, self.axes)  # the current's only use of its generator
         self.value = self.mean.copy()
 
     def step(self, h_s: float) -> np.ndarray:
@@ -74,7 +74,7 @@ class CurrentProcess:
         mu = self.mu
         if self.sigma > 0.0:
             s = self.sigma * math.sqrt(h_s)
-            noise = self._normals.take(k)
+            noise = self._normals.take()
             for i in range(k):
                 v[i] += -mu * (v[i] - mean[i]) * h_s + s * noise[i]
         else:

@@ -73,7 +73,7 @@ class Simulation:
         self.env = env
         self.rng = rng
         current_rng, self._sensor_rng = rng.spawn(2)
-        self._sensor_normals = NormalStream(self._sensor_rng)  # the sensors' only use of their stream
+        self._sensor_normals = NormalStream(self._sensor_rng, 14)  # the sensors' only use of their stream
         self.world = world
         self.sensor_params = sensors or SensorParams()
         self.dt_s = float(dt_s)
@@ -307,7 +307,7 @@ class Simulation:
         """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
         env = self.env
         s = self._S[:K.S_VEL + 3].tolist()
-        return sample_values(self._sensor_normals.take(14), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
+        return sample_values(self._sensor_normals.take(), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
                              s[K.S_VEL:K.S_VEL + 3], self.sensor_params, env.water_density_kg_m3, env.gravity_m_s2,
                              env.water_temperature_c)
 

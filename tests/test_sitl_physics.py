@@ -279,12 +279,12 @@ def test_compiled_slow_update_is_the_battery_and_current_models():
 
 def test_normals_drawn_ahead_are_the_per_call_draws():
     # The sensors and the current take a few normals at a time from blocks drawn ahead: the values
-    # must be those of one standard_normal(k) call per take, whatever the block boundaries.
-    sizes = [14, 2, 3, 14, 1, 0, 14, 7] * 40
-    direct = np.random.default_rng(7)
-    stream = NormalStream(np.random.default_rng(7), block=50)
-    for k in sizes:
-        assert stream.take(k) == direct.standard_normal(k).tolist()
+    # must be those of one standard_normal(k) call per take, across block boundaries.
+    for k, rows in ((14, 256), (2, 7), (3, 1)):
+        direct = np.random.default_rng(7)
+        stream = NormalStream(np.random.default_rng(7), k, rows=rows)
+        for _ in range(600):
+            assert stream.take() == direct.standard_normal(k).tolist()
 
 
 def test_thrust_to_power_follows_the_workbook_fit():
