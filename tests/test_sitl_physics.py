@@ -17,6 +17,7 @@ from companion.planning.grid import make_grid
 from sitl import battery
 from sitl.dynamics import FastModel, derivative, rotation_body_to_ned
 from sitl.environment import CurrentProcess, EnvironmentParams, World
+from sitl.normals import NormalStream
 from sitl.sensors import SensorParams, measure
 from sitl.simulation import Simulation
 from sitl.thrusters import (FACTORS, T200_FWD_MAX_N, T200_REV_MAX_N, mix, mix_outputs, pwm_list_to_thrust,
@@ -233,10 +234,57 @@ def test_the_compiled_thrust_targets_are_the_reference_curve_and_allocation():
     np.testing.assert_allclose(state[kernel.S_TAU_TARGET:kernel.S_TAU_TARGET + 6], alloc @ expected, rtol=1e-12, atol=1e-12)
 
 
+def test_t200_curve_is_numpys_interpolation_of_the_workbook():
+    from sitl import thrusters as T
+
+    for v in [*np.linspace(9.0, 21.0, 601), *T.T200_VOLTAGES_V, *T._SHAPE_V]:
+        c, x = t200_curve(float(v)), min(max(float(v), 10.0), 20.0)
+        assert (c.deadband_low_us, c.deadband_high_us, c.fwd_max_n, c.rev_max_n, c.k_fwd, c.k_rev, c.c_fwd, c.c_rev) == (
+            *(float(np.interp(x, T.T200_VOLTAGES_V, col)) for col in (
+                T.T200_DEADBAND_LOW_US, T.T200_DEADBAND_HIGH_US, T.T200_FWD_MAX_N, T.T200_REV_MAX_N, T.T200_K_FWD,
+                T.T200_K_REV)),
+            float(np.interp(x, T._SHAPE_V, T._SHAPE_C_FWD)), float(np.interp(x, T._SHAPE_V, T._SHAPE_C_REV)))
+
+
 def test_battery_interpolation_is_numpys():
     soc = np.concatenate([np.linspace(-0.1, 1.1, 997), battery.CELL_OCV_SOC])
     got = [battery.interp(float(x), battery.CELL_OCV_SOC, battery.CELL_OCV_V) for x in soc]
     np.testing.assert_array_equal(got, np.interp(soc, battery.CELL_OCV_SOC, battery.CELL_OCV_V))
+
+
+def test_compiled_slow_update_is_the_battery_and_current_models():
+    # The kernel's slow sub-rate against sitl.battery.step and CurrentProcess.step: the same numbers,
+    # bit for bit, over a discharge with varying load (incl. idle) and a gusty current.
+    from sitl import kernel as K
+
+    vehicle = paper_auv()
+    env = EnvironmentParams(current_mean_ned_m_s=(0.2, -0.1, 0.0), current_std_m_s=0.05)
+    sim = Simulation(vehicle, env, np.random.default_rng(3), slow_update_steps=10)
+    P, S, I = sim._P, sim._S.copy(), sim._I.copy()
+    state = battery.initial_state(vehicle.battery)
+    current = CurrentProcess(env, np.random.default_rng(11))
+    noise = np.random.default_rng(11).standard_normal(3 * 400)
+    h = sim.dt_s
+    for k in range(400):
+        power = 0.0 if k % 7 == 0 else 50.0 + 40.0 * math.sin(k / 9.0)
+        I[K.I_ACC] = 10
+        S[K.S_ENERGY] = power * 10 * h
+        mean_power = S[K.S_ENERGY] / (10 * h)  # as the kernel averages it
+        K.slow_update(P, S, I, noise)
+        state = battery.step(state, mean_power, 10 * h, vehicle.battery)
+        assert S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist() == [state.voltage_v, state.current_a, state.consumed_mah,
+                                                          state.consumed_wh, state.remaining_pct]
+        assert S[K.S_CURRENT:K.S_CURRENT + 3].tolist() == current.step(10 * h).tolist()
+
+
+def test_normals_drawn_ahead_are_the_per_call_draws():
+    # The sensors and the current take a few normals at a time from blocks drawn ahead: the values
+    # must be those of one standard_normal(k) call per take, across block boundaries.
+    for k, rows in ((14, 256), (2, 7), (3, 1)):
+        direct = np.random.default_rng(7)
+        stream = NormalStream(np.random.default_rng(7), k, rows=rows)
+        for _ in range(600):
+            assert stream.take() == direct.standard_normal(k).tolist()
 
 
 def test_thrust_to_power_follows_the_workbook_fit():
