@@ -317,8 +317,9 @@ class Autopilot:
     # -- the loop -------------------------------------------------------------------------------------
     def update(self, now_s: float, dt: float, est: Estimate, battery: BatteryReading) -> list[float]:
         """One control step at time ``now_s`` (s since boot): returns the motor PWM (us)."""
-        self.now_s = now_s
-        self.est = est
+        ctx = self.ctx  # the modes' view of the time and the estimate (``now_s``/``est`` are its properties)
+        ctx.now_s = now_s
+        ctx.est = est
         self.battery = battery
         if self.pilot.last_s is not None and now_s - self.pilot.last_s > RC_OVERRIDE_TIMEOUT_S:
             self.pilot.neutral()
@@ -345,9 +346,11 @@ class Autopilot:
             return self.pwm
         cmd = self.mode.update(dt)
         self.motor_cmd = cmd
-        lo, hi = self.params["MOT_PWM_MIN"], self.params["MOT_PWM_MAX"]
+        p = self.params.values
+        lo, hi = p["MOT_PWM_MIN"], p["MOT_PWM_MAX"]
         pwm = self.mix(cmd.roll, cmd.pitch, cmd.yaw, cmd.throttle, cmd.forward, cmd.lateral)
-        pwm = pwm.tolist() if hasattr(pwm, "tolist") else [float(v) for v in pwm]
+        if type(pwm) is not list:  # the frame mixers return fresh lists of floats (sitl.autopilot.motors)
+            pwm = pwm.tolist() if hasattr(pwm, "tolist") else [float(v) for v in pwm]
         if lo > 1100 or hi < 1900:  # the mixer already limits to 1100..1900
             pwm = [min(max(v, lo), hi) for v in pwm]
         self.pwm = pwm
