@@ -92,13 +92,80 @@ def pytest_addoption(parser):
                      help="also run tests marked slow (e.g. every shipped mission flown in AUTO and GUIDED)")
 
 
+# --- scheduling over xdist workers (pyproject: --dist loadgroup --no-loadscope-reorder) ---------------
+#: Seconds of the longest tests and module fixtures on a quiet 2-core machine (rounded; nodeid
+#: prefixes): these start first, so no long test starts last and becomes the suite's tail. A test
+#: missing here only starts later; nothing depends on these numbers but the order.
+LONG_FIRST = {
+    "test_bench_paper.py::test_a_process_pool": 16, "test_bench_paper.py::test_a_dask": 6,
+    "test_bench_paper.py::test_another_seed": 8, "test_bench_paper.py::test_processes_fly": 12,
+    "test_bench_paper.py::test_quick_writes": 13,
+    "test_reliability.py::test_a_short_soak": 27, "test_reliability.py::test_flights_reach_the_goal": 16,
+    "test_reliability.py::test_a_full_parameter_fetch": 5, "test_reliability.py::test_a_second_auto": 5,
+    "test_restart.py::": 21, "test_faults.py::test_mission_upload_and_read_back": 15,
+    "test_companion_e2e.py::test_mission_reaches_the_goal": 10, "test_companion_e2e.py::test_adrc_overrides_stop": 14,
+    "test_companion_e2e.py::test_no_position_estimate": 8, "test_companion_e2e.py::test_gcs_mode_change": 5,
+    "test_companion_e2e.py::test_demo_prints": 7, "test_companion_e2e.py::test_user1_goal": 5,
+    "test_packaging.py::test_installed_demo": 16, "test_packaging.py::test_installed_bench": 9,
+    "test_packaging.py::test_the_installed_package": 6,
+    "test_fault_reports.py::test_demo_reports_an_emulator_killed": 12, "test_executor_adrc.py::test_a_full_mission": 10,
+    "test_campaign_processes.py::test_adrc_over_udp": 8, "test_campaign_processes.py::test_auto_over_udp": 5,
+    "test_link_cuts.py::test_an_autopilot_link_cut": 8, "test_executor_adrc.py::test_manual_control": 5,
+    "test_sitl_mavproxy.py::test_mavproxy_sets_mode": 5, "test_cli_plan.py::test_human_summary_and_plot": 4,
+}
+
+
+def _weight(item) -> float:
+    nodeid = item.nodeid.split("/")[-1]
+    return next((s for prefix, s in LONG_FIRST.items() if nodeid.startswith(prefix)), 0.0)
+
+
+def _shared_fixture_groups(items) -> dict[int, str]:
+    """Tests that share an instance of a module-scoped fixture (same module, same parameter), joined
+    transitively: xdist must run each such set on one worker, or every worker that gets one of
+    them sets the fixture up again (an emulator, a campaign, a venv)."""
+    parent: dict = {}
+
+    def find(k):
+        while parent.setdefault(k, k) != k:
+            k = parent[k]
+        return k
+
+    keys_of = {}
+    for i, item in enumerate(items):
+        info = getattr(item, "_fixtureinfo", None)
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        keys = [("item", i)]
+        for name in (info.names_closure if info else ()):
+            defs = info.name2fixturedefs.get(name)
+            if defs and defs[-1].scope == "module":
+                keys.append((item.path, name, repr(params.get(name))))
+        for k in keys[1:]:
+            parent[find(k)] = find(keys[0])
+        keys_of[i] = keys
+    roots: dict = {}
+    for i in keys_of:
+        roots.setdefault(find(("item", i)), []).append(i)
+    return {i: f"{items[members[0]].path.stem}-{n}" for n, members in enumerate(roots.values())
+            if len(members) > 1 or len(keys_of[members[0]]) > 1 for i in members}
+
+
 def pytest_collection_modifyitems(config, items):
-    if config.getoption("--slow"):
-        return
-    skip = pytest.mark.skip(reason="slow: run with --slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    if not config.getoption("--slow"):
+        skip = pytest.mark.skip(reason="slow: run with --slow")
+        for item in items:
+            if "slow" in item.keywords:
+                item.add_marker(skip)
+    # Units of work: a group of tests sharing a module fixture, or one test; the heaviest first
+    # (kept in file order among equals, and a group's tests in their own order).
+    groups = _shared_fixture_groups(items)
+    units: dict[str, list] = {}
+    for i, item in enumerate(items):
+        units.setdefault(groups.get(i, f"#{i}"), []).append(item)
+        if i in groups:
+            item.add_marker(pytest.mark.xdist_group(groups[i]))
+    order = sorted(units.values(), key=lambda unit: -sum(_weight(it) for it in unit))
+    items[:] = [item for unit in order for item in unit]
 
 
 def pytest_configure(config):

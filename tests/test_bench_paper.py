@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 from sitl_harness import REPO
 
-from companion.bench.paper.jobs import Settings, run_campaign
+from companion.bench.paper.jobs import ADRC_SPEEDUP, Settings, _trial_record, flight_jobs, run_campaign, run_jobs
 from companion.bench.paper.report import public
 
 pytestmark = pytest.mark.timeout(600)  # whole campaigns: minutes under load, not a unit test's 120 s
@@ -54,19 +55,29 @@ def test_another_seed_gives_other_numbers(tiny_one):
     assert [f["energy_wh"] for f in a["flights"]] != [f["energy_wh"] for f in b["flights"]]
 
 
+def test_a_process_campaign_flies_the_same_flights_as_processes_adrc_at_its_capped_speedup(tiny_one):
+    lockstep = flight_jobs(Settings(**TINY), tiny_one["best_paths"])
+    over_udp = flight_jobs(Settings(**TINY, processes=True, speedup=10.0), tiny_one["best_paths"])
+    assert [j[0] for j in lockstep] == ["trial"] * 5 and [j[0] for j in over_udp] == ["trial-processes"] * 5
+    assert [j[1] for j in over_udp] == [j[1] for j in lockstep]
+    assert [(j[1].executor, j[2]) for j in over_udp] == [("auto", 10.0)] * 4 + [("adrc", ADRC_SPEEDUP)]
+
+
 def test_processes_fly_the_same_flights_with_the_same_outcome(tiny_one):
-    """--processes: every flight as an emulator child over UDP (tolerances: test_campaign_processes;
-    ADRC through scene-2's door is compared on success and time only: its jitter over UDP on a loaded
-    machine can add a dangerous pass there)."""
-    over_udp = run_campaign(Settings(**TINY, processes=True), workers=2)
-    pairs = list(zip(public(tiny_one)["flights"], public(over_udp)["flights"]))
-    assert len(pairs) == 5 and over_udp["settings"]["processes"]
+    """--processes: the AUTO flights as emulator children over UDP, on a process pool, give the
+    lockstep campaign's outcomes (tolerances: test_campaign_processes, which also flies ADRC over UDP;
+    the campaign's ADRC job differs only in its speed-up, checked above)."""
+    jobs = [j for j in flight_jobs(Settings(**TINY, processes=True), tiny_one["best_paths"])
+            if j[1].executor == "auto"]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        over_udp = [_trial_record(r) for r in run_jobs(jobs, 2, pool=pool)]
+    pairs = [(a, b) for a in public(tiny_one)["flights"] for b in over_udp if a["spec"] == b["spec"]]
+    assert len(pairs) == 4
     for a, b in pairs:
-        assert b["spec"] == a["spec"] and a["success"] and b["success"]
+        assert a["success"] and b["success"]
         assert b["mission_time_s"] == pytest.approx(a["mission_time_s"], rel=0.05)
-        if a["spec"]["executor"] == "auto":
-            assert (b["collisions"], b["dangerous_passes"]) == (a["collisions"], a["dangerous_passes"])
-            assert b["energy_wh"] == pytest.approx(a["energy_wh"], rel=0.05)
+        assert (b["collisions"], b["dangerous_passes"]) == (a["collisions"], a["dangerous_passes"])
+        assert b["energy_wh"] == pytest.approx(a["energy_wh"], rel=0.05)
 
 
 @pytest.fixture(scope="module")

@@ -211,7 +211,7 @@ def run_job(job: tuple) -> Any:
         from companion.campaign.processes import run_trial_processes
 
         spec, speedup = args
-        return run_trial_processes(spec, speedup=min(speedup, ADRC_SPEEDUP) if spec.executor == "adrc" else speedup)
+        return run_trial_processes(spec, speedup=speedup)
     if kind == "scaling":
         return scaling_job(*args)
     raise ValueError(f"unknown job kind {kind!r}")
@@ -246,6 +246,30 @@ def _label(job: tuple) -> str:
         s: TrialSpec = job[1]
         return f"fly {Path(s.mission).stem} {s.planner} {s.executor} {s.speed_m_s} seed {s.seed}"
     return " ".join(str(a) for a in job[:3])
+
+
+def flight_jobs(s: Settings, best: list[dict[str, Any]]) -> list[tuple]:
+    """The Table 5 flights on the best paths ``best`` (:func:`best_path_job` results): every planner
+    in AUTO and APF-AC also with ADRC, per scene, speed and emulator seed. With ``s.processes``
+    each is a process trial at ``s.speedup``, ADRC at most :data:`ADRC_SPEEDUP`."""
+    paths = {(b["scene"], b["planner"]): b for b in best}
+    jobs: list[tuple] = []
+    for scene in s.scenes:
+        for speed in s.speeds:
+            for k in range(1, s.flight_seeds + 1):
+                common = dict(mission=str(MISSIONS / f"{scene}.toml"), vehicle=FLIGHT_VEHICLE, speed_m_s=speed,
+                              current_ne_m_s=tuple(s.current_ne_m_s), seed=s.seed + k)
+                for p in ("astar", *FLIGHT_PLANNERS):
+                    b = paths[(scene, p)]
+                    if b["path"] is not None:
+                        jobs.append(("trial", TrialSpec(planner=p, path=b["path"], executor="auto", **common)))
+                b = paths[(scene, "apf-ac")]
+                if b["path"] is not None:
+                    jobs.append(("trial", TrialSpec(planner="apf-ac", path=b["path"], executor="adrc", **common)))
+    if s.processes:
+        jobs = [("trial-processes", spec, min(s.speedup, ADRC_SPEEDUP) if spec.executor == "adrc" else s.speedup)
+                for _, spec in jobs]
+    return jobs
 
 
 # -- the campaign ------------------------------------------------------------------------------
@@ -352,25 +376,7 @@ def run_campaign(settings: Settings, *, workers: int = 1, dask: Any = None,
     try:
         planning = run_jobs(planning_jobs, workers, progress, pool)
         best = run_jobs(best_jobs, workers, progress, pool)
-        paths = {(b["scene"], b["planner"]): b for b in best}
-        trial_jobs = []
-        for scene in s.scenes:
-            for speed in s.speeds:
-                for k in range(1, s.flight_seeds + 1):
-                    common = dict(mission=str(MISSIONS / f"{scene}.toml"), vehicle=FLIGHT_VEHICLE, speed_m_s=speed,
-                                  current_ne_m_s=tuple(s.current_ne_m_s), seed=s.seed + k)
-                    for p in ("astar", *FLIGHT_PLANNERS):
-                        b = paths[(scene, p)]
-                        if b["path"] is not None:
-                            trial_jobs.append(("trial", TrialSpec(planner=p, path=b["path"], executor="auto",
-                                                                  **common)))
-                    b = paths[(scene, "apf-ac")]
-                    if b["path"] is not None:
-                        trial_jobs.append(("trial", TrialSpec(planner="apf-ac", path=b["path"], executor="adrc",
-                                                              **common)))
-        if s.processes:
-            trial_jobs = [("trial-processes", spec, s.speedup) for _, spec in trial_jobs]
-        trials = run_jobs(trial_jobs, workers, progress, pool)
+        trials = run_jobs(flight_jobs(s, best), workers, progress, pool)
         scaling = run_jobs(scaling_jobs, workers, progress, pool)
     finally:
         if pool is not None:
