@@ -120,6 +120,11 @@ def _weight(item) -> float:
     return next((s for prefix, s in LONG_FIRST.items() if nodeid.startswith(prefix)), 0.0)
 
 
+#: Module fixtures that only write a small file: set up again on another worker they cost nothing,
+#: and grouping by them would put every flight that uses them on one worker.
+CHEAP_MODULE_FIXTURES = {"through_the_door", "door_leg"}
+
+
 def _shared_fixture_groups(items) -> dict[int, str]:
     """Tests that share an instance of a module-scoped fixture (same module, same parameter), joined
     transitively: xdist must run each such set on one worker, or every worker that gets one of
@@ -138,7 +143,7 @@ def _shared_fixture_groups(items) -> dict[int, str]:
         keys = [("item", i)]
         for name in (info.names_closure if info else ()):
             defs = info.name2fixturedefs.get(name)
-            if defs and defs[-1].scope == "module":
+            if defs and defs[-1].scope == "module" and name not in CHEAP_MODULE_FIXTURES:
                 keys.append((item.path, name, repr(params.get(name))))
         for k in keys[1:]:
             parent[find(k)] = find(keys[0])

@@ -17,3 +17,17 @@ def write_mission(folder: Path, rows: list[str], start: tuple[int, int], goal: t
                     f'[start]\ncell = [{start[0]}, {start[1]}]\n[goal]\ncell = [{goal[0]}, {goal[1]}]\n'
                     '[vehicle]\nradius_m = 0.2\nsafety_margin_m = 0.1\n')
     return path
+
+
+def scene2_leg(folder: Path, start: tuple[int, int] = (12, 2), goal: tuple[int, int] = (12, 47),
+               name: str = "leg") -> str:
+    """The shipped scene-2 mission (its map, vehicle, planner) with other start and goal cells,
+    written to ``folder/{name}.toml``: a shorter flight that keeps what the test needs."""
+    repo = Path(__file__).resolve().parents[1]
+    text = (repo / "missions" / "scene-2.toml").read_text()
+    text = text.replace('map = "maps/scene-2.txt"', f'map = "{repo / "missions" / "maps" / "scene-2.txt"}"')
+    text = text.replace("cell = [12, 2]", f"cell = [{start[0]}, {start[1]}]")
+    text = text.replace("cell = [12, 47]", f"cell = [{goal[0]}, {goal[1]}]")
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return str(path)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import pickle
 
 import pytest
-from sitl_harness import REPO
+from mission_helpers import scene2_leg
 
 from companion.campaign.processes import VehicleClock, run_trial_processes
 from companion.campaign.trial import TrialSpec, run_trial
@@ -28,14 +28,9 @@ from companion.campaign.trial import TrialSpec, run_trial
 pytestmark = pytest.mark.timeout(300)  # emulator children at a bounded speed-up, on a loaded machine
 
 
-def _mission(tmp_path_factory, goal: str) -> str:
+def _mission(tmp_path_factory, goal: tuple[int, int]) -> str:
     """scene-2's pool with another goal cell (a short flight from the same start)."""
-    text = (REPO / "missions/scene-2.toml").read_text()
-    text = text.replace('map = "maps/scene-2.txt"', f'map = "{REPO / "missions/maps/scene-2.txt"}"')
-    text = text.replace("cell = [12, 47]", f"cell = {goal}")
-    path = tmp_path_factory.mktemp("mission") / "short.toml"
-    path.write_text(text)
-    return str(path)
+    return scene2_leg(tmp_path_factory.mktemp("mission"), goal=goal, name="short")
 
 
 def _both(mission, speedup, **kw):
@@ -46,13 +41,13 @@ def _both(mission, speedup, **kw):
 @pytest.fixture(scope="module")
 def auto_fast(tmp_path_factory):
     """Through the door in the wall (one turn, ~14 m, hull gaps near the danger gap) at 1.5 m/s."""
-    return _both(_mission(tmp_path_factory, "[5, 30]"), 10.0, speed_m_s=1.5)
+    return _both(_mission(tmp_path_factory, (5, 30)), 10.0, speed_m_s=1.5)
 
 
 @pytest.fixture(scope="module")
 def adrc_slow(tmp_path_factory):
     """In open water (~9 m): near an obstacle, ADRC's jitter over UDP can also add a dangerous pass."""
-    return _both(_mission(tmp_path_factory, "[6, 18]"), 2.0, speed_m_s=0.8, executor="adrc")
+    return _both(_mission(tmp_path_factory, (6, 18)), 2.0, speed_m_s=0.8, executor="adrc")
 
 
 def _same_outcome(a, b, time_rel):

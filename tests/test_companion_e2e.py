@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 from cli_harness import run_cli
+from mission_helpers import scene2_leg
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
@@ -96,12 +97,7 @@ def through_the_door(tmp_path_factory) -> str:
     """scene-2's map with a shorter leg that still goes through the wall's door: from 5 m west of
     the wall to 4 m east of it (a 14 m waypoint line instead of 25 m; the vehicle seconds of a flight
     at 2x are the slowest part of this file)."""
-    text = (REPO / "missions" / "scene-2.toml").read_text()
-    text = text.replace('map = "maps/scene-2.txt"', f'map = "{REPO / "missions" / "maps" / "scene-2.txt"}"')
-    text = text.replace("cell = [12, 2]", "cell = [12, 14]").replace("cell = [12, 47]", "cell = [12, 33]")
-    path = tmp_path_factory.mktemp("mission") / "door.toml"
-    path.write_text(text)
-    return str(path)
+    return scene2_leg(tmp_path_factory.mktemp("mission"), (12, 14), (12, 33), "door")
 
 
 @pytest.fixture(scope="module", params=["auto", "guided", "adrc"])

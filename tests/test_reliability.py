@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pytest
 from exec_harness import Lockstep, distance_ne, route_for
+from mission_helpers import scene2_leg
 
 from companion.bench import reliability as rb
 from companion.executors.auto import AutoExecutor
@@ -55,9 +56,16 @@ def test_a_full_parameter_fetch_through_the_companion_completes_at_10_percent_lo
     assert row.dropped > 0                        # the loss was real, both links
 
 
+@pytest.fixture(scope="module")
+def door_leg(tmp_path_factory) -> str:
+    """scene-2 from 5 m west of the wall through its door to 4 m east of it (14 m of waypoint line
+    instead of 25 m: the same turn through the door in about half the vehicle seconds)."""
+    return scene2_leg(tmp_path_factory.mktemp("mission"), (12, 14), (12, 33), "door")
+
+
 @pytest.mark.parametrize("execute", ["guided", "adrc"])
-def test_flights_reach_the_goal_at_10_percent_loss_between_companion_and_autopilot(execute):
-    row, got = rb.flight_trial(execute, loss=0.1, seed=1)
+def test_flights_reach_the_goal_at_10_percent_loss_between_companion_and_autopilot(execute, door_leg):
+    row, got = rb.flight_trial(execute, loss=0.1, seed=1, mission=door_leg)
     assert row.completed == 1 and row.crashes == 0, (row.failures, got["lines"][-5:])
     assert got["goal_distance_m"] < 1.5 and got["summary"]["collisions"] == 0
     assert row.dropped > 0 and got["companion"].router.counters()["links"]["master"]["lost"] > 0
@@ -85,12 +93,14 @@ def test_memory_growth_compares_the_last_quarter_with_the_first():
     assert rb.growth(samples[:5]) is None
 
 
-def test_a_short_soak_prints_a_row_made_of_the_runs_numbers(tmp_path):
+def test_a_short_soak_prints_a_row_made_of_the_runs_numbers(tmp_path, door_leg):
     # 3x: the GCS failsafe (5 s) then tolerates a 1.7 s stall of a process on a loaded test machine.
-    r = rb.soak(vehicle_s=60.0, speedup=3.0, loss=0.02, seed=0, log_dir=tmp_path, sample_s=0.2)
+    # Through the door and back (two ~20 s legs) rather than scene-2's 25 m legs: the same turns, the
+    # second goal sent by the GCS, in ~2/3 of the wall time.
+    r = rb.soak(vehicle_s=40.0, speedup=3.0, loss=0.02, seed=0, log_dir=tmp_path, sample_s=0.2, mission=door_leg)
     assert r.crashes == 0, r.crash_notes
     assert r.missions_attempted >= 2 and r.missions_completed == r.missions_attempted, r.failures
-    assert r.vehicle_s >= 60.0
+    assert r.vehicle_s >= 40.0
     assert r.log["ok"], r.log["notes"]
     assert r.log["missions_logged"] >= r.missions_attempted and r.log["frames_logged"] > 1000
     assert r.proxy.up.dropped + r.proxy.down.dropped > 0

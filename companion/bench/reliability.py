@@ -369,16 +369,16 @@ def _merge(rows: list[Row]) -> Row:
 FLIGHT_SPEEDUP = {"auto": 10.0, "guided": 5.0, "adrc": 2.0}
 
 
-def flight_trial(execute: str, *, loss: float, seed: int = 0, faults=None, mission_timeout_s: float = 120.0
-                 ) -> tuple[Row, dict]:
-    """One flight of scene-2 with ``--execute execute`` and ``loss`` each way between the companion
-    and the emulator. Returns the row and {"report": MissionReport | None, "summary": emulator JSON,
+def flight_trial(execute: str, *, loss: float, seed: int = 0, faults=None, mission_timeout_s: float = 120.0,
+                 mission: str | None = None) -> tuple[Row, dict]:
+    """One flight of ``mission`` (default scene-2) with ``--execute execute`` and ``loss`` each way
+    between the companion and the emulator. Returns the row and {"report": MissionReport | None, "summary": emulator JSON,
     "goal_distance_m": float | None, "companion": the Companion}."""
     from companion.mission.spec import load_mission
     from companion.runtime import CompanionConfig
     from companion.testing.faults import FaultProxy
 
-    path = _mission_path()
+    path = mission or _mission_path()
     f = faults or _faults(loss)
     proc, port = _start_emulator(seed, FLIGHT_SPEEDUP[execute], "--mission", path)
     proxy = FaultProxy(("127.0.0.1", port), up=f, down=f, seed=seed).start()
@@ -484,13 +484,14 @@ def _goal_latlon(spec, ned: tuple[float, float]) -> tuple[float, float]:
 
 def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: int = 0, faults=None,
          log_dir: str | Path | None = None, sample_s: float = 1.0, mission_timeout_s: float = 120.0,
-         progress: Callable[[str], None] | None = None) -> SoakResult:
-    """Fly scene-2 start -> goal -> start ... for ``vehicle_s`` seconds of vehicle time (see module docstring)."""
+         progress: Callable[[str], None] | None = None, mission: str | None = None) -> SoakResult:
+    """Fly ``mission`` (default scene-2) start -> goal -> start ... for ``vehicle_s`` seconds of
+    vehicle time (see module docstring)."""
     from companion.mavlink.link import free_udp_port, mavlink
     from companion.mission.spec import load_mission
     from companion.testing.faults import FaultProxy
 
-    path = _mission_path()
+    path = mission or _mission_path()
     spec = load_mission(path)
     ends = [_goal_latlon(spec, spec.start_ned()), _goal_latlon(spec, spec.goal_ned())]
     f = faults or _faults(loss)
