@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy import signal
 
 from companion.control import (PID, Controller, LinearADRC, LinearAdrcGains, NonlinearADRC, NonlinearAdrcGains, PidGains,
                                make_controller)
@@ -55,6 +54,8 @@ def test_discrete_eso_error_poles_all_at_exp_minus_wo_h():
 
 
 def test_ladrc_exact_b0_gives_the_designed_closed_loop():
+    from scipy import signal  # here, not at collection: scipy.signal takes ~1 s to import in every worker
+
     t, y, _, _ = simulate(ladrc(3.0), b0=3.0, t_end=8.0)
     _, y_ideal = signal.step(signal.TransferFunction([WC * WC], [1.0, 2 * WC, WC * WC]), T=t)
     # tolerances: 2 % of the step on the trajectory, 5 % on the 2 % settling time, < 1 % overshoot
