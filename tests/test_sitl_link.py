@@ -1,4 +1,6 @@
-"""The emulator's MAVLink face: heartbeat, modes, arming, commands and their ACKs (real process)."""
+"""The emulator's MAVLink face: heartbeat, modes, arming, commands and their ACKs (one real process
+for the module; the tests of an emulator started with other flags or state run it in process,
+``sitl_local``, with every frame encoded and decoded as on the wire)."""
 
 from __future__ import annotations
 
@@ -162,8 +164,8 @@ def test_pilot_input_from_another_sysid_is_ignored(sitl_shared):
 
 
 @pytest.mark.sitl_args("--no-position")
-def test_no_position_refuses_position_modes_with_ardusub_text(sitl):
-    _, gcs = sitl
+def test_no_position_refuses_position_modes_with_ardusub_text(sitl_local):
+    _, gcs = sitl_local
     for name in ("GUIDED", "AUTO", "POSHOLD"):
         assert gcs.set_mode(name).result == M.MAV_RESULT_FAILED
         text = gcs.recv("STATUSTEXT", 3, cond=lambda m: m.text.startswith("Mode change failed"))
@@ -173,8 +175,8 @@ def test_no_position_refuses_position_modes_with_ardusub_text(sitl):
 
 
 @pytest.mark.sitl_args("--no-position")
-def test_set_gps_global_origin_accepted_once(sitl):
-    _, gcs = sitl
+def test_set_gps_global_origin_accepted_once(sitl_local):
+    _, gcs = sitl_local
     gcs.mav.set_gps_global_origin_send(1, 338103130, -1183938670, 0)
     first = gcs.recv("GPS_GLOBAL_ORIGIN", 3)
     assert first is not None and first.latitude == 338103130
@@ -195,8 +197,8 @@ def test_mavlink1_frames_are_accepted(sitl_shared):
     assert home.latitude == 338103130 and home.altitude == 0
 
 
-def test_do_set_home_by_command_int_moves_home(sitl):
-    _, gcs = sitl
+def test_do_set_home_by_command_int_moves_home(sitl_local):
+    _, gcs = sitl_local
     lat, lon = 338104000, -1183938000
     gcs.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, 0, lat, lon, 0.0)
     ack = gcs.recv("COMMAND_ACK", 3, cond=lambda m: m.command == M.MAV_CMD_DO_SET_HOME)

@@ -1,4 +1,7 @@
-"""Parameter protocol and .parm persistence of the emulator (real process, plus the pure table)."""
+"""Parameter protocol and .parm persistence of the emulator: the protocol on the in-process emulator
+(``sitl_local``: every frame encoded and decoded, as on the wire), ``--params`` and its warnings on a
+real process, plus the pure table. Parameters over a real link: test_sitl_mavsdk, test_sitl_mavproxy,
+test_reliability (a full fetch through the companion)."""
 
 from __future__ import annotations
 
@@ -28,8 +31,8 @@ def _read_all(gcs, timeout_s=15.0):
     return count, values
 
 
-def test_param_list_streams_every_index_once_with_ardusub_defaults(sitl_shared):
-    _, gcs = sitl_shared
+def test_param_list_streams_every_index_once_with_ardusub_defaults(sitl_local):
+    _, gcs = sitl_local
     count, values = _read_all(gcs)
     assert count == len(Params()) and sorted(values) == list(range(count))
     by_name = {name: (v, t) for name, v, t in values.values()}
@@ -40,16 +43,16 @@ def test_param_list_streams_every_index_once_with_ardusub_defaults(sitl_shared):
     assert by_name["SR0_EXTRA1"][0] == 10 and by_name["FRAME_CONFIG"][0] == 2  # BlueROV2 Heavy: 6DOF
 
 
-def test_param_list_sends_the_version_banner(sitl_shared):
-    _, gcs = sitl_shared
+def test_param_list_sends_the_version_banner(sitl_local):
+    _, gcs = sitl_local
     gcs.mav.param_request_list_send(1, 1)
     banner = gcs.recv("STATUSTEXT", 3, cond=lambda m: m.text.startswith("ArduSub"))
     frame = gcs.recv("STATUSTEXT", 3, cond=lambda m: m.text.startswith("Frame:"))
     assert banner.text.startswith("ArduSub V4.5") and frame.text == "Frame: VECTORED_6DOF"
 
 
-def test_param_read_by_name_and_by_index(sitl_shared):
-    _, gcs = sitl_shared
+def test_param_read_by_name_and_by_index(sitl_local):
+    _, gcs = sitl_local
     gcs.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
     by_name = gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_RADIUS")
     gcs.mav.param_request_read_send(1, 1, b"", by_name.param_index)
@@ -57,8 +60,8 @@ def test_param_read_by_name_and_by_index(sitl_shared):
     assert by_index.param_id == "WPNAV_RADIUS" and by_index.param_value == 200.0
 
 
-def test_param_set_echoes_and_sticks(sitl_shared):
-    _, gcs = sitl_shared
+def test_param_set_echoes_and_sticks(sitl_local):
+    _, gcs = sitl_local
     echo = gcs.set_param("PILOT_SPEED_UP", 150)
     assert echo.param_value == 150 and echo.param_index == 65535
     gcs.mav.param_request_read_send(1, 1, b"PILOT_SPEED_UP", -1)
@@ -67,8 +70,8 @@ def test_param_set_echoes_and_sticks(sitl_shared):
 
 
 @pytest.mark.parametrize("name,value", [("NO_SUCH_PARAM", 1.0), ("WPNAV_SPEED", math.nan)])
-def test_param_set_unknown_or_nan_gets_no_reply(sitl_shared, name, value):
-    _, gcs = sitl_shared
+def test_param_set_unknown_or_nan_gets_no_reply(sitl_local, name, value):
+    _, gcs = sitl_local
     gcs.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
     assert gcs.recv("PARAM_VALUE", 1.5, cond=lambda m: m.param_id == name) is None
 
@@ -90,9 +93,9 @@ def test_params_file_bad_line_names_the_line(tmp_path):
         read_param_file(path)
 
 
-def _emulator_with_params(path, then=lambda gcs: None):
-    """An emulator on ``--params path``: check it serves WPNAV_SPEED 120, run ``then(gcs)``, stop;
-    returns the process (its stderr lines in ``.errors``)."""
+def _emulator_with_params(path):
+    """An emulator process on ``--params path``: check it serves WPNAV_SPEED 120, stop; returns the
+    process (its stderr lines in ``.errors``)."""
     from sitl_harness import Gcs, SitlProcess
 
     proc = SitlProcess("--params", str(path), speedup=10)
@@ -101,7 +104,6 @@ def _emulator_with_params(path, then=lambda gcs: None):
         assert gcs.wait_heartbeat() is not None
         gcs.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
         assert gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_SPEED").param_value == 120
-        then(gcs)
     finally:
         gcs.close()
         proc.stop()
@@ -109,13 +111,16 @@ def _emulator_with_params(path, then=lambda gcs: None):
 
 
 def test_param_set_is_persisted_to_params_file(tmp_path):
+    from sitl_harness import LocalGcs, LocalVehicle
+
     path = tmp_path / "sub.parm"
     path.write_text("WPNAV_SPEED 120\n")
-
-    def set_radius(gcs) -> None:
-        assert gcs.set_param("WPNAV_RADIUS", 80).param_value == 80
-
-    _emulator_with_params(path, then=set_radius)
+    gcs = LocalGcs(LocalVehicle("--params", str(path)), speedup=10)
+    assert gcs.wait_heartbeat() is not None
+    gcs.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
+    assert gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_SPEED").param_value == 120
+    assert gcs.set_param("WPNAV_RADIUS", 80).param_value == 80
+    gcs.close()
     saved = read_param_file(path)
     assert saved["WPNAV_RADIUS"] == 80 and saved["WPNAV_SPEED"] == 120
 
