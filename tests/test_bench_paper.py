@@ -8,6 +8,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
+from cli_harness import run_cli
 from sitl_harness import REPO
 
 from companion.bench.paper.jobs import ADRC_SPEEDUP, Settings, _trial_record, flight_jobs, run_campaign, run_jobs
@@ -82,9 +83,10 @@ def test_processes_fly_the_same_flights_with_the_same_outcome(tiny_one):
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
+    # In process, one worker: the pool is the tiny campaign's test; a child process and two pool
+    # workers would each import and load the kernels again (~3 s of CPU each).
     out = tmp_path_factory.mktemp("paper")
-    proc = subprocess.run([sys.executable, "-m", "companion", "bench", "paper", "--quick", "--out", str(out),
-                           "--workers", "2"], capture_output=True, text=True, cwd=REPO, timeout=600)
+    proc = run_cli("bench", "paper", "--quick", "--out", str(out), "--workers", "1", cwd=REPO)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return out, (out / "report.md").read_text(), json.loads((out / "results.json").read_text()), proc.stdout
 
@@ -128,7 +130,6 @@ def test_a_process_campaign_needs_a_finite_speedup():
 
 
 def test_bad_numbers_are_one_line_errors():
-    proc = subprocess.run([sys.executable, "-m", "companion", "bench", "paper", "--workers", "0"],
-                          capture_output=True, text=True, cwd=REPO, timeout=120)
+    proc = run_cli("bench", "paper", "--workers", "0", cwd=REPO)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "--workers must be at least 1" in proc.stderr
