@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -175,13 +174,13 @@ def test_emulator_counts_dangerous_passes_with_the_missions_gap(tmp_path):
     assert Emulator(EmulatorConfig()).sim.danger_clearance_m == 0.5
 
 
-def test_emulator_process_reports_the_missions_gap_and_the_flag_overrides_it(tmp_path):
+def test_the_emulator_reports_the_missions_gap_and_the_flag_overrides_it(tmp_path):
+    """``companion-sitl``'s command line in process (its entry point as a process: test_sitl_link)."""
     mission = _mission_with(tmp_path, "danger_clearance_m = 0.8")
 
     def summary(*extra: str) -> dict:
-        proc = subprocess.run([sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{free_udp_port()}", "--mission", str(mission),
-                               "--speedup", "max", "--duration", "0.5", *extra], cwd=REPO, capture_output=True,
-                              text=True, timeout=60)
+        proc = run_cli("--listen", f"127.0.0.1:{free_udp_port()}", "--mission", str(mission), "--speedup", "max",
+                       "--duration", "0.5", *extra, module="sitl", cwd=REPO)
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout.strip().splitlines()[-1])
 
