@@ -7,15 +7,15 @@ import threading
 
 import pytest
 from mcap.reader import make_reader
+from mission_helpers import scene2_leg
 from schema_check import validator
-from sitl_harness import REPO, SitlProcess, free_udp_port
+from sitl_harness import SitlProcess, free_udp_port
 
 from companion.recording.process import ProcessRecorder
 from companion.recording.reader import open_log, vehicle_mission
 from companion.recording.replay import frame_ids
 from companion.runtime import Companion, CompanionConfig
 
-MISSION = str(REPO / "missions" / "scene-2.toml")  # 25 m (simple-20: 71 m, 3x the frames to record)
 
 
 @pytest.fixture(scope="module")
@@ -23,10 +23,13 @@ def real_run(tmp_path_factory):
     """A real companion run (the ``companion run`` recorder) against the real emulator, which
     writes its ground-truth log beside: (companion, recorder, truth log path)."""
     tmp_path = tmp_path_factory.mktemp("run")
-    emulator = SitlProcess("--mission", MISSION, "--seed", "1", "--log-dir", str(tmp_path / "truth"), speedup=20.0)
+    # scene-2 through its door (14 m of waypoint line; the full scene is 25 m, simple-20 71 m): fewer frames
+    # to record, the same kinds of them
+    mission = scene2_leg(tmp_path, (12, 14), (12, 33), "door")
+    emulator = SitlProcess("--mission", mission, "--seed", "1", "--log-dir", str(tmp_path / "truth"), speedup=20.0)
     try:
         config = CompanionConfig(master=f"udpout:127.0.0.1:{emulator.port}",
-                                 gcs=(f"udpout:127.0.0.1:{free_udp_port()}",), mission=MISSION, execute="auto",
+                                 gcs=(f"udpout:127.0.0.1:{free_udp_port()}",), mission=mission, execute="auto",
                                  once=True, connect_timeout_s=20.0, mission_timeout_s=60.0)
         companion = Companion(config, log=lambda line: None)
         recorder = ProcessRecorder(tmp_path, name="e2e")  # what `companion run` uses
