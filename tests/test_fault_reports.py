@@ -30,7 +30,7 @@ def _lines(stream, sink: queue.Queue) -> None:
 
 
 def test_demo_reports_an_emulator_killed_mid_mission_and_stops(tmp_path):
-    demo = subprocess.Popen([sys.executable, "-m", "companion", "demo", "--speedup", "2", "--no-log",
+    demo = subprocess.Popen([sys.executable, "-m", "companion", "demo", "--speedup", "5", "--no-log",
                              "--out", str(tmp_path), "--gcs-listen", "none",
                              "--gcs", f"udpout:127.0.0.1:{free_udp_port()}"],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
