@@ -93,31 +93,34 @@ def pytest_addoption(parser):
 
 
 # --- scheduling over xdist workers (pyproject: --dist loadgroup --no-loadscope-reorder) ---------------
-#: Seconds of the longest tests and module fixtures on a quiet 2-core machine (rounded; nodeid
-#: prefixes): these start first, so no long test starts last and becomes the suite's tail. A test
-#: missing here only starts later; nothing depends on these numbers but the order.
+#: Seconds of the longest tests and module fixtures on a quiet 2-core machine (rounded; per file, by
+#: test name prefix): these start first, so no long test starts last and becomes the suite's tail.
+#: A test missing here only starts later; nothing depends on these numbers but the order.
 LONG_FIRST = {
-    "test_bench_paper.py::test_a_process_pool": 16, "test_bench_paper.py::test_a_dask": 6,
-    "test_bench_paper.py::test_another_seed": 8, "test_bench_paper.py::test_processes_fly": 12,
-    "test_bench_paper.py::test_quick_writes": 13,
-    "test_reliability.py::test_a_short_soak": 27, "test_reliability.py::test_flights_reach_the_goal": 16,
-    "test_reliability.py::test_a_full_parameter_fetch": 5, "test_reliability.py::test_a_second_auto": 5,
-    "test_restart.py::": 21, "test_faults.py::test_mission_upload_and_read_back": 15,
-    "test_companion_e2e.py::test_mission_reaches_the_goal": 10, "test_companion_e2e.py::test_adrc_overrides_stop": 14,
-    "test_companion_e2e.py::test_no_position_estimate": 8, "test_companion_e2e.py::test_gcs_mode_change": 5,
-    "test_companion_e2e.py::test_demo_prints": 7, "test_companion_e2e.py::test_user1_goal": 5,
-    "test_packaging.py::test_installed_demo": 16, "test_packaging.py::test_installed_bench": 9,
-    "test_packaging.py::test_the_installed_package": 6,
-    "test_fault_reports.py::test_demo_reports_an_emulator_killed": 12, "test_executor_adrc.py::test_a_full_mission": 10,
-    "test_campaign_processes.py::test_adrc_over_udp": 8, "test_campaign_processes.py::test_auto_over_udp": 5,
-    "test_link_cuts.py::test_an_autopilot_link_cut": 8, "test_executor_adrc.py::test_manual_control": 5,
-    "test_sitl_mavproxy.py::test_mavproxy_sets_mode": 5, "test_cli_plan.py::test_human_summary_and_plot": 4,
+    "test_bench_paper.py": {"test_a_process_pool": 16, "test_a_dask": 6, "test_another_seed": 8,
+                            "test_processes_fly": 12, "test_quick_writes": 13},
+    "test_reliability.py": {"test_a_short_soak": 18, "test_flights_reach_the_goal": 10,
+                            "test_a_full_parameter_fetch": 5, "test_a_second_auto": 4},
+    "test_restart.py": {"": 21},
+    "test_faults.py": {"test_mission_upload_and_read_back": 15},
+    "test_companion_e2e.py": {"test_mission_reaches_the_goal": 9, "test_adrc_overrides_stop": 14,
+                              "test_no_position_estimate": 6, "test_gcs_mode_change": 5, "test_demo_prints": 7,
+                              "test_user1_goal": 5},
+    "test_packaging.py": {"test_installed_demo": 16, "test_installed_bench": 9, "test_the_installed_package": 6},
+    "test_fault_reports.py": {"test_demo_reports_an_emulator_killed": 4},
+    "test_executor_adrc.py": {"test_a_full_mission": 10, "test_manual_control": 5},
+    "test_campaign_processes.py": {"test_adrc_over_udp": 8, "test_auto_over_udp": 5},
+    "test_signing.py": {"test_companion_and_emulator_with_one_key": 6, "test_emulator_with_a_key": 5,
+                        "test_setup_signing_turns": 4, "test_mavproxy_signing": 4},
+    "test_link_cuts.py": {"test_an_autopilot_link_cut": 8, "test_a_gcs_link_cut": 5},
+    "test_sitl_mavproxy.py": {"test_mavproxy_sets_mode": 5},
+    "test_recording_run.py": {"": 4},
 }
 
 
 def _weight(item) -> float:
-    nodeid = item.nodeid.split("/")[-1]
-    return next((s for prefix, s in LONG_FIRST.items() if nodeid.startswith(prefix)), 0.0)
+    tests = LONG_FIRST.get(item.path.name, {})
+    return next((s for prefix, s in tests.items() if item.name.startswith(prefix)), 0.0)
 
 
 #: Module fixtures that only write a small file: set up again on another worker they cost nothing,

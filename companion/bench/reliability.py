@@ -372,8 +372,8 @@ FLIGHT_SPEEDUP = {"auto": 10.0, "guided": 5.0, "adrc": 2.0}
 def flight_trial(execute: str, *, loss: float, seed: int = 0, faults=None, mission_timeout_s: float = 120.0,
                  mission: str | None = None) -> tuple[Row, dict]:
     """One flight of ``mission`` (default scene-2) with ``--execute execute`` and ``loss`` each way
-    between the companion and the emulator. Returns the row and {"report": MissionReport | None, "summary": emulator JSON,
-    "goal_distance_m": float | None, "companion": the Companion}."""
+    between the companion and the emulator. Returns the row and {"report": MissionReport | None,
+    "summary": emulator JSON, "goal_distance_m": float | None, "companion": the Companion}."""
     from companion.mission.spec import load_mission
     from companion.runtime import CompanionConfig
     from companion.testing.faults import FaultProxy
