@@ -15,7 +15,7 @@ from companion.mavlink.link import mavlink as M
 from companion.mavlink.param_fetch import ParamFetch
 from companion.vehicle_state import MODES
 
-SIMPLE = "missions/simple-20.toml"
+SCENE = "missions/scene-2.toml"  # 25 m through the door (simple-20: 71 m, the same two missions in 3x the steps)
 
 
 def _param_value(name: str, index: int, count: int = 3):
@@ -73,8 +73,8 @@ def test_flights_reach_the_goal_at_10_percent_loss_between_companion_and_autopil
 
 def test_a_second_auto_mission_after_one_that_ended_in_auto_is_flown():
     # ArduSub ignores DO_SET_MODE AUTO and MISSION_START while in AUTO: the executor must leave AUTO first.
-    route, spec = route_for(SIMPLE, auto_items=True)
-    ls = Lockstep(SIMPLE)
+    route, spec = route_for(SCENE, auto_items=True)
+    ls = Lockstep(SCENE)
     ls.origin = spec.origin
     settings = ExecutorSettings(mission_timeout_s=200.0)
     for n in range(2):
