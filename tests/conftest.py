@@ -92,7 +92,22 @@ def pytest_addoption(parser):
                      help="also run tests marked slow (e.g. every shipped mission flown in AUTO and GUIDED)")
 
 
-# --- scheduling over xdist workers (pyproject: --dist loadgroup --no-loadscope-reorder) ---------------
+# --- scheduling over xdist workers ------------------------------------------------------------------
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config):
+    """``-n N`` without ``--dist``: xdist's loadgroup in the order below (not its default "load"),
+    set here rather than in addopts so the suite still runs where pytest-xdist is absent."""
+    if getattr(config.option, "numprocesses", None) and config.option.dist == "no":
+        config.option.dist = "loadgroup"
+        config.option.loadscopereorder = False
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """(xdist controller) A worker parses the command line again: tell it that groups are on."""
+    node.workerinput["uw_loadgroup"] = node.config.option.dist == "loadgroup"
+
+
 #: Seconds of the longest tests and module fixtures on a quiet 2-core machine (rounded; per file, by
 #: test name prefix): these start first, so no long test starts last and becomes the suite's tail.
 #: A test missing here only starts later; nothing depends on these numbers but the order.
@@ -177,6 +192,8 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_configure(config):
+    if getattr(config, "workerinput", {}).get("uw_loadgroup"):
+        config.option.loadgroup = True  # the worker then sends each test's xdist_group
     config.addinivalue_line("markers", "slow: long-running; skipped unless pytest --slow")
     config.addinivalue_line("markers", "sitl_args(*flags): extra command-line flags for the sitl fixture")
     config.addinivalue_line("markers", "sitl_speedup(n): speed-up of the sitl fixture's emulator")
