@@ -21,20 +21,21 @@ import math
 from dataclasses import dataclass
 
 from sitl.autopilot.params import Params
-from sitl.geodesy import wrap_pi
 
 GRAVITY_CM_S2 = 980.665
 MAX_RATE_RAD_S = math.radians(90.0)
+_PI, _TWO_PI = math.pi, 2.0 * math.pi  # sitl.geodesy.wrap_pi's constants (inlined in the attitude loop)
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(kw_only=True, slots=True)
 class MotorCommand:
     """The six mixer inputs, each -1..1: roll/pitch/yaw torque (right-hand body FRD, yaw +1 clockwise),
-    throttle +1 ascend, forward +1 ahead, lateral +1 right."""
+    throttle +1 ascend, forward +1 ahead, lateral +1 right. Built every control step: a slots
+    class, not frozen (a frozen init costs twice as much); treat it as a value, never mutate it."""
 
     roll: float = 0.0
     pitch: float = 0.0
@@ -78,6 +79,10 @@ class Pid:
     :meth:`update_all` is AC_PID::update_all (target and measurement); :meth:`update` feeds a
     ready-made error (the target filter then does not apply).
     """
+
+    # Five of these run every control step: slots make their many attribute reads cheaper.
+    __slots__ = ("gains", "_alpha_dt", "_alpha_t", "_alpha_e", "_alpha_d", "_target", "_error", "_deriv",
+                 "integrator", "_primed")
 
     def __init__(self, gains: PidGains) -> None:
         self.gains = gains
@@ -161,13 +166,18 @@ class AttitudeController:
                yaw_rate_target_rad_s: float = 0.0, roll_rad: float, pitch_rad: float, yaw_rad: float,
                p_rad_s: float, q_rad_s: float, r_rad_s: float, dt: float) -> tuple[float, float, float]:
         """Returns (roll, pitch, yaw) commands -1..1. ``yaw_target_rad=None`` means rate control."""
-        roll_rate_t = clamp(self.ang_p[0] * wrap_pi(roll_target_rad - roll_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
-        pitch_rate_t = clamp(self.ang_p[1] * wrap_pi(pitch_target_rad - pitch_rad), -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+        # clamp() and wrap_pi() written out: the same operations, without six calls every step.
+        lim = MAX_RATE_RAD_S
+        kr, kp, ky = self.ang_p
+        t = kr * ((roll_target_rad - roll_rad + _PI) % _TWO_PI - _PI)
+        roll_rate_t = -lim if t < -lim else lim if t > lim else t
+        t = kp * ((pitch_target_rad - pitch_rad + _PI) % _TWO_PI - _PI)
+        pitch_rate_t = -lim if t < -lim else lim if t > lim else t
         if yaw_target_rad is None:
-            yaw_rate_t = yaw_rate_target_rad_s
+            t = yaw_rate_target_rad_s
         else:
-            yaw_rate_t = self.ang_p[2] * wrap_pi(yaw_target_rad - yaw_rad) + yaw_rate_target_rad_s
-        yaw_rate_t = clamp(yaw_rate_t, -MAX_RATE_RAD_S, MAX_RATE_RAD_S)
+            t = ky * ((yaw_target_rad - yaw_rad + _PI) % _TWO_PI - _PI) + yaw_rate_target_rad_s
+        yaw_rate_t = -lim if t < -lim else lim if t > lim else t
         return self.update_rates(roll_rate_t, pitch_rate_t, yaw_rate_t, p_rad_s, q_rad_s, r_rad_s, dt)
 
     def update_rates(self, p_target: float, q_target: float, r_target: float, p_rad_s: float, q_rad_s: float,
@@ -196,7 +206,7 @@ class DepthController:
                speed_dn_cm_s: float | None = None) -> float:
         """Hold ``target_depth_m`` (with ``climb_rate_cm_s`` as feed-forward), or, when it is None,
         track the climb rate ``climb_rate_cm_s`` (up positive)."""
-        p = self.params
+        p = self.params.values
         up = speed_up_cm_s if speed_up_cm_s is not None else p["PILOT_SPEED_UP"]
         dn = speed_dn_cm_s if speed_dn_cm_s is not None else (p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"])
         if target_depth_m is None:
@@ -237,7 +247,7 @@ class HorizontalController:
                vel_ff_ne_m_s: tuple[float, float] = (0.0, 0.0), speed_max_cm_s: float | None = None
                ) -> tuple[float, float]:
         """Returns (forward, lateral). With ``target_ne_m=None`` only the velocity ``vel_ff_ne_m_s`` is tracked."""
-        p = self.params
+        p = self.params.values
         vmax = speed_max_cm_s if speed_max_cm_s is not None else p["WPNAV_SPEED"]
         vn_t = vel_ff_ne_m_s[0] * 100.0
         ve_t = vel_ff_ne_m_s[1] * 100.0
