@@ -170,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
+    connected = False
     try:
         if args.wait_for_connection:
             connected = server.wait_for_connection()
@@ -191,6 +192,12 @@ def main(argv: list[str] | None = None) -> int:
     summary["rejected"] = {**emulator.link.rejected, "mission_items": emulator.link.missions.rejected_items}
     if emulator.recorder is not None:
         emulator.recorder.close(summary)
+        if not connected and emulator.recorder.path is not None:
+            # Stopped while still waiting (the launcher's plan failed): the vehicle never ran, so
+            # the ground-truth log would hold nothing but its header; leave no empty log behind.
+            emulator.recorder.path.unlink(missing_ok=True)
+            print(f"companion-sitl: stopped before any connection: no ground-truth log kept "
+                  f"({emulator.recorder.path.name})", file=sys.stderr, flush=True)
     if args.summary is not None:
         _write_summary(args.summary, summary)
     print(json.dumps(summary), flush=True)

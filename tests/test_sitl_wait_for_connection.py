@@ -48,3 +48,19 @@ def test_a_stop_request_ends_the_wait(server):
     server.stop_requested = True
     assert server.wait_for_connection() is False
     assert server.emu.time_s == 0.0
+
+
+def test_an_emulator_stopped_before_any_connection_keeps_no_empty_truth_log(tmp_path):
+    # companion demo starts the emulator, then plans: a failed plan stops it while it still waits.
+    from companion.mavlink.ports import free_udp_port
+    from sitl.launch import EmulatorProcess
+
+    emulator = EmulatorProcess("--wait-for-connection", "--log-dir", str(tmp_path), port=free_udp_port(),
+                               speedup="max")
+    try:
+        assert emulator.wait_started(timeout_s=60.0) is not None, emulator.stderr
+    finally:
+        summary = emulator.stop()
+    assert summary is not None and summary["time_s"] == 0.0  # it never ran
+    assert list(tmp_path.iterdir()) == []
+    assert "stopped before any connection: no ground-truth log kept" in emulator.stderr
