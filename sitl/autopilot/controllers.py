@@ -81,11 +81,12 @@ class Pid:
     """
 
     # Five of these run every control step: slots make their many attribute reads cheaper.
-    __slots__ = ("gains", "_alpha_dt", "_alpha_t", "_alpha_e", "_alpha_d", "_target", "_error", "_deriv",
-                 "integrator", "_primed")
+    __slots__ = ("gains", "_kp", "_ki", "_kd", "_ff", "_imax", "_alpha_dt", "_alpha_t", "_alpha_e", "_alpha_d",
+                 "_target", "_error", "_deriv", "integrator", "_primed")
 
     def __init__(self, gains: PidGains) -> None:
-        self.gains = gains
+        self.gains = gains  # fixed for this Pid (the controllers' rebuild() makes new ones)
+        self._kp, self._ki, self._kd, self._ff, self._imax = gains.kp, gains.ki, gains.kd, gains.ff, gains.imax
         self._alpha_dt = -1.0  # the filter gains below are for this dt (the control period is fixed)
         self._alpha_t = self._alpha_e = self._alpha_d = 1.0
         self.reset()
@@ -106,38 +107,54 @@ class Pid:
 
     def update_all(self, target: float, measurement: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on ``target`` and ``measurement`` (same units), as AC_PID::update_all."""
-        if dt > 0.0:
-            if not self._primed:
-                self._target = target
-            else:
-                if dt != self._alpha_dt:
-                    self._alphas(dt)
-                self._target += self._alpha_t * (target - self._target)
-        return self._step(self._target - measurement, dt, freeze_integrator) + self.gains.ff * self._target
+        if dt <= 0.0:
+            return self._step(self._target - measurement, dt, freeze_integrator) + self._ff * self._target
+        # _step written out (three of these run every control step): the same operations in the same order.
+        if dt != self._alpha_dt:
+            self._alphas(dt)
+        if not self._primed:
+            self._target = target
+            error = target - measurement
+            self._error = error
+            self._primed = True
+        else:
+            target = self._target = self._target + self._alpha_t * (target - self._target)
+            error = target - measurement
+        previous = self._error
+        err = self._error = previous + self._alpha_e * (error - previous)
+        kd = self._kd
+        if kd:
+            self._deriv += self._alpha_d * ((err - previous) / dt - self._deriv)
+        ki = self._ki
+        if ki and not freeze_integrator:
+            i = self.integrator + ki * err * dt
+            lim = self._imax
+            self.integrator = -lim if i < -lim else lim if i > lim else i
+        return self._kp * err + self.integrator + kd * self._deriv + self._ff * target
 
     def update(self, error: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on an error (target - measurement)."""
         return self._step(error, dt, freeze_integrator)
 
     def _step(self, error: float, dt: float, freeze_integrator: bool) -> float:
-        g = self.gains
         if dt <= 0.0:
-            return g.kp * self._error + self.integrator + g.kd * self._deriv
+            return self._kp * self._error + self.integrator + self._kd * self._deriv
         if not self._primed:
             self._error = error
             self._primed = True
         if dt != self._alpha_dt:
             self._alphas(dt)
         previous = self._error
-        self._error += self._alpha_e * (error - self._error)
-        if g.kd:
-            raw_d = (self._error - previous) / dt
-            self._deriv += self._alpha_d * (raw_d - self._deriv)
-        if g.ki and not freeze_integrator:
-            i = self.integrator + g.ki * self._error * dt
-            lim = g.imax
+        err = self._error = previous + self._alpha_e * (error - previous)
+        kd = self._kd
+        if kd:
+            self._deriv += self._alpha_d * ((err - previous) / dt - self._deriv)
+        ki = self._ki
+        if ki and not freeze_integrator:
+            i = self.integrator + ki * err * dt
+            lim = self._imax
             self.integrator = -lim if i < -lim else lim if i > lim else i
-        return g.kp * self._error + self.integrator + g.kd * self._deriv
+        return self._kp * err + self.integrator + kd * self._deriv
 
 
 class AttitudeController:
@@ -184,9 +201,12 @@ class AttitudeController:
                      r_rad_s: float, dt: float) -> tuple[float, float, float]:
         # AC_AttitudeControl_Sub::rate_controller_run: the rate *target* is filtered (FLTT), the
         # gyro goes into the error unfiltered, so the loop sees no extra lag on the measurement.
-        out = (self.rate[0].update_all(p_target, p_rad_s, dt), self.rate[1].update_all(q_target, q_rad_s, dt),
-               self.rate[2].update_all(r_target, r_rad_s, dt))
-        return clamp(out[0], -1.0, 1.0), clamp(out[1], -1.0, 1.0), clamp(out[2], -1.0, 1.0)
+        rp, rq, rr = self.rate
+        p = rp.update_all(p_target, p_rad_s, dt)
+        q = rq.update_all(q_target, q_rad_s, dt)
+        r = rr.update_all(r_target, r_rad_s, dt)
+        return (-1.0 if p < -1.0 else 1.0 if p > 1.0 else p, -1.0 if q < -1.0 else 1.0 if q > 1.0 else q,
+                -1.0 if r < -1.0 else 1.0 if r > 1.0 else r)
 
 
 class DepthController:
@@ -262,8 +282,8 @@ class HorizontalController:
         # Anti-windup as AC_PID_2D's limit flag: while the thrusters were saturated last period the
         # integrator holds, so a vehicle asked for more than its top speed does not carry a wound-up
         # push through the next corner.
-        an = self.vel_n.update(vn_t - vel_ne_m_s[0] * 100.0, dt, freeze_integrator=self.saturated)
-        ae = self.vel_e.update(ve_t - vel_ne_m_s[1] * 100.0, dt, freeze_integrator=self.saturated)
+        an = self.vel_n._step(vn_t - vel_ne_m_s[0] * 100.0, dt, self.saturated)
+        ae = self.vel_e._step(ve_t - vel_ne_m_s[1] * 100.0, dt, self.saturated)
         # Velocity feed-forward (AC_PID_2D's FF, PSC_VELXY_FF): the thrust that holds the target speed
         # against drag turns with the target velocity, instead of living in the NE integrator, which
         # would keep pushing the old way through every corner.
