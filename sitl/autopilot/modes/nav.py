@@ -95,21 +95,27 @@ class NavMode(Mode):
         self.depth_target_m = self.ctx.clamp_depth(e.depth_m)
 
     def _nav_update(self, dt: float) -> MotorCommand:
+        # Every control step of AUTO and GUIDED: the controllers are called directly (what _xy_to and
+        # _attitude do, without their extra call per step), the estimate's fields read once.
         ctx, e, p = self.ctx, self.ctx.est, self.ctx.params.values
+        north, east, depth, yaw = e.north_m, e.east_m, e.depth_m, e.yaw_rad
+        ne, vel = (north, east), (e.vn_m_s, e.ve_m_s)
         if self.nav_active:
-            t = ctx.nav.update(e.north_m, e.east_m, e.depth_m)
+            t = ctx.nav.update(north, east, depth)
             self.last_nav = t
             if self.fixed_yaw is not None:
                 self.yaw_target = self.fixed_yaw
             elif t.horizontal_distance_m > YAW_TO_TARGET_MIN_M:
                 self.yaw_target = t.bearing_rad
-            fwd, lat = self._xy_to((t.north_m, t.east_m), dt, vel_ff=(t.vn_ff_m_s, t.ve_ff_m_s),
-                                   speed_max_cm_s=ctx.wp_speed_cm_s * 1.5)
-            thr = ctx.zc.update(target_depth_m=t.depth_m, depth_m=e.depth_m, down_speed_m_s=e.vd_m_s, dt=dt,
-                                speed_up_cm_s=p["WPNAV_SPEED_UP"], speed_dn_cm_s=p["WPNAV_SPEED_DN"])
+            fwd, lat = ctx.xy.update(target_ne_m=(t.north_m, t.east_m), ne_m=ne, vel_ne_m_s=vel, yaw_rad=yaw, dt=dt,
+                                     vel_ff_ne_m_s=(t.vn_ff_m_s, t.ve_ff_m_s), speed_max_cm_s=ctx.wp_speed_cm_s * 1.5)
+            depth_target = t.depth_m
         else:
-            fwd, lat = self._xy_to(self.xy_target, dt)
-            thr = ctx.zc.update(target_depth_m=self.depth_target_m, depth_m=e.depth_m, down_speed_m_s=e.vd_m_s,
-                                dt=dt, speed_up_cm_s=p["WPNAV_SPEED_UP"], speed_dn_cm_s=p["WPNAV_SPEED_DN"])
-        r, pi, y = self._attitude(0.0, 0.0, self.yaw_target, 0.0, dt)
+            fwd, lat = ctx.xy.update(target_ne_m=self.xy_target, ne_m=ne, vel_ne_m_s=vel, yaw_rad=yaw, dt=dt)
+            depth_target = self.depth_target_m
+        thr = ctx.zc.update(target_depth_m=depth_target, depth_m=depth, down_speed_m_s=e.vd_m_s, dt=dt,
+                            speed_up_cm_s=p["WPNAV_SPEED_UP"], speed_dn_cm_s=p["WPNAV_SPEED_DN"])
+        r, pi, y = ctx.att.update(roll_target_rad=0.0, pitch_target_rad=0.0, yaw_target_rad=self.yaw_target,
+                                  roll_rad=e.roll_rad, pitch_rad=e.pitch_rad, yaw_rad=yaw, p_rad_s=e.p_rad_s,
+                                  q_rad_s=e.q_rad_s, r_rad_s=e.r_rad_s, dt=dt)
         return MotorCommand(roll=r, pitch=pi, yaw=y, throttle=thr, forward=fwd, lateral=lat)
