@@ -63,6 +63,11 @@ class EventSink:
         """Queue a STATUSTEXT (the interface truncates it to MAVLink's 50 characters)."""
         self._events.append(StatusText(severity, text))
 
+    @property
+    def pending(self) -> bool:
+        """Whether any event is queued."""
+        return bool(self._events)
+
     def drain(self) -> list[Event]:
         out, self._events = self._events, []
         return out

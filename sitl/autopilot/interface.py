@@ -85,13 +85,16 @@ class MavlinkInterface:
         """Per control step: mission timeouts, parameter streaming, due telemetry, queued texts."""
         ap = self.ap
         out = self.missions.tick(now_s)
-        for _ in range(min(PARAMS_PER_TICK, len(self._param_queue))):
-            out.append(self._param_value(ap.params.name_at(self._param_queue.pop(0))))
+        queue = self._param_queue
+        if queue:
+            for _ in range(min(PARAMS_PER_TICK, len(queue))):
+                out.append(self._param_value(ap.params.name_at(queue.pop(0))))
         for mid in self.streams.due(now_s):
             msg = self.build(mid, now_s)
             if msg is not None:
                 out.append(msg)
-        out.extend(self.drain())
+        if ap.events.pending:  # most steps queue no event: no empty drain
+            out.extend(self.drain())
         return out
 
     def drain(self) -> list[Message]:

@@ -114,7 +114,9 @@ class StreamScheduler:
 
     def due(self, now_s: float) -> list[int]:
         """Message ids to send now (each at most once per call), in a stable order."""
-        intervals = self._schedule()
+        intervals = self._intervals  # the cached schedule read directly: most steps have nothing due
+        if intervals is None:
+            intervals = self._schedule()
         if now_s < self._earliest:
             return []
         out = []
