@@ -135,9 +135,21 @@ def test_mode_refused_without_text_names_the_mav_result():
 def test_no_ack_at_all_is_retried_then_reported():
     s = Scripted()
     ex = _guided(s, _route())
-    s.advance(5.0)
-    assert len(commands_in(s.sent, M.MAV_CMD_DO_SET_MODE)) == 3
+    s.advance(8.0)
+    assert len(commands_in(s.sent, M.MAV_CMD_DO_SET_MODE)) == 5
     assert ex.outcome.reason == "autopilot refused GUIDED: no COMMAND_ACK" and ex.outcome.result.result is None
+
+
+def test_a_mode_change_shown_by_the_heartbeat_counts_when_its_ack_is_lost():
+    s = Scripted()
+    ex = _guided(s, _route())
+    s.heartbeat(MODES["GUIDED"])  # no COMMAND_ACK: the HEARTBEAT is the truth (as QGC and MAVProxy take it)
+    s.ack(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_ACCEPTED)
+    s.heartbeat(MODES["GUIDED"], armed=True)  # nor for arming
+    s.advance(0.5)
+    assert not ex.done and ex.setpoints_sent >= 1
+    assert len(commands_in(s.sent, M.MAV_CMD_DO_SET_MODE)) == 1
+    assert len(commands_in(s.sent, M.MAV_CMD_COMPONENT_ARM_DISARM)) == 1
 
 
 def test_mode_change_by_a_gcs_stops_the_setpoints_at_once():
@@ -256,7 +268,7 @@ def test_the_requested_modes_heartbeat_overtaking_its_ack_is_not_a_takeover():
     ex = HoldExecutor(s.state)
     ex.expected_mode = MODES["GUIDED"]  # as after a flight
     s.start(ex)
-    s.heartbeat(MODES["POSHOLD"], armed=True)  # before the ACK
-    assert not ex.done
-    s.ack(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_ACCEPTED)
+    s.heartbeat(MODES["POSHOLD"], armed=True)  # before the ACK: it confirms the mode, no takeover
     assert ex.done and ex.outcome.success
+    s.ack(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_ACCEPTED)  # the late ACK changes nothing
+    assert ex.outcome.success

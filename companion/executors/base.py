@@ -215,11 +215,17 @@ class Executor:
     def sleep(self, seconds: float) -> Generator[Wait, bool, None]:
         yield Wait(lambda: False, seconds)
 
-    def command(self, cmd: int, *params: float, retries: int | None = None) -> Generator[Wait, bool, CommandResult]:
-        """COMMAND_LONG to the autopilot; the result carries the MAV_RESULT (None: no ACK)."""
+    def command(self, cmd: int, *params: float, retries: int | None = None,
+                done: Callable[[], bool] | None = None) -> Generator[Wait, bool, CommandResult]:
+        """COMMAND_LONG to the autopilot; the result carries the MAV_RESULT (None: no ACK).
+        ``done``: the command's effect is visible (in the HEARTBEAT): accepted even if every ACK is lost."""
         pending, msgs = self.commands.send(cmd, *params, now=self.now, retries=retries)
         self.emit(*msgs)
-        yield Wait(lambda: pending.done)
+        if done is None:
+            yield Wait(lambda: pending.done)
+        else:
+            yield Wait(lambda: pending.done or done())
+            self.commands.settle(pending)  # no-op when the ACK came first
         return pending.result
 
     def set_mode(self, name: str) -> Generator[Wait, bool, bool]:
@@ -228,7 +234,10 @@ class Executor:
         mode = MODES[name]
         t0 = self.now
         self._requested_mode = mode  # its heartbeat may overtake the ACK: not a takeover
-        result = yield from self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+        # A HEARTBEAT that changes custom_mode to it confirms it even when every COMMAND_ACK was lost.
+        before = self.state.custom_mode
+        result = yield from self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode,
+                                         done=lambda: before != mode and self.state.custom_mode == mode)
         if not result.accepted:
             yield from self.sleep(0.1)  # the reason (STATUSTEXT) may trail the ACK
             why = self.state.recent_text(t0 - 0.5, "Mode change failed") or result.name
@@ -240,7 +249,8 @@ class Executor:
         if self.state.armed:
             return
         t0 = self.now
-        result = yield from self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        result = yield from self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1,
+                                         done=lambda: self.state.armed)
         if not result.accepted:
             yield from self.sleep(0.1)
             why = self.state.recent_text(t0 - 0.5, "PreArm", "Arm") or result.name

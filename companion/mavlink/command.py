@@ -17,7 +17,10 @@ from dataclasses import dataclass
 from companion.mavlink.link import mavlink
 
 TIMEOUT_S = 1.5
-RETRIES = 2  # resends after the first try: 3 attempts, 4.5 s in all
+#: Resends after the first try: 5 attempts, 7.5 s in all. An attempt fails when the command or its ACK
+#: is lost; at 10 % loss each way that is 1 - 0.9**2 = 0.19, so all 5 fail with 0.19**5 = 2.5e-4
+#: (3 attempts: 6.9e-3, which a test flight with its few commands hit about once in 50).
+RETRIES = 4
 
 
 def result_name(result: int | None) -> str:
@@ -135,6 +138,15 @@ class CommandClient:
             pending.deadline = now + pending.timeout_s
             out.append(pending.msg)
         return out
+
+    def settle(self, pending: PendingCommand) -> None:
+        """End ``pending`` as ACCEPTED without its ACK: the caller saw the command's effect (the
+        HEARTBEAT shows the mode or the arming), which is the truth QGC and MAVProxy go by."""
+        if pending.done:
+            return
+        self._pending.pop(pending.command, None)
+        pending.result = CommandResult(command=pending.command, result=mavlink.MAV_RESULT_ACCEPTED,
+                                       attempts=pending.attempts)
 
     def cancel_all(self) -> None:
         for command, pending in list(self._pending.items()):
