@@ -5,7 +5,9 @@ now, with the argument types an emulator start uses, so its first start only loa
 installs the rest of the project: the ~3 s of CPU a fresh install's first emulator start spends
 compiling moves onto the core pip leaves idle. It needs only numpy, scipy and numba (and our own
 sources on the path). The kernels are the ones a real start compiles: the physics step (through a
-real :class:`Simulation` with a world that has an obstacle), the clearance search and the 6-DOF mixer.
+real :class:`Simulation` with a world that has an obstacle), the clearance search, the 6-DOF mixer
+and the autopilot's controllers (:mod:`sitl.autopilot.control_kernel`, built at import: their
+signatures are explicit).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 def warm_up() -> None:
     """Build what an emulator start builds that calls a compiled kernel (nothing is kept)."""
+    import sitl.autopilot.control_kernel  # noqa: F401  (compiles or loads the controllers' kernels)
     from companion.planning.grid import GridMap
     from sitl.autopilot.motors import make_mixer
     from sitl.environment import EnvironmentParams, World

@@ -10,6 +10,9 @@ Depth is metres positive down, time seconds since boot, speeds cm/s as ArduPilot
 
 from __future__ import annotations
 
+import numpy as np
+
+from sitl.autopilot import control_kernel as K
 from sitl.autopilot.controllers import AttitudeController, DepthController, HorizontalController
 from sitl.autopilot.events import EventSink
 from sitl.autopilot.navigation import WaypointNav
@@ -19,7 +22,9 @@ from sitl.autopilot.state import Estimate, GuidedTarget, PilotInput
 
 class ModeContext:
     """Everything a mode may use. ``wp_speed_cm_s`` is the current waypoint speed (WPNAV_SPEED or
-    the last DO_CHANGE_SPEED)."""
+    the last DO_CHANGE_SPEED). ``block`` holds the navigator's and the controllers' arrays side by
+    side (layout ``control_kernel.B_*``), so AUTO/GUIDED's waypoint step passes one array, and
+    ``block_out`` is the view of that step's results (O_*)."""
 
     def __init__(self, params: Params, *, est: Estimate, pilot: PilotInput, guided: GuidedTarget,
                  events: EventSink) -> None:
@@ -29,10 +34,12 @@ class ModeContext:
         self.guided = guided
         self.events = events
         self.now_s = 0.0
-        self.att = AttitudeController(params)
-        self.zc = DepthController(params)
-        self.xy = HorizontalController(params)
-        self.nav = WaypointNav()
+        b = self.block = np.zeros(K.B_SIZE)
+        self.att = AttitudeController(params, slots=b[K.B_ATT:K.B_ATT + K.A_SIZE])
+        self.zc = DepthController(params, slots=b[K.B_ZC:K.B_ZC + K.Z_SIZE])
+        self.xy = HorizontalController(params, slots=b[K.B_XY:K.B_XY + K.X_SIZE])
+        self.nav = WaypointNav(slots=b[K.B_NAV:K.B_NAV + K.N_SIZE])
+        self.block_out = b[K.B_OUT:K.B_OUT + K.O_SIZE]
         self.wp_speed_cm_s: float = params["WPNAV_SPEED"]
 
     @property

@@ -13,18 +13,24 @@ Structure follows ArduPilot:
   ArduSub's ``translate_wpnav_rp`` does.
 
 Pure: every controller takes dt (s) from the caller; gains come from a :class:`Params` table.
+The arithmetic is compiled (:mod:`sitl.autopilot.control_kernel`): each controller keeps its gains,
+filter states and the parameters it reads every step in a float64 array, which AUTO/GUIDED's
+one-call waypoint step (:func:`~sitl.autopilot.control_kernel.nav_step`) works on as well.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from sitl.autopilot.params import Params
+import numpy as np
 
-GRAVITY_CM_S2 = 980.665
-MAX_RATE_RAD_S = math.radians(90.0)
-_PI, _TWO_PI = math.pi, 2.0 * math.pi  # sitl.geodesy.wrap_pi's constants (inlined in the attitude loop)
+from sitl.autopilot import control_kernel as K
+from sitl.autopilot.control_kernel import GRAVITY_CM_S2, MAX_RATE_RAD_S
+from sitl.autopilot.params import Params
+from sitl.autopilot.slots import Slot
+
+__all__ = ["GRAVITY_CM_S2", "MAX_RATE_RAD_S", "NEUTRAL", "AttitudeController", "DepthController",
+           "HorizontalController", "MotorCommand", "Pid", "PidGains", "clamp"]
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
@@ -66,114 +72,84 @@ class PidGains:
     filt_d_hz: float = 0.0
 
 
-def _lowpass_alpha(cutoff_hz: float, dt: float) -> float:
-    if cutoff_hz <= 0.0:
-        return 1.0
-    rc = 1.0 / (2.0 * math.pi * cutoff_hz)
-    return dt / (dt + rc)
-
-
 class Pid:
     """A step PID like ArduPilot's AC_PID: target filter, error filter, D filter, integrator clamp.
 
     :meth:`update_all` is AC_PID::update_all (target and measurement); :meth:`update` feeds a
-    ready-made error (the target filter then does not apply).
+    ready-made error (the target filter then does not apply). Gains and state live in
+    ``slots[offset:offset + PID_SIZE]`` (layout ``control_kernel.PID_*``): the owning controller's
+    array, or an array of its own.
     """
 
-    # Five of these run every control step: slots make their many attribute reads cheaper.
-    __slots__ = ("gains", "_kp", "_ki", "_kd", "_ff", "_imax", "_alpha_dt", "_alpha_t", "_alpha_e", "_alpha_d",
-                 "_target", "_error", "_deriv", "integrator", "_primed")
+    __slots__ = ("gains", "_s", "_o")
 
-    def __init__(self, gains: PidGains) -> None:
+    def __init__(self, gains: PidGains, *, slots: np.ndarray | None = None, offset: int = 0) -> None:
         self.gains = gains  # fixed for this Pid (the controllers' rebuild() makes new ones)
-        self._kp, self._ki, self._kd, self._ff, self._imax = gains.kp, gains.ki, gains.kd, gains.ff, gains.imax
-        self._alpha_dt = -1.0  # the filter gains below are for this dt (the control period is fixed)
-        self._alpha_t = self._alpha_e = self._alpha_d = 1.0
+        if slots is None:
+            slots, offset = np.zeros(K.PID_SIZE), 0
+        self._s, self._o = slots, offset
+        o = offset
+        slots[o + K.PID_KP], slots[o + K.PID_KI], slots[o + K.PID_KD] = gains.kp, gains.ki, gains.kd
+        slots[o + K.PID_FF], slots[o + K.PID_IMAX] = gains.ff, gains.imax
+        slots[o + K.PID_FLTT], slots[o + K.PID_FLTE] = gains.filt_t_hz, gains.filt_e_hz
+        slots[o + K.PID_FLTD] = gains.filt_d_hz
         self.reset()
 
-    def _alphas(self, dt: float) -> None:
-        g = self.gains
-        self._alpha_t = _lowpass_alpha(g.filt_t_hz, dt)
-        self._alpha_e = _lowpass_alpha(g.filt_e_hz, dt)
-        self._alpha_d = _lowpass_alpha(g.filt_d_hz, dt)
-        self._alpha_dt = dt
+    @property
+    def integrator(self) -> float:
+        """The integrator's value (output units)."""
+        return float(self._s[self._o + K.PID_INTEG])
 
     def reset(self) -> None:
-        self._target = 0.0
-        self._error = 0.0
-        self._deriv = 0.0
-        self.integrator = 0.0
-        self._primed = False
+        o = self._o
+        self._s[o + K.PID_TARGET:o + K.PID_SIZE] = 0.0  # target, error, derivative, integrator, primed
 
     def update_all(self, target: float, measurement: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on ``target`` and ``measurement`` (same units), as AC_PID::update_all."""
-        if dt <= 0.0:
-            return self._step(self._target - measurement, dt, freeze_integrator) + self._ff * self._target
-        # _step written out (three of these run every control step): the same operations in the same order.
-        if dt != self._alpha_dt:
-            self._alphas(dt)
-        if not self._primed:
-            self._target = target
-            error = target - measurement
-            self._error = error
-            self._primed = True
-        else:
-            target = self._target = self._target + self._alpha_t * (target - self._target)
-            error = target - measurement
-        previous = self._error
-        err = self._error = previous + self._alpha_e * (error - previous)
-        kd = self._kd
-        if kd:
-            self._deriv += self._alpha_d * ((err - previous) / dt - self._deriv)
-        ki = self._ki
-        if ki and not freeze_integrator:
-            i = self.integrator + ki * err * dt
-            lim = self._imax
-            self.integrator = -lim if i < -lim else lim if i > lim else i
-        return self._kp * err + self.integrator + kd * self._deriv + self._ff * target
+        return K.pid_update_all(self._s, self._o, target, measurement, dt, freeze_integrator)
 
     def update(self, error: float, dt: float, *, freeze_integrator: bool = False) -> float:
         """One step on an error (target - measurement)."""
-        return self._step(error, dt, freeze_integrator)
+        return K.pid_step(self._s, self._o, error, dt, freeze_integrator)
 
-    def _step(self, error: float, dt: float, freeze_integrator: bool) -> float:
-        if dt <= 0.0:
-            return self._kp * self._error + self.integrator + self._kd * self._deriv
-        if not self._primed:
-            self._error = error
-            self._primed = True
-        if dt != self._alpha_dt:
-            self._alphas(dt)
-        previous = self._error
-        err = self._error = previous + self._alpha_e * (error - previous)
-        kd = self._kd
-        if kd:
-            self._deriv += self._alpha_d * ((err - previous) / dt - self._deriv)
-        ki = self._ki
-        if ki and not freeze_integrator:
-            i = self.integrator + ki * err * dt
-            lim = self._imax
-            self.integrator = -lim if i < -lim else lim if i > lim else i
-        return self._kp * err + self.integrator + kd * self._deriv
+
+def _mirror(params: Params, slots: np.ndarray, names: dict[str, int]) -> None:
+    """Keep ``slots[names[n]]`` equal to parameter ``n``: copied now and at every ``params.set``
+    (its listeners), so the compiled step reads each value as live as a table lookup every step."""
+    values = params.values
+    for name, index in names.items():
+        slots[index] = values[name]
+
+    def changed(name: str, value: float) -> None:
+        index = names.get(name)
+        if index is not None:
+            slots[index] = value
+
+    params.subscribe(changed)
 
 
 class AttitudeController:
-    """Angle P -> body-rate PID for roll, pitch and yaw. Angles in rad, rates in rad/s (FRD body)."""
+    """Angle P -> body-rate PID for roll, pitch and yaw. Angles in rad, rates in rad/s (FRD body).
 
-    def __init__(self, params: Params) -> None:
+    Gains (ATC_*) are taken at :meth:`rebuild`; they and the rate PIDs' states live in ``slots``
+    (``control_kernel.A_SIZE`` values; a fresh array when not given)."""
+
+    def __init__(self, params: Params, *, slots: np.ndarray | None = None) -> None:
         self.params = params
+        self.slots = slots if slots is not None else np.zeros(K.A_SIZE)
         self.rebuild()
 
     def rebuild(self) -> None:
         p = self.params
         self.ang_p = (p["ATC_ANG_RLL_P"], p["ATC_ANG_PIT_P"], p["ATC_ANG_YAW_P"])
+        self.slots[K.A_ANG_P:K.A_ANG_P + 3] = self.ang_p
         self.rate = []
-        for axis in ("RLL", "PIT", "YAW"):
+        for k, axis in enumerate(("RLL", "PIT", "YAW")):
             pre = f"ATC_RAT_{axis}_"
             gains = PidGains(kp=p[pre + "P"], ki=p[pre + "I"], kd=p[pre + "D"], ff=p[pre + "FF"],
                              imax=p[pre + "IMAX"], filt_t_hz=p[pre + "FLTT"], filt_e_hz=p[pre + "FLTE"],
                              filt_d_hz=p[pre + "FLTD"])
-            self.rate.append(Pid(gains))
+            self.rate.append(Pid(gains, slots=self.slots, offset=K.A_RATE + k * K.PID_SIZE))
 
     def reset(self) -> None:
         for pid in self.rate:
@@ -183,119 +159,85 @@ class AttitudeController:
                yaw_rate_target_rad_s: float = 0.0, roll_rad: float, pitch_rad: float, yaw_rad: float,
                p_rad_s: float, q_rad_s: float, r_rad_s: float, dt: float) -> tuple[float, float, float]:
         """Returns (roll, pitch, yaw) commands -1..1. ``yaw_target_rad=None`` means rate control."""
-        # clamp() and wrap_pi() written out: the same operations, without six calls every step.
-        lim = MAX_RATE_RAD_S
-        kr, kp, ky = self.ang_p
-        t = kr * ((roll_target_rad - roll_rad + _PI) % _TWO_PI - _PI)
-        roll_rate_t = -lim if t < -lim else lim if t > lim else t
-        t = kp * ((pitch_target_rad - pitch_rad + _PI) % _TWO_PI - _PI)
-        pitch_rate_t = -lim if t < -lim else lim if t > lim else t
-        if yaw_target_rad is None:
-            t = yaw_rate_target_rad_s
-        else:
-            t = ky * ((yaw_target_rad - yaw_rad + _PI) % _TWO_PI - _PI) + yaw_rate_target_rad_s
-        yaw_rate_t = -lim if t < -lim else lim if t > lim else t
-        return self.update_rates(roll_rate_t, pitch_rate_t, yaw_rate_t, p_rad_s, q_rad_s, r_rad_s, dt)
+        has_yaw = yaw_target_rad is not None
+        return K.attitude(self.slots, roll_target_rad, pitch_target_rad, has_yaw, yaw_target_rad if has_yaw else 0.0,
+                          yaw_rate_target_rad_s, roll_rad, pitch_rad, yaw_rad, p_rad_s, q_rad_s, r_rad_s, dt)
 
     def update_rates(self, p_target: float, q_target: float, r_target: float, p_rad_s: float, q_rad_s: float,
                      r_rad_s: float, dt: float) -> tuple[float, float, float]:
-        # AC_AttitudeControl_Sub::rate_controller_run: the rate *target* is filtered (FLTT), the
-        # gyro goes into the error unfiltered, so the loop sees no extra lag on the measurement.
-        rp, rq, rr = self.rate
-        p = rp.update_all(p_target, p_rad_s, dt)
-        q = rq.update_all(q_target, q_rad_s, dt)
-        r = rr.update_all(r_target, r_rad_s, dt)
-        return (-1.0 if p < -1.0 else 1.0 if p > 1.0 else p, -1.0 if q < -1.0 else 1.0 if q > 1.0 else q,
-                -1.0 if r < -1.0 else 1.0 if r > 1.0 else r)
+        """Body-rate targets (rad/s) -> (roll, pitch, yaw) commands -1..1 (the rate loop alone)."""
+        return K.attitude_rates(self.slots, p_target, q_target, r_target, p_rad_s, q_rad_s, r_rad_s, dt)
 
 
 class DepthController:
-    """Depth (m, positive down) -> throttle (-1..1, +1 ascend), ArduSub PSC z in cm, up positive."""
+    """Depth (m, positive down) -> throttle (-1..1, +1 ascend), ArduSub PSC z in cm, up positive.
 
-    def __init__(self, params: Params) -> None:
+    PSC_POSZ_P, PSC_VELZ_P and PSC_ACCZ_* are read every step (mirrored into ``slots``,
+    ``control_kernel.Z_SIZE`` values, with the integrator and the last climb target)."""
+
+    def __init__(self, params: Params, *, slots: np.ndarray | None = None) -> None:
         self.params = params
-        self.integrator = 0.0
-        self.climb_target_cm_s = 0.0
+        self.slots = slots if slots is not None else np.zeros(K.Z_SIZE)
+        _mirror(params, self.slots, K.Z_PARAMS)
+        self.reset()
+
+    integrator = Slot(K.Z_INTEG, "The acceleration integrator (throttle units).")
+    climb_target_cm_s = Slot(K.Z_CLIMB_T, "The last step's climb-rate target (cm/s, up positive).")
 
     def reset(self) -> None:
-        self.integrator = 0.0
-        self.climb_target_cm_s = 0.0
+        self.slots[K.Z_INTEG] = 0.0
+        self.slots[K.Z_CLIMB_T] = 0.0
 
     def update(self, *, target_depth_m: float | None, depth_m: float, down_speed_m_s: float, dt: float,
                climb_rate_cm_s: float = 0.0, speed_up_cm_s: float | None = None,
                speed_dn_cm_s: float | None = None) -> float:
         """Hold ``target_depth_m`` (with ``climb_rate_cm_s`` as feed-forward), or, when it is None,
-        track the climb rate ``climb_rate_cm_s`` (up positive)."""
+        track the climb rate ``climb_rate_cm_s`` (up positive). Climb limits default to PILOT_SPEED_*."""
         p = self.params.values
         up = speed_up_cm_s if speed_up_cm_s is not None else p["PILOT_SPEED_UP"]
         dn = speed_dn_cm_s if speed_dn_cm_s is not None else (p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"])
-        if target_depth_m is None:
-            climb_t = climb_rate_cm_s
-        else:
-            pos_err_cm = (depth_m - target_depth_m) * 100.0  # altitude error: target alt - alt
-            climb_t = p["PSC_POSZ_P"] * pos_err_cm + climb_rate_cm_s
-        climb_t = clamp(climb_t, -dn, up)
-        self.climb_target_cm_s = climb_t
-        accel_t = p["PSC_VELZ_P"] * (climb_t - (-down_speed_m_s * 100.0))
-        imax = p["PSC_ACCZ_IMAX"] / 1000.0
-        self.integrator = clamp(self.integrator + p["PSC_ACCZ_I"] * accel_t / 1000.0 * dt, -imax, imax)
-        return clamp(p["PSC_ACCZ_P"] * accel_t / 1000.0 + self.integrator, -1.0, 1.0)
+        has_target = target_depth_m is not None
+        return K.depth(self.slots, has_target, target_depth_m if has_target else 0.0, depth_m, down_speed_m_s, dt,
+                       climb_rate_cm_s, up, dn)
 
 
 class HorizontalController:
-    """North/east position (m) -> body forward/lateral commands (-1..1). ArduPilot PSC xy in cm."""
+    """North/east position (m) -> body forward/lateral commands (-1..1). ArduPilot PSC xy in cm.
 
-    def __init__(self, params: Params) -> None:
+    The velocity PID gains (PSC_VELXY_*) are taken at :meth:`rebuild`; PSC_POSXY_P, PSC_VELXY_FF and
+    ANGLE_MAX are read every step (mirrored into ``slots``, ``control_kernel.X_SIZE`` values)."""
+
+    def __init__(self, params: Params, *, slots: np.ndarray | None = None) -> None:
         self.params = params
+        self.slots = slots if slots is not None else np.zeros(K.X_SIZE)
+        _mirror(params, self.slots, K.X_PARAMS)
         self.rebuild()
+
+    @property
+    def saturated(self) -> bool:
+        """A command reached +-1 last step: the velocity integrators hold this step (anti-windup)."""
+        return bool(self.slots[K.X_SAT])
 
     def rebuild(self) -> None:
         p = self.params
         gains = PidGains(kp=p["PSC_VELXY_P"], ki=p["PSC_VELXY_I"], kd=p["PSC_VELXY_D"], imax=p["PSC_VELXY_IMAX"],
                          filt_e_hz=p["PSC_VELXY_FLTE"], filt_d_hz=p["PSC_VELXY_FLTD"])
-        self.vel_n = Pid(gains)
-        self.vel_e = Pid(gains)
-        self.saturated = False
+        self.vel_n = Pid(gains, slots=self.slots, offset=K.X_VEL_N)
+        self.vel_e = Pid(gains, slots=self.slots, offset=K.X_VEL_E)
+        self.slots[K.X_SAT] = 0.0
 
     def reset(self) -> None:
         self.vel_n.reset()
         self.vel_e.reset()
-        self.saturated = False
+        self.slots[K.X_SAT] = 0.0
 
     def update(self, *, target_ne_m: tuple[float, float] | None, ne_m: tuple[float, float],
                vel_ne_m_s: tuple[float, float], yaw_rad: float, dt: float,
                vel_ff_ne_m_s: tuple[float, float] = (0.0, 0.0), speed_max_cm_s: float | None = None
                ) -> tuple[float, float]:
-        """Returns (forward, lateral). With ``target_ne_m=None`` only the velocity ``vel_ff_ne_m_s`` is tracked."""
-        p = self.params.values
-        vmax = speed_max_cm_s if speed_max_cm_s is not None else p["WPNAV_SPEED"]
-        vn_t = vel_ff_ne_m_s[0] * 100.0
-        ve_t = vel_ff_ne_m_s[1] * 100.0
-        if target_ne_m is not None:
-            kp = p["PSC_POSXY_P"]
-            vn_t += kp * (target_ne_m[0] - ne_m[0]) * 100.0
-            ve_t += kp * (target_ne_m[1] - ne_m[1]) * 100.0
-        speed = math.hypot(vn_t, ve_t)
-        if speed > vmax > 0.0:
-            vn_t *= vmax / speed
-            ve_t *= vmax / speed
-        # Anti-windup as AC_PID_2D's limit flag: while the thrusters were saturated last period the
-        # integrator holds, so a vehicle asked for more than its top speed does not carry a wound-up
-        # push through the next corner.
-        an = self.vel_n._step(vn_t - vel_ne_m_s[0] * 100.0, dt, self.saturated)
-        ae = self.vel_e._step(ve_t - vel_ne_m_s[1] * 100.0, dt, self.saturated)
-        # Velocity feed-forward (AC_PID_2D's FF, PSC_VELXY_FF): the thrust that holds the target speed
-        # against drag turns with the target velocity, instead of living in the NE integrator, which
-        # would keep pushing the old way through every corner.
-        ff = p["PSC_VELXY_FF"]
-        an += ff * vn_t
-        ae += ff * ve_t
-        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-        a_fwd = an * cy + ae * sy
-        a_lat = -an * sy + ae * cy
-        # Lean-angle conversion as ArduSub's translate_wpnav_rp: command = atan(a/g) / ANGLE_MAX.
-        angle_max_deg = p["ANGLE_MAX"] / 100.0
-        fwd = math.degrees(math.atan(a_fwd / GRAVITY_CM_S2)) / angle_max_deg
-        lat = math.degrees(math.atan(a_lat / GRAVITY_CM_S2)) / angle_max_deg
-        self.saturated = abs(fwd) >= 1.0 or abs(lat) >= 1.0
-        return clamp(fwd, -1.0, 1.0), clamp(lat, -1.0, 1.0)
+        """Returns (forward, lateral). With ``target_ne_m=None`` only the velocity ``vel_ff_ne_m_s`` is
+        tracked. The speed limit ``speed_max_cm_s`` defaults to WPNAV_SPEED."""
+        vmax = speed_max_cm_s if speed_max_cm_s is not None else self.params.values["WPNAV_SPEED"]
+        tn, te = target_ne_m if target_ne_m is not None else (0.0, 0.0)
+        return K.horizontal(self.slots, target_ne_m is not None, tn, te, ne_m[0], ne_m[1], vel_ne_m_s[0],
+                            vel_ne_m_s[1], yaw_rad, dt, vel_ff_ne_m_s[0], vel_ff_ne_m_s[1], vmax)

@@ -9,9 +9,11 @@ from __future__ import annotations
 import math
 
 from sitl.autopilot.context import ModeContext
+from sitl.autopilot.control_kernel import (F_DEPTH_TARGET, F_FIXED_YAW, F_NAV_ACTIVE, F_XY_TARGET, F_YAW_TARGET,
+                                           T_BEARING, nav_step)
 from sitl.autopilot.controllers import MotorCommand
 from sitl.autopilot.modes.base import Mode, NavReport
-from sitl.autopilot.navigation import NavTarget
+from sitl.autopilot.navigation import NavTarget, target_from
 
 YAW_TO_TARGET_MIN_M = 2.0                  # face the destination while further away than this
 
@@ -95,27 +97,38 @@ class NavMode(Mode):
         self.depth_target_m = self.ctx.clamp_depth(e.depth_m)
 
     def _nav_update(self, dt: float) -> MotorCommand:
-        # Every control step of AUTO and GUIDED: the controllers are called directly (what _xy_to and
-        # _attitude do, without their extra call per step), the estimate's fields read once.
+        # Every control step of AUTO and GUIDED: navigator, xy, depth and attitude controllers in one
+        # compiled call on the context's block (control_kernel.nav_step), the estimate's fields read once.
         ctx, e, p = self.ctx, self.ctx.est, self.ctx.params.values
-        north, east, depth, yaw = e.north_m, e.east_m, e.depth_m, e.yaw_rad
-        ne, vel = (north, east), (e.vn_m_s, e.ve_m_s)
-        if self.nav_active:
-            t = ctx.nav.update(north, east, depth)
-            self.last_nav = t
-            if self.fixed_yaw is not None:
-                self.yaw_target = self.fixed_yaw
-            elif t.horizontal_distance_m > YAW_TO_TARGET_MIN_M:
-                self.yaw_target = t.bearing_rad
-            fwd, lat = ctx.xy.update(target_ne_m=(t.north_m, t.east_m), ne_m=ne, vel_ne_m_s=vel, yaw_rad=yaw, dt=dt,
-                                     vel_ff_ne_m_s=(t.vn_ff_m_s, t.ve_ff_m_s), speed_max_cm_s=ctx.wp_speed_cm_s * 1.5)
-            depth_target = t.depth_m
+        nav_active, fixed_yaw, yaw_t = self.nav_active, self.fixed_yaw, self.yaw_target
+        xy_t, depth_t = self.xy_target, self.depth_target_m
+        flags = 0
+        if nav_active:
+            flags = F_NAV_ACTIVE
+            vmax = ctx.wp_speed_cm_s * 1.5
         else:
-            fwd, lat = ctx.xy.update(target_ne_m=self.xy_target, ne_m=ne, vel_ne_m_s=vel, yaw_rad=yaw, dt=dt)
-            depth_target = self.depth_target_m
-        thr = ctx.zc.update(target_depth_m=depth_target, depth_m=depth, down_speed_m_s=e.vd_m_s, dt=dt,
-                            speed_up_cm_s=p["WPNAV_SPEED_UP"], speed_dn_cm_s=p["WPNAV_SPEED_DN"])
-        r, pi, y = ctx.att.update(roll_target_rad=0.0, pitch_target_rad=0.0, yaw_target_rad=self.yaw_target,
-                                  roll_rad=e.roll_rad, pitch_rad=e.pitch_rad, yaw_rad=yaw, p_rad_s=e.p_rad_s,
-                                  q_rad_s=e.q_rad_s, r_rad_s=e.r_rad_s, dt=dt)
-        return MotorCommand(roll=r, pitch=pi, yaw=y, throttle=thr, forward=fwd, lateral=lat)
+            vmax = p["WPNAV_SPEED"]
+        if fixed_yaw is not None:
+            flags |= F_FIXED_YAW
+        if yaw_t is not None:
+            flags |= F_YAW_TARGET
+        if xy_t is not None:
+            flags |= F_XY_TARGET
+            tn, te = xy_t
+        else:
+            tn = te = 0.0
+        if depth_t is not None:
+            flags |= F_DEPTH_TARGET
+        nav_step(ctx.block, flags, e.north_m, e.east_m, e.depth_m, e.yaw_rad, e.vn_m_s, e.ve_m_s, e.vd_m_s,
+                 e.roll_rad, e.pitch_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, dt, tn, te,
+                 0.0 if depth_t is None else depth_t, 0.0 if yaw_t is None else yaw_t,
+                 0.0 if fixed_yaw is None else fixed_yaw, vmax, p["WPNAV_SPEED_UP"], p["WPNAV_SPEED_DN"],
+                 YAW_TO_TARGET_MIN_M)
+        roll, pitch, yaw, thr, fwd, lat, yaw_set, *nav = ctx.block_out.tolist()  # control_kernel.O_* order
+        if nav_active:
+            self.last_nav = target_from(nav)
+            if fixed_yaw is not None:
+                self.yaw_target = fixed_yaw
+            elif yaw_set:
+                self.yaw_target = nav[T_BEARING]
+        return MotorCommand(roll=roll, pitch=pitch, yaw=yaw, throttle=thr, forward=fwd, lateral=lat)
