@@ -16,7 +16,9 @@ from sitl.kernel import njit
 from sitl.thrusters import FACTORS, PWM_MAX_US, PWM_MIN_US, PWM_NEUTRAL_US, mix
 
 
-@njit(cache=True)
+# Explicit signature: an int or bool input is converted at the call (no float() per input every
+# step, no new compilation mid-flight).
+@njit("void(float64[:, ::1], float64, float64, float64, float64, float64, float64, float64[::1])", cache=True)
 def _mix_6dof(factors, roll, pitch, yaw, throttle, forward, lateral, out):  # pragma: no cover - compiled
     """PWM per motor into ``out[:n]`` (``out`` has 2 n entries; the upper half is scratch)."""
     n = factors.shape[0]
@@ -56,7 +58,7 @@ def make_mixer(frame: str) -> Callable[..., list[float]]:
     pwm = out[:n]  # the result's view, made once
 
     def mixer(roll: float, pitch: float, yaw: float, throttle: float, forward: float, lateral: float) -> list[float]:
-        _mix_6dof(factors, float(roll), float(pitch), float(yaw), float(throttle), float(forward), float(lateral), out)
+        _mix_6dof(factors, roll, pitch, yaw, throttle, forward, lateral, out)
         return pwm.tolist()
 
     mixer(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # load or compile the kernel now, not in the first control period
