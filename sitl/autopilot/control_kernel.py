@@ -15,9 +15,10 @@ same whichever path ran the previous step. The operations are those of the pure-
 formulation they replaced, in the same order, without fast-math, so a flight is reproduced
 bit for bit; where Python's float arithmetic is not the C library's, it is written out:
 
-* ``math.hypot`` is CPython 3.11's own algorithm (``vector_norm`` in Modules/mathmodule.c:
-  scaled, split squares summed with their rounding errors, one correction step), not libm's
-  ``hypot``, which numba calls and which rounds differently in ~1 case in 200 (:func:`py_hypot`);
+* ``math.hypot`` is CPython's own algorithm (``vector_norm`` in Modules/mathmodule.c: scaled,
+  exact squares summed with their rounding errors, one correction step; 3.12 changed it, both are
+  here: :func:`py_hypot`), not libm's ``hypot``, which numba calls and which rounds differently
+  in ~1 case in 200;
 * Python's ``x ** 2`` is libm's ``pow(x, 2.0)``, which is not always ``x * x`` (~1 in 1000
   differ); the compiler turns a constant exponent into ``x * x``, so the exponent is read from the
   navigator's array (``N_TWO``) and libm's ``pow`` is called as CPython calls it.
@@ -30,6 +31,7 @@ Without numba, :data:`sitl.kernel.AVAILABLE` is False and the same functions run
 from __future__ import annotations
 
 import math
+import sys
 
 from sitl.kernel import njit
 
@@ -37,6 +39,7 @@ GRAVITY_CM_S2 = 980.665
 MAX_RATE_RAD_S = math.radians(90.0)
 _PI, _TWO_PI = math.pi, 2.0 * math.pi  # sitl.geodesy.wrap_pi's constants
 _T27 = 134217729.0  # 2**27 + 1: Veltkamp's split of a double into two 26-bit halves (CPython's hypot)
+_DBL_MIN = 2.2250738585072014e-308
 
 # -- one AC_PID (gains, then state) at an offset o of its owner's array
 PID_KP = 0
@@ -149,24 +152,14 @@ def lowpass_alpha(cutoff_hz, dt):  # pragma: no cover - compiled
     return dt / (dt + rc)
 
 
-@njit(_sig("float64", "ff"), cache=True)
-def py_hypot(x, y):  # pragma: no cover - compiled
-    """``math.hypot(x, y)`` rounded as CPython 3.11 rounds it (its ``vector_norm``): both
-    magnitudes scaled by the larger's power of two, each square split exactly (Veltkamp) and summed
-    with the rounding errors kept apart, the root corrected once by its residual."""
-    x = abs(x)
-    y = abs(y)
-    mx = x if x > y else y
-    if math.isinf(mx):
-        return mx
-    if math.isnan(x) or math.isnan(y):
-        return math.nan
-    if mx == 0.0:
-        return mx
-    max_e = math.frexp(mx)[1]
+@njit(_sig("float64", "fffi"), cache=True)
+def _norm_311(x, y, mx, max_e):  # pragma: no cover - compiled
+    """CPython 3.10/3.11's ``vector_norm`` of finite magnitudes ``x``, ``y`` (largest ``mx``, its
+    binary exponent ``max_e``): both scaled by 2**-max_e, each square split exactly (Veltkamp) and
+    summed with the rounding errors kept apart, the root corrected once by its residual."""
     csum = 1.0
     frac1 = 0.0
-    if max_e < -1023:  # pragma: no cover - subnormal magnitudes: CPython divides by the larger instead
+    if max_e < -1023:  # pragma: no cover - subnormal magnitudes: this CPython divides by the larger instead
         for v in (x, y):
             v = v / mx
             v = v * v
@@ -209,6 +202,75 @@ def py_hypot(x, y):  # pragma: no cover - compiled
     frac3 += (old - csum) + v
     v = csum - 1.0 + (frac1 + frac2 + frac3)
     return (h + v / (2.0 * h)) / scale
+
+
+@njit(_sig("float64", "fff"), cache=True)
+def _product_error(a, b, z):  # pragma: no cover - compiled
+    """The exact a * b - z for z = fl(a * b) (Dekker's product of Veltkamp halves): what CPython
+    3.12's ``dl_mul`` takes from ``fma(a, b, -z)``, without an fma instruction."""
+    t = a * _T27
+    ah = t - (t - a)
+    al = a - ah
+    t = b * _T27
+    bh = t - (t - b)
+    bl = b - bh
+    return ((ah * bh - z) + ah * bl + al * bh) + al * bl
+
+
+@njit(_sig("float64", "fffi"), cache=True)
+def _norm_312(x, y, mx, max_e):  # pragma: no cover - compiled
+    """CPython 3.12's ``vector_norm`` (same arguments as :func:`_norm_311`): lossless squares
+    (each with its exact error), ``dl_fast_sum`` into the running sum, one correction of the root."""
+    unscale = 1.0
+    if max_e < -1023:  # pragma: no cover - subnormal magnitudes: this CPython rescales by DBL_MIN first
+        x /= _DBL_MIN
+        y /= _DBL_MIN
+        max_e = math.frexp(mx / _DBL_MIN)[1]
+        unscale = _DBL_MIN
+    scale = math.ldexp(1.0, -max_e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    for v in (x, y):
+        v = v * scale
+        hi = v * v
+        lo = _product_error(v, v, hi)
+        s = csum + hi  # dl_fast_sum(csum, hi)
+        frac2 += hi - (s - csum)
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi = -h * h
+    lo = _product_error(-h, h, hi)
+    s = csum + hi
+    frac2 += hi - (s - csum)
+    csum = s
+    frac1 += lo
+    v = csum - 1.0 + (frac1 + frac2)
+    h += v / (2.0 * h)
+    r = h / scale
+    return r if unscale == 1.0 else unscale * r
+
+
+_LOSSLESS_SQUARES = sys.version_info >= (3, 12)  # CPython 3.12 changed math.hypot's algorithm
+
+
+@njit(_sig("float64", "ff"), cache=True)
+def py_hypot(x, y):  # pragma: no cover - compiled
+    """``math.hypot(x, y)`` rounded as this interpreter's CPython rounds it."""
+    x = abs(x)
+    y = abs(y)
+    mx = x if x > y else y
+    if math.isinf(mx):
+        return mx
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    max_e = math.frexp(mx)[1]
+    if _LOSSLESS_SQUARES:
+        return _norm_312(x, y, mx, max_e)
+    return _norm_311(x, y, mx, max_e)
 
 
 @njit(_sig("float64", "aiffb"), cache=True)
