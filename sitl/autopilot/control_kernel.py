@@ -4,9 +4,9 @@ horizontal position controllers of :mod:`sitl.autopilot.controllers`, the waypoi
 and attitude controllers) in one call.
 
 Why compiled: AUTO and GUIDED run navigator, five PIDs and three controllers every 10 ms control
-period, ~300 scalar operations that as Python floats cost ~25 us a step, a third of the
-autopilot's share of an in-process trial; in machine code they cost well under a microsecond and
-the call overhead is paid once per step (:func:`nav_step`).
+period, ~300 scalar operations that as Python floats cost ~20 us a step (two thirds of the
+autopilot's time in an AUTO trial); compiled, the whole step is one call of ~2.5 us, most of it
+the call itself (:func:`nav_step`).
 
 The controller classes keep their gains, filter states and the per-step parameters in flat float64
 arrays (layouts below) that these functions read and write: one implementation, called by the
