@@ -21,6 +21,11 @@ DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("
 # What the numba kernels need to compile (scipy: the emulator's world, and numba imports it).
 KERNEL_DEPS := numpy scipy numba
 WARM_UP := from companion.commands.demo import warm_up; warm_up()
+# With --no-compile and an environment that sets PYTHONDONTWRITEBYTECODE=1, nothing would ever write
+# the bytecode of what our commands import: every companion and emulator start then compiled ~530
+# modules (numba, pymavlink's 2.2 MB dialect, ...) from source, 4.5 s of CPU and a 219 MB peak per
+# emulator start instead of 2.5 s and 174 MB on this machine. The warm-up and these imports write it.
+BYTECODE := $(WARM_UP); import companion.runtime, companion.cli, sitl.server, sitl.__main__
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +46,7 @@ $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
 
 $(TEST_STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(PIP_INSTALL) -e '.[test]'
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -c "$(BYTECODE)"
 	@touch $@ $(DEMO_STAMP)
 
 install: $(TEST_STAMP)
@@ -55,6 +61,8 @@ demo: $(DEMO_STAMP)
 test: $(TEST_STAMP)
 	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
+# Bytecode on, as for the tests: the emulator's start-up and peak memory are part of the figures.
+bench: export PYTHONDONTWRITEBYTECODE =
 bench: $(TEST_STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/companion bench planning --runs 30 --movingai-runs 10
