@@ -24,6 +24,7 @@ from sitl.autopilot.position_filter import PositionFilter
 from sitl.environment import EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import GeoOrigin, cell_to_ned, ned_to_geodetic
+from sitl import kernel as K
 from sitl.simulation import Simulation
 from sitl.autopilot.motors import make_mixer
 from sitl.vehicle import preset
@@ -129,6 +130,8 @@ class Emulator:
         self.position_filter = PositionFilter(velocity_noise_m_s=sp.velocity_noise_m_s,
                                               position_noise_m=sp.position_noise_m)
         self._estimate_time_s: float | None = None
+        self._position_ok = not config.no_position
+        self._estimate_out = np.empty(K.E_SIZE)
         self._collisions = 0
         self._dangerous = 0
         self._battery_state = None
@@ -145,20 +148,22 @@ class Emulator:
     def estimate(self) -> Estimate:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
         filtered with the velocity (:class:`PositionFilter`, as ArduSub's EKF fuses DVL and fix)."""
-        # The sensor sample as values (the Measurement record's fields, in its order): no record per step.
-        (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, north, east, _down,
-         vn, ve, vd) = self.sim.sense_values()
-        now = self.sim.time_s
-        dt = 0.0 if self._estimate_time_s is None else now - self._estimate_time_s
+        sim = self.sim
+        normals, row = sim.sensor_normals()
+        now = sim.time_s
+        prev = self._estimate_time_s
+        dt = 0.0 if prev is None else now - prev
         self._estimate_time_s = now
-        if self.config.no_position:
-            n = e = vn = ve = 0.0
-        else:
-            n, e = self.position_filter.update(north_m=north - self.start_ne[0], east_m=east - self.start_ne[1],
-                                               vn_m_s=vn, ve_m_s=ve, dt_s=dt)
+        f = self.position_filter
+        # One compiled call: the sensor sample and the filter step (sitl.kernel.estimate).
+        gain = f.gain_for(dt) if dt > 0.0 and self._position_ok else 0.0
+        K.estimate(sim._S, sim.sensor_constants, normals, row, f.state, self.start_ne[0], self.start_ne[1], dt, gain,
+                   self._position_ok, self._estimate_out)
+        (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, _north, _east, _down,
+         vn, ve, vd, n, e) = self._estimate_out.tolist()
         return Estimate(time_s=now, depth_m=depth, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, p_rad_s=gyro_p,
                         q_rad_s=gyro_q, r_rad_s=gyro_r, north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=vd,
-                        pressure_pa=pressure, temperature_c=temperature, position_ok=not self.config.no_position)
+                        pressure_pa=pressure, temperature_c=temperature, position_ok=self._position_ok)
 
     def battery_reading(self) -> BatteryReading:
         """The battery monitor's reading: a new one only when the battery state changed (the

@@ -104,6 +104,33 @@ I_SIZE = 10
 
 CURVE_STEP_V = 0.02  # re-evaluate the thrust curve once the voltage moved 20 mV (0.15 % of thrust)
 
+# -- sensor constants Q (float64): sitl.sensors.SensorParams and the water (sitl.environment)
+Q_DEPTH_OFFSET = 0  # m
+Q_DEPTH_NOISE = 1   # m
+Q_ATTITUDE = 2      # rad
+Q_GYRO = 3          # rad/s
+Q_POSITION = 4      # m
+Q_VELOCITY = 5      # m/s
+Q_TEMPERATURE = 6   # degC (noise)
+Q_RHO = 7           # water density kg/m^3
+Q_G = 8             # gravity m/s^2
+Q_WATER_T = 9       # water temperature degC
+Q_SURFACE_PA = 10   # surface pressure Pa (sitl.environment.SURFACE_PRESSURE_PA)
+Q_SIZE = 11
+SENSOR_NORMALS = 14  # standard normals per sample (sitl.sensors.sample_values' n)
+
+# -- position filter state F (float64): sitl.autopilot.position_filter.PositionFilter
+F_NORTH = 0      # estimate (m)
+F_EAST = 1
+F_PRIMED = 2     # 1 once the first fix was taken
+F_SIZE = 3
+
+# -- estimate E (float64, written by estimate()): the sample (sitl.sensors.Measurement's field
+# order, 15 values) with the filtered north/east (m from the filter's origin) appended
+E_NORTH = 15
+E_EAST = 16
+E_SIZE = 17
+
 
 # -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
 C_LO = 0         # deadband low / high edge (us)
@@ -382,3 +409,64 @@ def band_needs_query(S, danger, n_, e_):  # pragma: no cover - compiled
     min_gap = S[S_MIN_GAP]
     tol = 0.005 + 0.02 * max(min_gap, 0.0)
     return not (low >= min_gap - tol and not (low < 0.0 <= high) and not (low < danger <= high))
+
+
+@njit(cache=True)
+def sense(S, Q, N, row, out):  # pragma: no cover - compiled
+    """One noisy sample of every sensor from the true state in ``S`` on the 14 standard normals
+    ``N[row]``, into ``out[0:15]``: :func:`sitl.sensors.sample_values`, operation for operation
+    (its Python ``max`` and ``wrap_pi`` modulo included: numba's float ``%`` is Python's)."""
+    n = N[row]
+    depth = S[S_ETA + 2] + Q[Q_DEPTH_OFFSET] + Q[Q_DEPTH_NOISE] * n[0]
+    pa = Q[Q_ATTITUDE]
+    gy = Q[Q_GYRO]
+    pos = Q[Q_POSITION]
+    vs = Q[Q_VELOCITY]
+    out[0] = depth
+    out[1] = Q[Q_SURFACE_PA] + Q[Q_RHO] * Q[Q_G] * (0.0 if 0.0 > depth else depth)
+    out[2] = Q[Q_WATER_T] + Q[Q_TEMPERATURE] * n[1]
+    out[3] = S[S_ETA + 3] + pa * n[2]
+    out[4] = S[S_ETA + 4] + pa * n[3]
+    out[5] = (S[S_ETA + 5] + pa * n[4] + math.pi) % (2.0 * math.pi) - math.pi
+    out[6] = S[S_NU + 3] + gy * n[5]
+    out[7] = S[S_NU + 4] + gy * n[6]
+    out[8] = S[S_NU + 5] + gy * n[7]
+    out[9] = S[S_ETA] + pos * n[8]
+    out[10] = S[S_ETA + 1] + pos * n[9]
+    out[11] = S[S_ETA + 2] + pos * n[10]
+    out[12] = S[S_VEL] + vs * n[11]
+    out[13] = S[S_VEL + 1] + vs * n[12]
+    out[14] = S[S_VEL + 2] + vs * n[13]
+
+
+@njit(cache=True)
+def filter_update(F, north_m, east_m, vn_m_s, ve_m_s, dt_s, gain):  # pragma: no cover - compiled
+    """:meth:`sitl.autopilot.position_filter.PositionFilter.update` on state ``F`` with its gain
+    for ``dt_s`` (the caller's: computed once per distinct interval): the first fix is taken as
+    is, a non-positive interval changes nothing, else predict with the velocity and correct."""
+    if F[F_PRIMED] == 0.0:
+        F[F_NORTH] = north_m
+        F[F_EAST] = east_m
+        F[F_PRIMED] = 1.0
+    elif dt_s > 0.0:
+        n = F[F_NORTH] + dt_s * vn_m_s
+        e = F[F_EAST] + dt_s * ve_m_s
+        F[F_NORTH] = n + gain * (north_m - n)
+        F[F_EAST] = e + gain * (east_m - e)
+
+
+@njit(cache=True)
+def estimate(S, Q, N, row, F, origin_n, origin_e, dt_s, gain, position, out):  # pragma: no cover - compiled
+    """The emulator's per-step estimate into ``out`` (layout E): :func:`sense`, then, with a
+    position system (``position``), the fix shifted by ``-(origin_n, origin_e)`` (m) through
+    :func:`filter_update`; without one the north/east position and velocity read 0."""
+    sense(S, Q, N, row, out)
+    if position:
+        filter_update(F, out[9] - origin_n, out[10] - origin_e, out[12], out[13], dt_s, gain)
+        out[E_NORTH] = F[F_NORTH]
+        out[E_EAST] = F[F_EAST]
+    else:
+        out[12] = 0.0
+        out[13] = 0.0
+        out[E_NORTH] = 0.0
+        out[E_EAST] = 0.0

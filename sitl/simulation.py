@@ -29,13 +29,14 @@ from sitl import battery as battery_model
 from sitl import kernel as K
 from sitl.battery import BatteryState
 from sitl.dynamics import model_array, seabed_limit
-from sitl.environment import CurrentProcess, EnvironmentParams, World
+from sitl.environment import SURFACE_PRESSURE_PA, CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
-from sitl.normals import NormalStream
-from sitl.sensors import Measurement, SensorParams, sample_values
+from sitl.sensors import Measurement, SensorParams
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
+
+SENSOR_BLOCK_ROWS = 256  # sensor samples drawn ahead at a time (one generator call ~1 us, whatever its size)
 
 
 class Simulation:
@@ -73,9 +74,17 @@ class Simulation:
         self.env = env
         self.rng = rng
         current_rng, self._sensor_rng = rng.spawn(2)
-        self._sensor_normals = NormalStream(self._sensor_rng, 14)  # the sensors' only use of their stream
+        # The sensors' only use of their stream: rows of 14 normals drawn ahead in blocks, as
+        # NormalStream (the same values as one standard_normal(14) per sample), read by the kernel.
+        self._sensor_normals = np.empty((0, K.SENSOR_NORMALS))
+        self._sensor_row = 0
         self.world = world
-        self.sensor_params = sensors or SensorParams()
+        self.sensor_params = sp = sensors or SensorParams()
+        self._Q = np.array([sp.depth_offset_m, sp.depth_noise_m, sp.attitude_noise_rad, sp.gyro_noise_rad_s,
+                            sp.position_noise_m, sp.velocity_noise_m_s, sp.temperature_noise_c,
+                            env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c, SURFACE_PRESSURE_PA],
+                           dtype=float)
+        self._sample = np.empty(K.E_SIZE)
         self.dt_s = float(dt_s)
         self.n_thrusters = vehicle.n_thrusters
         self.danger_clearance_m = float(danger_clearance_m)
@@ -305,11 +314,25 @@ class Simulation:
 
     def sense_values(self) -> tuple[float, ...]:
         """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
-        env = self.env
-        s = self._S[:K.S_VEL + 3].tolist()
-        return sample_values(self._sensor_normals.take(), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
-                             s[K.S_VEL:K.S_VEL + 3], self.sensor_params, env.water_density_kg_m3, env.gravity_m_s2,
-                             env.water_temperature_c)
+        normals, row = self.sensor_normals()
+        out = self._sample
+        K.sense(self._S, self._Q, normals, row, out)
+        return tuple(out.tolist()[:15])
+
+    def sensor_normals(self) -> tuple[np.ndarray, int]:
+        """The next sensor sample's 14 standard normals, consumed by this call: (block, row), the
+        row ``block[row]`` (as :func:`sitl.kernel.sense` reads them)."""
+        row = self._sensor_row
+        if row == self._sensor_normals.shape[0]:
+            self._sensor_normals = self._sensor_rng.standard_normal((SENSOR_BLOCK_ROWS, K.SENSOR_NORMALS))
+            row = 0
+        self._sensor_row = row + 1
+        return self._sensor_normals, row
+
+    @property
+    def sensor_constants(self) -> np.ndarray:
+        """The sensors' noise and the water as :func:`sitl.kernel.sense` reads them (layout Q)."""
+        return self._Q
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without

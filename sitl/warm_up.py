@@ -5,7 +5,8 @@ now, with the argument types an emulator start uses, so its first start only loa
 installs the rest of the project: the ~3 s of CPU a fresh install's first emulator start spends
 compiling moves onto the core pip leaves idle. It needs only numpy, scipy and numba (and our own
 sources on the path). The kernels are the ones a real start compiles: the physics step (through a
-real :class:`Simulation` with a world that has an obstacle), the clearance search and the 6-DOF mixer.
+real :class:`Simulation` with a world that has an obstacle), the clearance search, the sensor sample
+and the emulator's per-step estimate, and the 6-DOF mixer.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ import numpy as np
 def warm_up() -> None:
     """Build what an emulator start builds that calls a compiled kernel (nothing is kept)."""
     from companion.planning.grid import GridMap
+    from sitl import kernel
     from sitl.autopilot.motors import make_mixer
+    from sitl.autopilot.position_filter import PositionFilter
     from sitl.environment import EnvironmentParams, World
     from sitl.simulation import Simulation
     from sitl.vehicle import preset
@@ -27,7 +30,12 @@ def warm_up() -> None:
     occupied[0, 0] = True
     world = World(GridMap(occupied=occupied, inflated=occupied.copy(), cell_size_m=1.0))
     vehicle = preset("bluerov2-heavy")
-    Simulation(vehicle, EnvironmentParams(), np.random.default_rng(0), world=world, north_m=1.5, east_m=1.5)
+    sim = Simulation(vehicle, EnvironmentParams(), np.random.default_rng(0), world=world, north_m=1.5, east_m=1.5)
+    sim.sense()
+    # The emulator's per-step estimate (sitl.emulator.Emulator.estimate), with its argument types.
+    normals, row = sim.sensor_normals()
+    kernel.estimate(sim._S, sim.sensor_constants, normals, row, PositionFilter(velocity_noise_m_s=0.0,
+                    position_noise_m=0.0).state, 0.0, 0.0, 0.0, 0.0, True, np.empty(kernel.E_SIZE))
     make_mixer(vehicle.frame)
 
 

@@ -86,6 +86,17 @@ def test_position_filter_removes_the_fix_noise_and_keeps_up_with_the_motion():
     assert errors.std() < 0.2 * 0.02         # most of the 2 cm fix noise is gone
 
 
+def test_position_filter_takes_the_first_fix_and_ignores_a_zero_interval():
+    f = PositionFilter(velocity_noise_m_s=0.005, position_noise_m=0.02)
+    assert f.update(north_m=3.0, east_m=-1.0, vn_m_s=1.0, ve_m_s=1.0, dt_s=0.0) == (3.0, -1.0)
+    assert f.update(north_m=9.0, east_m=9.0, vn_m_s=1.0, ve_m_s=1.0, dt_s=0.0) == (3.0, -1.0)
+    k = steady_state_gain(0.005, 0.02, 0.01)
+    n = 3.0 + 0.01 * 0.5
+    e = -1.0 + 0.01 * -0.5
+    assert f.update(north_m=3.1, east_m=-1.2, vn_m_s=0.5, ve_m_s=-0.5, dt_s=0.01) == (n + k * (3.1 - n),
+                                                                                      e + k * (-1.2 - e))
+
+
 def test_position_filter_gain_is_the_steady_state_kalman_gain():
     k = steady_state_gain(0.005, 0.02, 0.01)
     q, r = (0.005 * 0.01) ** 2, 0.02 ** 2

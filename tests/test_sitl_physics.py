@@ -287,6 +287,43 @@ def test_normals_drawn_ahead_are_the_per_call_draws():
             assert stream.take() == direct.standard_normal(k).tolist()
 
 
+def test_the_compiled_sensor_sample_is_the_reference_sample():
+    # sitl.kernel.sense against sitl.sensors.sample_values: the same numbers, bit for bit, on
+    # states that exercise the yaw wrap and the depth clamp (above the surface).
+    from sitl import kernel as K
+    from sitl.sensors import sample_values
+
+    rng = np.random.default_rng(3)
+    params = SensorParams(depth_offset_m=0.02, position_noise_m=0.05)
+    env = EnvironmentParams()
+    Q = np.array([params.depth_offset_m, params.depth_noise_m, params.attitude_noise_rad, params.gyro_noise_rad_s,
+                  params.position_noise_m, params.velocity_noise_m_s, params.temperature_noise_c,
+                  env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c, 101325.0])
+    out = np.empty(K.E_SIZE)
+    for _ in range(500):
+        S = np.zeros(K.S_SIZE)
+        S[:K.S_VEL + 3] = rng.uniform(-4.0, 4.0, K.S_VEL + 3)
+        N = rng.standard_normal((3, 14)) * 50.0
+        K.sense(S, Q, N, 1, out)
+        s = S.tolist()
+        ref = sample_values(N[1].tolist(), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6], s[K.S_VEL:K.S_VEL + 3],
+                            params, env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c)
+        assert tuple(out[:15].tolist()) == ref
+
+
+def test_the_simulation_s_sensor_samples_are_one_standard_normal_14_draw_each():
+    from sitl.sensors import sample_values
+
+    sim = make_sim(depth_m=3.0, seed=5)
+    _, sensor_rng = np.random.default_rng(5).spawn(2)  # make_sim's rng split as the simulation splits it
+    env = sim.env
+    for _ in range(300):  # across a block boundary (256 samples a block)
+        s = sim._S.tolist()
+        ref = sample_values(sensor_rng.standard_normal(14).tolist(), s[0:6], s[6:12], s[18:21], sim.sensor_params,
+                            env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c)
+        assert sim.sense_values() == ref
+
+
 def test_thrust_to_power_follows_the_workbook_fit():
     # Workbook at 12 V: 20 N forward draws 80.9 W measured.
     assert thrust_to_power(20.0, 12.0) == pytest.approx(80.9, rel=0.02)

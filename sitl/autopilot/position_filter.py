@@ -15,6 +15,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from sitl import kernel as K
+
 
 def steady_state_gain(velocity_noise_m_s: float, position_noise_m: float, dt_s: float) -> float:
     """Steady-state Kalman gain (0..1) of the random-walk model in the module docstring."""
@@ -33,6 +37,8 @@ class PositionFilter:
 
     ``velocity_noise_m_s`` / ``position_noise_m``: the sensors' 1-sigma noise the filter is tuned
     for (as EKF3's EK3_VELNE_M_NSE / EK3_POSNE_M_NSE). The first update takes the fix as is.
+    The state is a small array (layout F of :mod:`sitl.kernel`) stepped by the compiled
+    :func:`sitl.kernel.filter_update`, which the emulator's fused per-step estimate also calls.
     """
 
     def __init__(self, *, velocity_noise_m_s: float, position_noise_m: float) -> None:
@@ -40,30 +46,35 @@ class PositionFilter:
             raise ValueError("sensor noise must be >= 0")
         self.velocity_noise_m_s = float(velocity_noise_m_s)
         self.position_noise_m = float(position_noise_m)
-        self._gain_dt: float | None = None
+        self._gain_dt = -math.inf  # the interval the gain is for (none yet)
         self._gain = 1.0
-        self.north_m = 0.0
-        self.east_m = 0.0
-        self._primed = False
+        self.state = np.zeros(K.F_SIZE)
+        """North, east (m), primed flag: what the compiled update reads and writes."""
+
+    @property
+    def north_m(self) -> float:
+        return float(self.state[K.F_NORTH])
+
+    @property
+    def east_m(self) -> float:
+        return float(self.state[K.F_EAST])
 
     def reset(self, north_m: float, east_m: float) -> None:
-        self.north_m, self.east_m = float(north_m), float(east_m)
-        self._primed = True
+        self.state[K.F_NORTH], self.state[K.F_EAST] = float(north_m), float(east_m)
+        self.state[K.F_PRIMED] = 1.0
+
+    def gain_for(self, dt_s: float) -> float:
+        """The steady-state gain for an update interval ``dt_s`` (s, > 0), recomputed only when
+        the interval changed by more than 1 ns (the control period's float jitter is far below)."""
+        if abs(dt_s - self._gain_dt) > 1e-9:
+            self._gain = steady_state_gain(self.velocity_noise_m_s, self.position_noise_m, dt_s)
+            self._gain_dt = dt_s
+        return self._gain
 
     def update(self, *, north_m: float, east_m: float, vn_m_s: float, ve_m_s: float,
                dt_s: float) -> tuple[float, float]:
         """Predict with the velocity over ``dt_s``, correct with the fix; returns (north, east)."""
-        if not self._primed:
-            self.reset(north_m, east_m)
-            return self.north_m, self.east_m
-        if dt_s <= 0.0:
-            return self.north_m, self.east_m
-        if self._gain_dt is None or abs(dt_s - self._gain_dt) > 1e-9:
-            self._gain = steady_state_gain(self.velocity_noise_m_s, self.position_noise_m, dt_s)
-            self._gain_dt = dt_s
-        k = self._gain
-        n = self.north_m + dt_s * vn_m_s
-        e = self.east_m + dt_s * ve_m_s
-        self.north_m = n + k * (north_m - n)
-        self.east_m = e + k * (east_m - e)
+        # The gain only matters (and is only computed) for a primed filter and a positive interval.
+        gain = self.gain_for(dt_s) if dt_s > 0.0 and self.state[K.F_PRIMED] else 0.0
+        K.filter_update(self.state, float(north_m), float(east_m), float(vn_m_s), float(ve_m_s), float(dt_s), gain)
         return self.north_m, self.east_m
