@@ -134,7 +134,7 @@ class Emulator:
         self._estimate_out = np.empty(K.E_SIZE)
         self._collisions = 0
         self._dangerous = 0
-        self._battery_state = None
+        self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
         self._battery_reading = BatteryReading()
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
 
@@ -168,9 +168,11 @@ class Emulator:
     def battery_reading(self) -> BatteryReading:
         """The battery monitor's reading: a new one only when the battery state changed (the
         simulation updates it at its slow sub-rate, not every control step)."""
-        b = self.sim.battery
-        if b is not self._battery_state:
-            self._battery_state = b
+        sim = self.sim
+        count = sim.slow_updates  # a plain int: most steps see no slow update
+        if count != self._battery_count:
+            self._battery_count = count
+            b = sim.battery
             self._battery_reading = BatteryReading(voltage_v=b.voltage_v, current_a=b.current_a,
                                                    consumed_mah=b.consumed_mah, consumed_wh=b.consumed_wh)
         return self._battery_reading

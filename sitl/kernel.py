@@ -100,7 +100,8 @@ I_NEED_WORLD = 6  # set by the loop: the band needs an exact query now
 I_NEED_CURVE = 7  # set by the loop: the voltage moved >= CURVE_STEP_V from the curve's
 I_NOISE = 8       # next unused normal in the caller's noise array
 I_SLOW_COUNT = 9  # slow updates so far (the battery reading changes only then)
-I_SIZE = 10
+I_NEED_NOISE = 10  # set by the loop: the next step's slow update needs more of the current's normals
+I_SIZE = 11
 
 CURVE_STEP_V = 0.02  # re-evaluate the thrust curve once the voltage moved 20 mV (0.15 % of thrust)
 
@@ -294,10 +295,11 @@ def slow_update(P, S, I, N):  # pragma: no cover - compiled
 @njit(cache=True)
 def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no cover - compiled
     """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us) held on thrust curve ``C``; returns the
-    steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due
-    (``N`` must hold a current step's normals for each); stops early after a step that sets
-    ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a threshold) or
-    ``I[I_NEED_CURVE]``."""
+    steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due on
+    the current's normals in ``N`` from ``I[I_NOISE]``; stops early before a step whose slow update
+    would run out of them (setting ``I[I_NEED_NOISE]``: the caller draws more and continues), and
+    after a step that sets ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a
+    threshold) or ``I[I_NEED_CURVE]``."""
     for k in range(pwm.shape[0]):
         if not math.isfinite(pwm[k]):
             return -1
@@ -308,7 +310,11 @@ def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no 
     nu_dot = np.empty(6)
     tau = S[S_TAU:S_TAU + 6]
     taken = 0
+    noise_per_update = int(P[P_CUR_AXES]) if P[P_CUR_SIGMA] > 0.0 else 0
     for _ in range(n):
+        if I[I_ACC] + 1 >= I[I_SLOW] and I[I_NOISE] + noise_per_update > N.shape[0]:
+            I[I_NEED_NOISE] = 1
+            return taken
         # Thrusters: exact first-order lag on each thrust and (the map being linear) on the wrench;
         # electrical power P = k |T|^1.5 in the motor frame (+ = the propeller's efficient direction).
         pf = 0.0

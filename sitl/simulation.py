@@ -36,6 +36,7 @@ from sitl.sensors import Measurement, SensorParams
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
 
+NOISE_BLOCK = 1024  # the current's normals drawn ahead at a time (512 slow updates of 2 axes)
 SENSOR_BLOCK_ROWS = 256  # sensor samples drawn ahead at a time (one generator call ~1 us, whatever its size)
 
 
@@ -98,7 +99,6 @@ class Simulation:
         self._current = CurrentProcess(env, current_rng)
         self._current_rng = current_rng
         self._noise = np.zeros(0)
-        self._noise_per_update = self._current.axes if self._current.sigma > 0.0 else 0
         self._battery_params = bp = vehicle.battery
         battery0 = battery_model.initial_state(bp)
         # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
@@ -113,6 +113,8 @@ class Simulation:
         S[K.S_BAT_V:K.S_BAT_PCT + 1] = (battery0.voltage_v, battery0.current_a, battery0.consumed_mah,
                                         battery0.consumed_wh, battery0.remaining_pct)
         self._battery, self._battery_count = battery0, 0
+        self.slow_updates = 0
+        """Slow updates so far (the battery state changes only at one), as of the last step."""
         S[K.S_ETA:K.S_ETA + 6] = (float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
                                   wrap_pi(float(yaw_rad)))
         S[K.S_POWER] = float(vehicle.hotel_load_w)
@@ -175,7 +177,7 @@ class Simulation:
     @property
     def battery(self) -> BatteryState:
         """The battery as of the last slow update (a new record only when it changed)."""
-        count = int(self._I[K.I_SLOW_COUNT])
+        count = self.slow_updates
         if count != self._battery_count:
             v, i, mah, wh, pct = self._S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist()
             self._battery = BatteryState(voltage_v=v, current_a=i, consumed_mah=mah, consumed_wh=wh, remaining_pct=pct)
@@ -223,44 +225,47 @@ class Simulation:
         return n
 
     def _run(self, pwm_us, n: int) -> None:
-        """``n`` steps: the compiled loop, stopping for the slow update and obstacle queries. The
-        thrust targets are recomputed from the PWMs at every call (cheaper than comparing them)."""
+        """``n`` steps: the compiled loop, stopping for more noise, a new thrust curve and obstacle
+        queries. The thrust targets are recomputed from the PWMs at every call (cheaper than
+        comparing them)."""
         pwm = np.asarray(pwm_us, dtype=float)
         if pwm.shape != (self.n_thrusters,):
             raise SimulationError(f"expected {self.n_thrusters} motor PWMs, got {pwm.size}")
         S, I = self._S, self._I
-        world = self.world is not None and self.world.has_obstacles
+        # The counters come back as one list per kernel call (one read, not one numpy scalar each).
+        counts = None
         while n > 0:
-            self._draw_noise(n)
             taken = K.advance(self._P, S, I, self._thrust, self._target, self._signs, pwm, self._curve_array,
                               self._alloc, self._noise, n)
             if taken < 0:
                 raise SimulationError(f"motor PWMs must be finite, got {pwm.tolist()}")
             n -= taken
-            if I[K.I_NEED_CURVE]:
+            counts = I.tolist()
+            if counts[K.I_NEED_NOISE]:
+                I[K.I_NEED_NOISE] = 0
+                self._draw_noise()
+            if counts[K.I_NEED_CURVE]:
                 I[K.I_NEED_CURVE] = 0
                 self._set_curve(t200_curve(float(S[K.S_BAT_V])))
-            if world and I[K.I_NEED_WORLD]:
+            if counts[K.I_NEED_WORLD]:  # only ever set with obstacles (I_WORLD)
                 I[K.I_NEED_WORLD] = 0
-                self._sync_time()
+                self._sync_time(counts)
                 self._check_world()
-        self._sync_time()
+        self._sync_time(I.tolist() if counts is None else counts)
 
-    def _sync_time(self) -> None:
+    def _sync_time(self, counts: list[int]) -> None:
         # Plain attributes, not properties: time is read many times per control period.
-        self.steps = int(self._I[K.I_STEPS])
+        self.steps = counts[K.I_STEPS]
         self.time_s = self.steps * self.dt_s
+        self.slow_updates = counts[K.I_SLOW_COUNT]
 
-    def _draw_noise(self, n: int) -> None:
-        """Enough of the current's normals for the slow updates of ``n`` more steps, drawn ahead in
-        blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update."""
-        per_update = self._noise_per_update
-        if per_update:
-            need = (n // self._slow_steps + 1) * per_update
-            j = int(self._I[K.I_NOISE])
-            if self._noise.size - j < need:
-                self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(max(1024, need))])
-                self._I[K.I_NOISE] = 0
+    def _draw_noise(self) -> None:
+        """More of the current's normals for the compiled loop's slow updates, drawn ahead in
+        blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update
+        (a generator's draws concatenate)."""
+        j = int(self._I[K.I_NOISE])
+        self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(NOISE_BLOCK)])
+        self._I[K.I_NOISE] = 0
 
     def _check_world(self) -> None:
         """Exact clearance (KD-tree) at the current position: minimum, collisions, dangerous passes.

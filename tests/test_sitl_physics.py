@@ -287,6 +287,20 @@ def test_normals_drawn_ahead_are_the_per_call_draws():
             assert stream.take() == direct.standard_normal(k).tolist()
 
 
+@pytest.mark.parametrize("vertical", [False, True])
+def test_the_simulated_current_is_the_current_process_across_noise_blocks(vertical):
+    # The compiled loop draws the current's normals ahead in blocks of 1024 and stops for more:
+    # 700 slow updates (10 steps each) cross a block boundary, the values stay the process's.
+    env = EnvironmentParams(current_std_m_s=0.2, current_time_constant_s=5.0, current_vertical=vertical)
+    sim = make_sim(env=env, seed=4, depth_m=10.0)
+    current_rng, _ = np.random.default_rng(4).spawn(2)
+    ref = CurrentProcess(env, current_rng)
+    neutral = [1500.0] * sim.n_thrusters
+    for _ in range(700):
+        sim.advance(neutral, 10 * sim.dt_s)
+        assert sim.current_ned_m_s.tolist() == ref.step(10 * sim.dt_s).tolist()
+
+
 def test_the_compiled_sensor_sample_is_the_reference_sample():
     # sitl.kernel.sense against sitl.sensors.sample_values: the same numbers, bit for bit, on
     # states that exercise the yaw wrap and the depth clamp (above the surface).
