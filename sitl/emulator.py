@@ -126,6 +126,7 @@ class Emulator:
         self.link = MavlinkInterface(self.ap, frame=vehicle.frame, unix_time_at_boot_s=config.unix_time_at_boot_s,
                                      on_param_set=self._param_saved if config.params_file else None)
         self.control_dt = 1.0 / config.control_hz
+        self._period_steps = self.sim.steps_in(self.control_dt)  # physics steps a control period
         sp = self.sim.sensor_params
         self.position_filter = PositionFilter(velocity_noise_m_s=sp.velocity_noise_m_s,
                                               position_noise_m=sp.position_noise_m)
@@ -184,11 +185,10 @@ class Emulator:
     def step(self) -> list[mavlink.MAVLink_message]:
         """Advance one control period: autopilot on the current sensors, physics sub-steps with the
         PWMs held, then due telemetry. Returns messages to send."""
-        now = self.sim.time_s
-        pwm = self.ap.update(now, self.control_dt, self.estimate(), self.battery_reading())
-        self.sim.advance(pwm, self.control_dt)
-        out = self.link.tick(self.sim.time_s)
         sim = self.sim
+        pwm = self.ap.update(sim.time_s, self.control_dt, self.estimate(), self.battery_reading())
+        sim.advance_steps(pwm, self._period_steps)
+        out = self.link.tick(sim.time_s)
         if sim.collisions != self._collisions:
             self._collisions = sim.collisions
             n, e = sim._eta[0], sim._eta[1]

@@ -220,9 +220,18 @@ class Simulation:
     def advance(self, pwm_us, duration_s: float) -> int:
         """Advance as many whole fixed steps as fit in ``duration_s`` with the PWMs held;
         returns the number of steps taken (the caller carries any remainder)."""
-        n = int(duration_s / self.dt_s + 1e-9)
+        n = self.steps_in(duration_s)
         self._run(pwm_us, n)
         return n
+
+    def steps_in(self, duration_s: float) -> int:
+        """How many whole fixed steps fit in ``duration_s`` (s): what :meth:`advance` takes."""
+        return int(duration_s / self.dt_s + 1e-9)
+
+    def advance_steps(self, pwm_us, n: int) -> None:
+        """Advance ``n`` fixed steps with the PWMs held (a caller with a fixed period counts its
+        steps once, :meth:`steps_in`)."""
+        self._run(pwm_us, n)
 
     def _run(self, pwm_us, n: int) -> None:
         """``n`` steps: the compiled loop, stopping for more noise, a new thrust curve and obstacle

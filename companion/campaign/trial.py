@@ -85,17 +85,19 @@ class Lockstep:
 
     def _from_vehicle(self, msgs) -> None:
         state, wire, drop = self.state, self.wire, self.drop
+        now = self.emu.time_s  # handling messages does not advance the vehicle's clock
         for m in msgs:
             if drop("down", m):
                 continue
             d = wire(m, VEHICLE)
             if state.sysid is None and d.get_type() == "HEARTBEAT":
                 state.sysid, state.compid = d.get_srcSystem(), d.get_srcComponent()
-            now = self.emu.time_s
             changed = state.update(d, now, mission_origin=self.origin)
             ex = self.executor
             if ex is not None and ex.outcome is None:
-                self._to_vehicle(ex.on_message(d, now, changed))
+                out = ex.on_message(d, now, changed)
+                if out:
+                    self._to_vehicle(out)
 
     def start(self, executor) -> None:
         """Ask for the executor's streams (SET_MESSAGE_INTERVAL, as the run loop) and start it."""
@@ -111,11 +113,16 @@ class Lockstep:
         t_end = emu.time_s + max_s
         # ``outcome is None`` is the executor's ``not done``, read without the property call (every
         # step); the executor and the hook are read afresh each step (a test may drop either).
+        # Most steps bring no frame one way or the other: the routing calls are skipped then.
         while emu.time_s < t_end and not until() and (self.executor is None or self.executor.outcome is None):
-            self._from_vehicle(emu.step())
+            msgs = emu.step()
+            if msgs:
+                self._from_vehicle(msgs)
             ex = self.executor
             if ex is not None and ex.outcome is None:
-                self._to_vehicle(ex.tick(emu.time_s))
+                out = ex.tick(emu.time_s)
+                if out:
+                    self._to_vehicle(out)
             if self.on_step is not None:
                 self.on_step()
 

@@ -163,10 +163,12 @@ class Executor:
         return self._advance(now)
 
     def tick(self, now: float) -> list:
-        if self.done:
+        if self.outcome is not None:  # ``done``, read without the property (every control step)
             return []
         self.now = now
-        self._out.extend(self.commands.on_tick(now))
+        resent = self.commands.on_tick(now)
+        if resent:
+            self._out.extend(resent)
         return self._advance(now)
 
     def stop(self, reason: str, *, neutral: bool = False) -> list:
@@ -260,7 +262,7 @@ class Executor:
     # -- the engine ----------------------------------------------------------------------------------
     def _advance(self, now: float, first: bool = False) -> list:
         send_value = None
-        while not self.done:
+        while self.outcome is None:  # not ``done``
             w = self._wait
             if not first:
                 if w is None:

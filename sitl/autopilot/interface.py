@@ -84,15 +84,18 @@ class MavlinkInterface:
     def tick(self, now_s: float) -> list[Message]:
         """Per control step: mission timeouts, parameter streaming, due telemetry, queued texts."""
         ap = self.ap
-        out = self.missions.tick(now_s)
+        missions = self.missions
+        out = missions.tick(now_s) if missions.receiving else []  # no upload: nothing to time out
         queue = self._param_queue
         if queue:
             for _ in range(min(PARAMS_PER_TICK, len(queue))):
                 out.append(self._param_value(ap.params.name_at(queue.pop(0))))
-        for mid in self.streams.due(now_s):
-            msg = self.build(mid, now_s)
-            if msg is not None:
-                out.append(msg)
+        streams = self.streams
+        if now_s >= streams.next_due_s:  # most steps have no telemetry due
+            for mid in streams.due(now_s):
+                msg = self.build(mid, now_s)
+                if msg is not None:
+                    out.append(msg)
         if ap.events.pending:  # most steps queue no event: no empty drain
             out.extend(self.drain())
         return out

@@ -47,13 +47,16 @@ class StreamScheduler:
         self.msg_interval_s: dict[int, float] = {}   # explicit overrides; inf = stopped
         self._next: dict[int, float] = {}
         self._intervals: dict[int, float] | None = None
-        self._earliest = -math.inf
+        self.next_due_s = -math.inf
+        """Nothing is due before this time (s); -inf until the schedule is made (again) after a
+        change, so a caller may skip :meth:`due` while ``now_s < next_due_s``."""
         params.subscribe(self._param_changed)
 
     def _param_changed(self, name: str, value: float) -> None:
         if name.startswith("SR0_") and name[4:] in self.group_hz:
             self.group_hz[name[4:]] = value
             self._intervals = None
+            self.next_due_s = -math.inf
 
     def _group_of(self, msg_id: int) -> str | None:
         for g, ids in STREAMS.items():
@@ -83,6 +86,7 @@ class StreamScheduler:
                 self.msg_interval_s.pop(mid, None)
                 self._next.pop(mid, None)
         self._intervals = None
+        self.next_due_s = -math.inf
 
     def set_message_interval(self, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 stops, 0 restores the default, else clamp 1 ms..60 s."""
@@ -98,6 +102,7 @@ class StreamScheduler:
             return False
         self._next.pop(msg_id, None)
         self._intervals = None
+        self.next_due_s = -math.inf
         return True
 
     def _schedule(self) -> dict[int, float]:
@@ -109,7 +114,7 @@ class StreamScheduler:
                     ids.update(group_ids)
             self._intervals = {mid: self.interval_s(mid) for mid in sorted(ids)
                                if math.isfinite(self.interval_s(mid))}
-            self._earliest = -math.inf
+            self.next_due_s = -math.inf
         return self._intervals
 
     def due(self, now_s: float) -> list[int]:
@@ -117,7 +122,7 @@ class StreamScheduler:
         intervals = self._intervals  # the cached schedule read directly: most steps have nothing due
         if intervals is None:
             intervals = self._schedule()
-        if now_s < self._earliest:
+        if now_s < self.next_due_s:
             return []
         out = []
         nxt_all = self._next
@@ -128,5 +133,5 @@ class StreamScheduler:
                 # Keep the phase (no drift) but never fall behind by more than one interval.
                 base = now_s if nxt is None or now_s - nxt > interval else nxt
                 nxt_all[mid] = base + interval
-        self._earliest = min(nxt_all[mid] for mid in intervals) - 1e-9 if intervals else math.inf
+        self.next_due_s = min(nxt_all[mid] for mid in intervals) - 1e-9 if intervals else math.inf
         return out
