@@ -132,7 +132,11 @@ class Emulator:
                                               position_noise_m=sp.position_noise_m)
         self._estimate_time_s: float | None = None
         self._position_ok = not config.no_position
-        self._estimate_out = np.empty(K.E_SIZE)
+        self._estimate_out = np.zeros(K.E_SIZE)
+        self._estimate_out[K.E_ORIGIN_N:K.E_POSITION + 1] = (self.start_ne[0], self.start_ne[1],
+                                                              1.0 if self._position_ok else 0.0)
+        # The simulation's kernel arrays (state, counters, sensor constants): fixed for its life.
+        self._sim_arrays = (self.sim._S, self.sim._I, self.sim.sensor_constants)
         self._collisions = 0
         self._dangerous = 0
         self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
@@ -150,7 +154,6 @@ class Emulator:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
         filtered with the velocity (:class:`PositionFilter`, as ArduSub's EKF fuses DVL and fix)."""
         sim = self.sim
-        normals, row = sim.sensor_normals()
         now = sim.time_s
         prev = self._estimate_time_s
         dt = 0.0 if prev is None else now - prev
@@ -158,10 +161,13 @@ class Emulator:
         f = self.position_filter
         # One compiled call: the sensor sample and the filter step (sitl.kernel.estimate).
         gain = f.gain_for(dt) if dt > 0.0 and self._position_ok else 0.0
-        K.estimate(sim._S, sim.sensor_constants, normals, row, f.state, self.start_ne[0], self.start_ne[1], dt, gain,
-                   self._position_ok, self._estimate_out)
+        out = self._estimate_out
+        S, I, Q = self._sim_arrays
+        if not K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain):
+            sim.draw_sensor_normals()
+            K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain)
         (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, _north, _east, _down,
-         vn, ve, vd, n, e) = self._estimate_out.tolist()
+         vn, ve, vd, n, e, _origin_n, _origin_e, _position) = out.tolist()
         return Estimate(time_s=now, depth_m=depth, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, p_rad_s=gyro_p,
                         q_rad_s=gyro_q, r_rad_s=gyro_r, north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=vd,
                         pressure_pa=pressure, temperature_c=temperature, position_ok=self._position_ok)

@@ -65,6 +65,8 @@ P_CUR_AXES = 104
 P_CUR_MEAN = 105  # 3
 P_OCV_N = 108     # table length n, then n states of charge, then n cell voltages
 P_OCV = 109
+# then the thrusters (m of them, :func:`thrusters_at` = P_OCV + 2 n): m propeller signs, the
+# thrust curve C (C_SIZE), the allocation matrix (6 x m, row-major)
 
 # -- state S (float64)
 S_ETA = 0        # north, east, down, roll, pitch, yaw
@@ -87,7 +89,7 @@ S_BAT_MAH = 47
 S_BAT_WH = 48
 S_BAT_PCT = 49
 S_CURVE_V = 50   # the voltage the thrust curve C was evaluated at
-S_SIZE = 51
+S_SIZE = 51      # then the thrusters' thrust (m values, N) and steady-state targets (m values, N)
 
 # -- counters I (int64)
 I_STEPS = 0
@@ -101,7 +103,8 @@ I_NEED_CURVE = 7  # set by the loop: the voltage moved >= CURVE_STEP_V from the 
 I_NOISE = 8       # next unused normal in the caller's noise array
 I_SLOW_COUNT = 9  # slow updates so far (the battery reading changes only then)
 I_NEED_NOISE = 10  # set by the loop: the next step's slow update needs more of the current's normals
-I_SIZE = 11
+I_SENSOR_ROW = 11  # next unused row of the sensors' normals (sample_next)
+I_SIZE = 12
 
 CURVE_STEP_V = 0.02  # re-evaluate the thrust curve once the voltage moved 20 mV (0.15 % of thrust)
 
@@ -126,11 +129,15 @@ F_EAST = 1
 F_PRIMED = 2     # 1 once the first fix was taken
 F_SIZE = 3
 
-# -- estimate E (float64, written by estimate()): the sample (sitl.sensors.Measurement's field
-# order, 15 values) with the filtered north/east (m from the filter's origin) appended
+# -- estimate E (float64): written by estimate(): the sample (sitl.sensors.Measurement's field
+# order, 15 values), the filtered north/east (m from the fix's origin); read by it: that origin
+# (m, in the sensors' frame) and whether there is a position system (1.0) or not (0.0)
 E_NORTH = 15
 E_EAST = 16
-E_SIZE = 17
+E_ORIGIN_N = 17
+E_ORIGIN_E = 18
+E_POSITION = 19
+E_SIZE = 20
 
 
 # -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
@@ -143,6 +150,12 @@ C_RMAX = 5
 C_CF = 6
 C_CR = 7
 C_SIZE = 8
+
+
+@njit(cache=True)
+def thrusters_at(P):  # pragma: no cover - compiled
+    """Where the thrusters' constants start in ``P`` (after the OCV table)."""
+    return P_OCV + 2 * int(P[P_OCV_N])
 
 
 @njit(cache=True)
@@ -293,16 +306,24 @@ def slow_update(P, S, I, N):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no cover - compiled
-    """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us) held on thrust curve ``C``; returns the
+def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
+    """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us, one per thruster) held; returns the
     steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due on
     the current's normals in ``N`` from ``I[I_NOISE]``; stops early before a step whose slow update
     would run out of them (setting ``I[I_NEED_NOISE]``: the caller draws more and continues), and
     after a step that sets ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a
-    threshold) or ``I[I_NEED_CURVE]``."""
+    threshold) or ``I[I_NEED_CURVE]``. The thrusters' constants and state are views into ``P``
+    and ``S`` (layouts above): one call passes six arguments, not eleven (each costs the call)."""
     for k in range(pwm.shape[0]):
         if not math.isfinite(pwm[k]):
             return -1
+    m = pwm.shape[0]
+    b = thrusters_at(P)
+    signs = P[b:b + m]
+    C = P[b + m:b + m + C_SIZE]
+    alloc = P[b + m + C_SIZE:b + m + C_SIZE + 6 * m].reshape((6, m))
+    thrust = S[S_SIZE:S_SIZE + m]
+    target = S[S_SIZE + m:S_SIZE + 2 * m]
     set_targets(pwm, C, signs, alloc, target, S)
     h = P[P_H]
     al = P[P_ALPHA]
@@ -462,17 +483,32 @@ def filter_update(F, north_m, east_m, vn_m_s, ve_m_s, dt_s, gain):  # pragma: no
 
 
 @njit(cache=True)
-def estimate(S, Q, N, row, F, origin_n, origin_e, dt_s, gain, position, out):  # pragma: no cover - compiled
-    """The emulator's per-step estimate into ``out`` (layout E): :func:`sense`, then, with a
-    position system (``position``), the fix shifted by ``-(origin_n, origin_e)`` (m) through
-    :func:`filter_update`; without one the north/east position and velocity read 0."""
+def sample_next(S, I, Q, N, out):  # pragma: no cover - compiled
+    """:func:`sense` on the next unused row of ``N`` (``I[I_SENSOR_ROW]``, then advanced); False
+    (nothing done) when ``N`` is used up: the caller draws the next block and calls again."""
+    row = I[I_SENSOR_ROW]
+    if row >= N.shape[0]:
+        return False
+    I[I_SENSOR_ROW] = row + 1
     sense(S, Q, N, row, out)
-    if position:
-        filter_update(F, out[9] - origin_n, out[10] - origin_e, out[12], out[13], dt_s, gain)
-        out[E_NORTH] = F[F_NORTH]
-        out[E_EAST] = F[F_EAST]
+    return True
+
+
+@njit(cache=True)
+def estimate(S, I, Q, N, F, E, dt_s, gain):  # pragma: no cover - compiled
+    """The emulator's per-step estimate into ``E`` (layout E): :func:`sample_next`, then, with a
+    position system, the fix shifted by ``-(E[E_ORIGIN_N], E[E_ORIGIN_E])`` (m) through
+    :func:`filter_update`; without one the north/east position and velocity read 0. False
+    (nothing done, the filter untouched) when ``N`` is used up, as :func:`sample_next`."""
+    if not sample_next(S, I, Q, N, E):
+        return False
+    if E[E_POSITION] != 0.0:
+        filter_update(F, E[9] - E[E_ORIGIN_N], E[10] - E[E_ORIGIN_E], E[12], E[13], dt_s, gain)
+        E[E_NORTH] = F[F_NORTH]
+        E[E_EAST] = F[F_EAST]
     else:
-        out[12] = 0.0
-        out[13] = 0.0
-        out[E_NORTH] = 0.0
-        out[E_EAST] = 0.0
+        E[12] = 0.0
+        E[13] = 0.0
+        E[E_NORTH] = 0.0
+        E[E_EAST] = 0.0
+    return True

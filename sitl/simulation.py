@@ -77,8 +77,8 @@ class Simulation:
         current_rng, self._sensor_rng = rng.spawn(2)
         # The sensors' only use of their stream: rows of 14 normals drawn ahead in blocks, as
         # NormalStream (the same values as one standard_normal(14) per sample), read by the kernel.
-        self._sensor_normals = np.empty((0, K.SENSOR_NORMALS))
-        self._sensor_row = 0
+        self.sensor_normals = np.empty((0, K.SENSOR_NORMALS))
+        """The sensors' normals drawn ahead: rows of 14, the next unused at ``I[I_SENSOR_ROW]``."""
         self.world = world
         self.sensor_params = sp = sensors or SensorParams()
         self._Q = np.array([sp.depth_offset_m, sp.depth_noise_m, sp.attitude_noise_rad, sp.gyro_noise_rad_s,
@@ -91,8 +91,6 @@ class Simulation:
         self.danger_clearance_m = float(danger_clearance_m)
         self.collision_radius_m = vehicle.collision_radius_m
         self._slow_steps = int(slow_update_steps)
-        self._signs = vehicle.propeller_sign_array
-        self._alloc = np.ascontiguousarray(vehicle.allocation())
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
         # The current's constants and first value; the compiled loop steps it (kernel.slow_update)
         # on normals drawn ahead from its own generator (``_noise``, next unused at I[I_NOISE]).
@@ -108,8 +106,15 @@ class Simulation:
                                                          self._seabed_down, float(vehicle.hotel_load_w),
                                                          self.danger_clearance_m, float(bp.cells), bp.capacity_ah,
                                                          bp.internal_resistance_ohm, bp.initial_soc, cur.mu, cur.sigma,
-                                                         float(cur.axes), *cur.mean.tolist()], ocv_table])
-        S = self._S = np.zeros(K.S_SIZE)
+                                                         float(cur.axes), *cur.mean.tolist()], ocv_table,
+                                  # the thrusters: signs, the curve (set by _set_curve), allocation
+                                  vehicle.propeller_sign_array, np.zeros(K.C_SIZE),
+                                  np.ascontiguousarray(vehicle.allocation()).ravel()])
+        m = self.n_thrusters
+        c0 = K.P_OCV + 2 * len(battery_model.CELL_OCV_SOC) + m  # kernel.thrusters_at(P) + the signs
+        self._curve_array = self._P[c0:c0 + K.C_SIZE]  # views into the kernel's arrays
+        S = self._S = np.zeros(K.S_SIZE + 2 * m)
+        self._thrust = S[K.S_SIZE:K.S_SIZE + m]
         S[K.S_BAT_V:K.S_BAT_PCT + 1] = (battery0.voltage_v, battery0.current_a, battery0.consumed_mah,
                                         battery0.consumed_wh, battery0.remaining_pct)
         self._battery, self._battery_count = battery0, 0
@@ -122,8 +127,6 @@ class Simulation:
         S[K.S_MIN_GAP] = math.inf
         self._I = np.zeros(K.I_SIZE, dtype=np.int64)
         self._I[K.I_SLOW] = self._slow_steps
-        self._thrust = np.zeros(self.n_thrusters)
-        self._target = np.zeros(self.n_thrusters)
         self._set_curve(t200_curve(battery0.voltage_v))
         self.steps = 0
         self.time_s = 0.0
@@ -134,8 +137,7 @@ class Simulation:
         self.events: list[dict] = []  # collisions and dangerous passes: where, when, closest gap
         # Load (or, on a fresh install, compile) the kernel now, not in the first control period:
         # a 0-step call with neutral PWMs changes no state.
-        K.advance(self._P, S, self._I, self._thrust, self._target, self._signs, np.full(self.n_thrusters, 1500.0),
-                  self._curve_array, self._alloc, self._noise, 0)
+        K.advance(self._P, S, self._I, np.full(self.n_thrusters, 1500.0), self._noise, 0)
         self._check_world()
 
     # ----------------------------------------------------------------- state views
@@ -208,7 +210,7 @@ class Simulation:
     # ----------------------------------------------------------------- stepping
     def _set_curve(self, curve) -> None:
         self._curve = curve
-        self._curve_array = curve_array(curve)
+        self._curve_array[:] = curve_array(curve)
         self._S[K.S_K_FWD] = curve.k_fwd
         self._S[K.S_K_REV] = curve.k_rev
         self._S[K.S_CURVE_V] = curve.voltage_v
@@ -244,8 +246,7 @@ class Simulation:
         # The counters come back as one list per kernel call (one read, not one numpy scalar each).
         counts = None
         while n > 0:
-            taken = K.advance(self._P, S, I, self._thrust, self._target, self._signs, pwm, self._curve_array,
-                              self._alloc, self._noise, n)
+            taken = K.advance(self._P, S, I, pwm, self._noise, n)
             if taken < 0:
                 raise SimulationError(f"motor PWMs must be finite, got {pwm.tolist()}")
             n -= taken
@@ -328,20 +329,16 @@ class Simulation:
 
     def sense_values(self) -> tuple[float, ...]:
         """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
-        normals, row = self.sensor_normals()
         out = self._sample
-        K.sense(self._S, self._Q, normals, row, out)
+        if not K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out):
+            self.draw_sensor_normals()
+            K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out)
         return tuple(out.tolist()[:15])
 
-    def sensor_normals(self) -> tuple[np.ndarray, int]:
-        """The next sensor sample's 14 standard normals, consumed by this call: (block, row), the
-        row ``block[row]`` (as :func:`sitl.kernel.sense` reads them)."""
-        row = self._sensor_row
-        if row == self._sensor_normals.shape[0]:
-            self._sensor_normals = self._sensor_rng.standard_normal((SENSOR_BLOCK_ROWS, K.SENSOR_NORMALS))
-            row = 0
-        self._sensor_row = row + 1
-        return self._sensor_normals, row
+    def draw_sensor_normals(self) -> None:
+        """The next block of sensor normals (when the compiled sample used up the last one)."""
+        self.sensor_normals = self._sensor_rng.standard_normal((SENSOR_BLOCK_ROWS, K.SENSOR_NORMALS))
+        self._I[K.I_SENSOR_ROW] = 0
 
     @property
     def sensor_constants(self) -> np.ndarray:

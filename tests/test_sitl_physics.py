@@ -234,6 +234,20 @@ def test_the_compiled_thrust_targets_are_the_reference_curve_and_allocation():
     np.testing.assert_allclose(state[kernel.S_TAU_TARGET:kernel.S_TAU_TARGET + 6], alloc @ expected, rtol=1e-12, atol=1e-12)
 
 
+def test_the_thruster_constants_sit_where_the_compiled_loop_reads_them():
+    from sitl import kernel
+    from sitl.thrusters import curve_array
+
+    sim = make_sim()
+    P, m = sim._P, sim.n_thrusters
+    b = kernel.thrusters_at(P)
+    assert P[b:b + m].tolist() == sim.vehicle.propeller_sign_array.tolist()
+    assert P[b + m:b + m + kernel.C_SIZE].tolist() == curve_array(sim._curve).tolist()
+    assert P[b + m + kernel.C_SIZE:].reshape(6, m).tolist() == sim.vehicle.allocation().tolist()
+    sim.step([1700.0] * m)
+    assert sim.thrust_n.tolist() == sim._S[kernel.S_SIZE:kernel.S_SIZE + m].tolist() and any(sim.thrust_n)
+
+
 def test_t200_curve_is_numpys_interpolation_of_the_workbook():
     from sitl import thrusters as T
 
