@@ -168,9 +168,10 @@ class Emulator:
             K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain)
         (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, _north, _east, _down,
          vn, ve, vd, n, e, _origin_n, _origin_e, _position) = out.tolist()
-        return Estimate(time_s=now, depth_m=depth, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, p_rad_s=gyro_p,
-                        q_rad_s=gyro_q, r_rad_s=gyro_r, north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=vd,
-                        pressure_pa=pressure, temperature_c=temperature, position_ok=self._position_ok)
+        # Positional (Estimate's field order): time, depth, roll, pitch, yaw, p, q, r, north, east,
+        # vn, ve, vd, pressure, temperature, position_ok.
+        return Estimate(now, depth, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, n, e, vn, ve, vd, pressure, temperature,
+                        self._position_ok)
 
     def battery_reading(self) -> BatteryReading:
         """The battery monitor's reading: a new one only when the battery state changed (the

@@ -88,6 +88,7 @@ class Simulation:
         self._sample = np.empty(K.E_SIZE)
         self.dt_s = float(dt_s)
         self.n_thrusters = vehicle.n_thrusters
+        self._pwm_shape = (self.n_thrusters,)
         self.danger_clearance_m = float(danger_clearance_m)
         self.collision_radius_m = vehicle.collision_radius_m
         self._slow_steps = int(slow_update_steps)
@@ -240,7 +241,7 @@ class Simulation:
         queries. The thrust targets are recomputed from the PWMs at every call (cheaper than
         comparing them)."""
         pwm = np.asarray(pwm_us, dtype=float)
-        if pwm.shape != (self.n_thrusters,):
+        if pwm.shape != self._pwm_shape:
             raise SimulationError(f"expected {self.n_thrusters} motor PWMs, got {pwm.size}")
         S, I = self._S, self._I
         # The counters come back as one list per kernel call (one read, not one numpy scalar each).

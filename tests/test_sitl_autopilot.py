@@ -214,3 +214,42 @@ def test_surface_mode_climbs_to_the_surface():
     for _ in range(1500):
         emu.step()
     assert emu.sim.eta[2] < 0.4
+
+
+@pytest.mark.parametrize("no_position", [False, True])
+def test_the_emulator_estimate_is_the_sensor_sample_shifted_and_filtered(no_position):
+    # Emulator.estimate builds the Estimate from one compiled call's record, positionally: each
+    # field must be the sample's (sitl.sensors' field order) or the position filter's, by name.
+    from sitl import kernel
+    from sitl.autopilot.position_filter import PositionFilter
+    from sitl.emulator import Emulator, EmulatorConfig
+
+    emu = Emulator(EmulatorConfig(seed=4, mission_file="missions/scene-2.toml", no_position=no_position))
+    emu.ap.arm(force=True)
+    emu.ap.set_mode(modes.ALT_HOLD)
+    ref = PositionFilter(velocity_noise_m_s=0.005, position_noise_m=0.02)
+    ref.state[:] = emu.position_filter.state
+    sim = emu.sim
+    for _ in range(300):  # across a block of sensor normals
+        emu.step()
+        sim.advance_steps(emu.ap.pwm, 4)  # on to a new time without an estimate
+        t0, row, filt = emu._estimate_time_s, int(sim._I[kernel.I_SENSOR_ROW]), emu.position_filter.state.copy()
+        blocks = sim.sensor_normals
+        est = emu.estimate()
+        if sim.sensor_normals is blocks:  # replay the same sample through the reference path
+            sim._I[kernel.I_SENSOR_ROW] = row
+            (depth, pressure, temperature, roll, pitch, yaw, p, q, r, north, east, _down, vn, ve,
+             vd) = sim.sense_values()
+        else:
+            continue
+        assert (est.depth_m, est.pressure_pa, est.temperature_c) == (depth, pressure, temperature)
+        assert (est.roll_rad, est.pitch_rad, est.yaw_rad, est.p_rad_s, est.q_rad_s, est.r_rad_s) == (
+            roll, pitch, yaw, p, q, r)
+        assert est.vd_m_s == vd and est.time_s == sim.time_s and est.position_ok is not no_position
+        if no_position:
+            assert (est.north_m, est.east_m, est.vn_m_s, est.ve_m_s) == (0.0, 0.0, 0.0, 0.0)
+        else:
+            ref.state[:] = filt
+            expected = ref.update(north_m=north - emu.start_ne[0], east_m=east - emu.start_ne[1], vn_m_s=vn,
+                                  ve_m_s=ve, dt_s=est.time_s - t0)
+            assert est.time_s - t0 > 0.0 and (est.north_m, est.east_m, est.vn_m_s, est.ve_m_s) == (*expected, vn, ve)

@@ -247,7 +247,8 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         if not marks and ls.state.armed:
             marks["armed_t"], marks["armed_wh"] = emu.time_s, sim.battery.consumed_wh
         if marks and steps[0] % every == 0:
-            track.append((float(sim._eta[0]), float(sim._eta[1])))
+            n, e = sim._eta[:2]  # one read of the pose (Python floats)
+            track.append((n, e))
 
     ls = Lockstep(emu, on_step=on_step)
     ls.origin = mission.origin

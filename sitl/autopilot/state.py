@@ -12,10 +12,13 @@ from dataclasses import dataclass
 from sitl.autopilot.controllers import clamp
 
 
-@dataclass(kw_only=True, slots=True)
+@dataclass(slots=True)
 class Estimate:
     """What the autopilot believes (from the sensors). NED metres from the EKF origin, depth positive
-    down, angles rad (ZYX Euler, yaw 0 = north, clockwise positive), rates rad/s, velocity NED m/s."""
+    down, angles rad (ZYX Euler, yaw 0 = north, clockwise positive), rates rad/s, velocity NED m/s.
+
+    Positional in the field order below: the emulator builds one every control step, and sixteen
+    keywords cost twice the call of sixteen positions; elsewhere keywords read better."""
 
     time_s: float = 0.0
     depth_m: float = 0.0
