@@ -65,6 +65,8 @@ P_CUR_AXES = 104
 P_CUR_MEAN = 105  # 3
 P_OCV_N = 108     # table length n, then n states of charge, then n cell voltages
 P_OCV = 109
+# then the thrusters (m of them, :func:`thrusters_at` = P_OCV + 2 n): m propeller signs, the
+# thrust curve C (C_SIZE), the allocation matrix (6 x m, row-major)
 
 # -- state S (float64)
 S_ETA = 0        # north, east, down, roll, pitch, yaw
@@ -87,7 +89,7 @@ S_BAT_MAH = 47
 S_BAT_WH = 48
 S_BAT_PCT = 49
 S_CURVE_V = 50   # the voltage the thrust curve C was evaluated at
-S_SIZE = 51
+S_SIZE = 51      # then the thrusters' thrust (m values, N) and steady-state targets (m values, N)
 
 # -- counters I (int64)
 I_STEPS = 0
@@ -100,9 +102,42 @@ I_NEED_WORLD = 6  # set by the loop: the band needs an exact query now
 I_NEED_CURVE = 7  # set by the loop: the voltage moved >= CURVE_STEP_V from the curve's
 I_NOISE = 8       # next unused normal in the caller's noise array
 I_SLOW_COUNT = 9  # slow updates so far (the battery reading changes only then)
-I_SIZE = 10
+I_NEED_NOISE = 10  # set by the loop: the next step's slow update needs more of the current's normals
+I_SENSOR_ROW = 11  # next unused row of the sensors' normals (sample_next)
+I_SIZE = 12
 
 CURVE_STEP_V = 0.02  # re-evaluate the thrust curve once the voltage moved 20 mV (0.15 % of thrust)
+
+# -- sensor constants Q (float64): sitl.sensors.SensorParams and the water (sitl.environment)
+Q_DEPTH_OFFSET = 0  # m
+Q_DEPTH_NOISE = 1   # m
+Q_ATTITUDE = 2      # rad
+Q_GYRO = 3          # rad/s
+Q_POSITION = 4      # m
+Q_VELOCITY = 5      # m/s
+Q_TEMPERATURE = 6   # degC (noise)
+Q_RHO = 7           # water density kg/m^3
+Q_G = 8             # gravity m/s^2
+Q_WATER_T = 9       # water temperature degC
+Q_SURFACE_PA = 10   # surface pressure Pa (sitl.environment.SURFACE_PRESSURE_PA)
+Q_SIZE = 11
+SENSOR_NORMALS = 14  # standard normals per sample (sitl.sensors.sample_values' n)
+
+# -- position filter state F (float64): sitl.autopilot.position_filter.PositionFilter
+F_NORTH = 0      # estimate (m)
+F_EAST = 1
+F_PRIMED = 2     # 1 once the first fix was taken
+F_SIZE = 3
+
+# -- estimate E (float64): written by estimate(): the sample (sitl.sensors.Measurement's field
+# order, 15 values), the filtered north/east (m from the fix's origin); read by it: that origin
+# (m, in the sensors' frame) and whether there is a position system (1.0) or not (0.0)
+E_NORTH = 15
+E_EAST = 16
+E_ORIGIN_N = 17
+E_ORIGIN_E = 18
+E_POSITION = 19
+E_SIZE = 20
 
 
 # -- thrust curve C (float64): the T200 fit at one voltage, see sitl.thrusters.pwm_list_to_thrust
@@ -115,6 +150,12 @@ C_RMAX = 5
 C_CF = 6
 C_CR = 7
 C_SIZE = 8
+
+
+@njit(cache=True)
+def thrusters_at(P):  # pragma: no cover - compiled
+    """Where the thrusters' constants start in ``P`` (after the OCV table)."""
+    return P_OCV + 2 * int(P[P_OCV_N])
 
 
 @njit(cache=True)
@@ -265,15 +306,24 @@ def slow_update(P, S, I, N):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no cover - compiled
-    """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us) held on thrust curve ``C``; returns the
-    steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due
-    (``N`` must hold a current step's normals for each); stops early after a step that sets
-    ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a threshold) or
-    ``I[I_NEED_CURVE]``."""
+def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
+    """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us, one per thruster) held; returns the
+    steps taken, or -1 (nothing done) when a PWM is not finite. Runs the slow update when due on
+    the current's normals in ``N`` from ``I[I_NOISE]``; stops early before a step whose slow update
+    would run out of them (setting ``I[I_NEED_NOISE]``: the caller draws more and continues), and
+    after a step that sets ``I[I_NEED_WORLD]`` (the clearance band could hold a new minimum or a
+    threshold) or ``I[I_NEED_CURVE]``. The thrusters' constants and state are views into ``P``
+    and ``S`` (layouts above): one call passes six arguments, not eleven (each costs the call)."""
     for k in range(pwm.shape[0]):
         if not math.isfinite(pwm[k]):
             return -1
+    m = pwm.shape[0]
+    b = thrusters_at(P)
+    signs = P[b:b + m]
+    C = P[b + m:b + m + C_SIZE]
+    alloc = P[b + m + C_SIZE:b + m + C_SIZE + 6 * m].reshape((6, m))
+    thrust = S[S_SIZE:S_SIZE + m]
+    target = S[S_SIZE + m:S_SIZE + 2 * m]
     set_targets(pwm, C, signs, alloc, target, S)
     h = P[P_H]
     al = P[P_ALPHA]
@@ -281,7 +331,11 @@ def advance(P, S, I, thrust, target, signs, pwm, C, alloc, N, n):  # pragma: no 
     nu_dot = np.empty(6)
     tau = S[S_TAU:S_TAU + 6]
     taken = 0
+    noise_per_update = int(P[P_CUR_AXES]) if P[P_CUR_SIGMA] > 0.0 else 0
     for _ in range(n):
+        if I[I_ACC] + 1 >= I[I_SLOW] and I[I_NOISE] + noise_per_update > N.shape[0]:
+            I[I_NEED_NOISE] = 1
+            return taken
         # Thrusters: exact first-order lag on each thrust and (the map being linear) on the wrench;
         # electrical power P = k |T|^1.5 in the motor frame (+ = the propeller's efficient direction).
         pf = 0.0
@@ -382,3 +436,79 @@ def band_needs_query(S, danger, n_, e_):  # pragma: no cover - compiled
     min_gap = S[S_MIN_GAP]
     tol = 0.005 + 0.02 * max(min_gap, 0.0)
     return not (low >= min_gap - tol and not (low < 0.0 <= high) and not (low < danger <= high))
+
+
+@njit(cache=True)
+def sense(S, Q, N, row, out):  # pragma: no cover - compiled
+    """One noisy sample of every sensor from the true state in ``S`` on the 14 standard normals
+    ``N[row]``, into ``out[0:15]``: :func:`sitl.sensors.sample_values`, operation for operation
+    (its Python ``max`` and ``wrap_pi`` modulo included: numba's float ``%`` is Python's)."""
+    n = N[row]
+    depth = S[S_ETA + 2] + Q[Q_DEPTH_OFFSET] + Q[Q_DEPTH_NOISE] * n[0]
+    pa = Q[Q_ATTITUDE]
+    gy = Q[Q_GYRO]
+    pos = Q[Q_POSITION]
+    vs = Q[Q_VELOCITY]
+    out[0] = depth
+    out[1] = Q[Q_SURFACE_PA] + Q[Q_RHO] * Q[Q_G] * (0.0 if 0.0 > depth else depth)
+    out[2] = Q[Q_WATER_T] + Q[Q_TEMPERATURE] * n[1]
+    out[3] = S[S_ETA + 3] + pa * n[2]
+    out[4] = S[S_ETA + 4] + pa * n[3]
+    out[5] = (S[S_ETA + 5] + pa * n[4] + math.pi) % (2.0 * math.pi) - math.pi
+    out[6] = S[S_NU + 3] + gy * n[5]
+    out[7] = S[S_NU + 4] + gy * n[6]
+    out[8] = S[S_NU + 5] + gy * n[7]
+    out[9] = S[S_ETA] + pos * n[8]
+    out[10] = S[S_ETA + 1] + pos * n[9]
+    out[11] = S[S_ETA + 2] + pos * n[10]
+    out[12] = S[S_VEL] + vs * n[11]
+    out[13] = S[S_VEL + 1] + vs * n[12]
+    out[14] = S[S_VEL + 2] + vs * n[13]
+
+
+@njit(cache=True)
+def filter_update(F, north_m, east_m, vn_m_s, ve_m_s, dt_s, gain):  # pragma: no cover - compiled
+    """:meth:`sitl.autopilot.position_filter.PositionFilter.update` on state ``F`` with its gain
+    for ``dt_s`` (the caller's: computed once per distinct interval): the first fix is taken as
+    is, a non-positive interval changes nothing, else predict with the velocity and correct."""
+    if F[F_PRIMED] == 0.0:
+        F[F_NORTH] = north_m
+        F[F_EAST] = east_m
+        F[F_PRIMED] = 1.0
+    elif dt_s > 0.0:
+        n = F[F_NORTH] + dt_s * vn_m_s
+        e = F[F_EAST] + dt_s * ve_m_s
+        F[F_NORTH] = n + gain * (north_m - n)
+        F[F_EAST] = e + gain * (east_m - e)
+
+
+@njit(cache=True)
+def sample_next(S, I, Q, N, out):  # pragma: no cover - compiled
+    """:func:`sense` on the next unused row of ``N`` (``I[I_SENSOR_ROW]``, then advanced); False
+    (nothing done) when ``N`` is used up: the caller draws the next block and calls again."""
+    row = I[I_SENSOR_ROW]
+    if row >= N.shape[0]:
+        return False
+    I[I_SENSOR_ROW] = row + 1
+    sense(S, Q, N, row, out)
+    return True
+
+
+@njit(cache=True)
+def estimate(S, I, Q, N, F, E, dt_s, gain):  # pragma: no cover - compiled
+    """The emulator's per-step estimate into ``E`` (layout E): :func:`sample_next`, then, with a
+    position system, the fix shifted by ``-(E[E_ORIGIN_N], E[E_ORIGIN_E])`` (m) through
+    :func:`filter_update`; without one the north/east position and velocity read 0. False
+    (nothing done, the filter untouched) when ``N`` is used up, as :func:`sample_next`."""
+    if not sample_next(S, I, Q, N, E):
+        return False
+    if E[E_POSITION] != 0.0:
+        filter_update(F, E[9] - E[E_ORIGIN_N], E[10] - E[E_ORIGIN_E], E[12], E[13], dt_s, gain)
+        E[E_NORTH] = F[F_NORTH]
+        E[E_EAST] = F[F_EAST]
+    else:
+        E[12] = 0.0
+        E[13] = 0.0
+        E[E_NORTH] = 0.0
+        E[E_EAST] = 0.0
+    return True

@@ -234,6 +234,20 @@ def test_the_compiled_thrust_targets_are_the_reference_curve_and_allocation():
     np.testing.assert_allclose(state[kernel.S_TAU_TARGET:kernel.S_TAU_TARGET + 6], alloc @ expected, rtol=1e-12, atol=1e-12)
 
 
+def test_the_thruster_constants_sit_where_the_compiled_loop_reads_them():
+    from sitl import kernel
+    from sitl.thrusters import curve_array
+
+    sim = make_sim()
+    P, m = sim._P, sim.n_thrusters
+    b = kernel.thrusters_at(P)
+    assert P[b:b + m].tolist() == sim.vehicle.propeller_sign_array.tolist()
+    assert P[b + m:b + m + kernel.C_SIZE].tolist() == curve_array(sim._curve).tolist()
+    assert P[b + m + kernel.C_SIZE:].reshape(6, m).tolist() == sim.vehicle.allocation().tolist()
+    sim.step([1700.0] * m)
+    assert sim.thrust_n.tolist() == sim._S[kernel.S_SIZE:kernel.S_SIZE + m].tolist() and any(sim.thrust_n)
+
+
 def test_t200_curve_is_numpys_interpolation_of_the_workbook():
     from sitl import thrusters as T
 
@@ -285,6 +299,57 @@ def test_normals_drawn_ahead_are_the_per_call_draws():
         stream = NormalStream(np.random.default_rng(7), k, rows=rows)
         for _ in range(600):
             assert stream.take() == direct.standard_normal(k).tolist()
+
+
+@pytest.mark.parametrize("vertical", [False, True])
+def test_the_simulated_current_is_the_current_process_across_noise_blocks(vertical):
+    # The compiled loop draws the current's normals ahead in blocks of 1024 and stops for more:
+    # 700 slow updates (10 steps each) cross a block boundary, the values stay the process's.
+    env = EnvironmentParams(current_std_m_s=0.2, current_time_constant_s=5.0, current_vertical=vertical)
+    sim = make_sim(env=env, seed=4, depth_m=10.0)
+    current_rng, _ = np.random.default_rng(4).spawn(2)
+    ref = CurrentProcess(env, current_rng)
+    neutral = [1500.0] * sim.n_thrusters
+    for _ in range(700):
+        sim.advance(neutral, 10 * sim.dt_s)
+        assert sim.current_ned_m_s.tolist() == ref.step(10 * sim.dt_s).tolist()
+
+
+def test_the_compiled_sensor_sample_is_the_reference_sample():
+    # sitl.kernel.sense against sitl.sensors.sample_values: the same numbers, bit for bit, on
+    # states that exercise the yaw wrap and the depth clamp (above the surface).
+    from sitl import kernel as K
+    from sitl.sensors import sample_values
+
+    rng = np.random.default_rng(3)
+    params = SensorParams(depth_offset_m=0.02, position_noise_m=0.05)
+    env = EnvironmentParams()
+    Q = np.array([params.depth_offset_m, params.depth_noise_m, params.attitude_noise_rad, params.gyro_noise_rad_s,
+                  params.position_noise_m, params.velocity_noise_m_s, params.temperature_noise_c,
+                  env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c, 101325.0])
+    out = np.empty(K.E_SIZE)
+    for _ in range(500):
+        S = np.zeros(K.S_SIZE)
+        S[:K.S_VEL + 3] = rng.uniform(-4.0, 4.0, K.S_VEL + 3)
+        N = rng.standard_normal((3, 14)) * 50.0
+        K.sense(S, Q, N, 1, out)
+        s = S.tolist()
+        ref = sample_values(N[1].tolist(), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6], s[K.S_VEL:K.S_VEL + 3],
+                            params, env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c)
+        assert tuple(out[:15].tolist()) == ref
+
+
+def test_the_simulation_s_sensor_samples_are_one_standard_normal_14_draw_each():
+    from sitl.sensors import sample_values
+
+    sim = make_sim(depth_m=3.0, seed=5)
+    _, sensor_rng = np.random.default_rng(5).spawn(2)  # make_sim's rng split as the simulation splits it
+    env = sim.env
+    for _ in range(300):  # across a block boundary (256 samples a block)
+        s = sim._S.tolist()
+        ref = sample_values(sensor_rng.standard_normal(14).tolist(), s[0:6], s[6:12], s[18:21], sim.sensor_params,
+                            env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c)
+        assert sim.sense_values() == ref
 
 
 def test_thrust_to_power_follows_the_workbook_fit():
