@@ -24,6 +24,7 @@ from sitl.autopilot.position_filter import PositionFilter
 from sitl.environment import EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import GeoOrigin, cell_to_ned, ned_to_geodetic
+from sitl import kernel as K
 from sitl.simulation import Simulation
 from sitl.autopilot.motors import make_mixer
 from sitl.vehicle import preset
@@ -125,13 +126,20 @@ class Emulator:
         self.link = MavlinkInterface(self.ap, frame=vehicle.frame, unix_time_at_boot_s=config.unix_time_at_boot_s,
                                      on_param_set=self._param_saved if config.params_file else None)
         self.control_dt = 1.0 / config.control_hz
+        self._period_steps = self.sim.steps_in(self.control_dt)  # physics steps a control period
         sp = self.sim.sensor_params
         self.position_filter = PositionFilter(velocity_noise_m_s=sp.velocity_noise_m_s,
                                               position_noise_m=sp.position_noise_m)
         self._estimate_time_s: float | None = None
+        self._position_ok = not config.no_position
+        self._estimate_out = np.zeros(K.E_SIZE)
+        self._estimate_out[K.E_ORIGIN_N:K.E_POSITION + 1] = (self.start_ne[0], self.start_ne[1],
+                                                              1.0 if self._position_ok else 0.0)
+        # The simulation's kernel arrays (state, counters, sensor constants): fixed for its life.
+        self._sim_arrays = (self.sim._S, self.sim._I, self.sim.sensor_constants)
         self._collisions = 0
         self._dangerous = 0
-        self._battery_state = None
+        self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
         self._battery_reading = BatteryReading()
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
 
@@ -145,27 +153,34 @@ class Emulator:
     def estimate(self) -> Estimate:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
         filtered with the velocity (:class:`PositionFilter`, as ArduSub's EKF fuses DVL and fix)."""
-        # The sensor sample as values (the Measurement record's fields, in its order): no record per step.
-        (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, north, east, _down,
-         vn, ve, vd) = self.sim.sense_values()
-        now = self.sim.time_s
-        dt = 0.0 if self._estimate_time_s is None else now - self._estimate_time_s
+        sim = self.sim
+        now = sim.time_s
+        prev = self._estimate_time_s
+        dt = 0.0 if prev is None else now - prev
         self._estimate_time_s = now
-        if self.config.no_position:
-            n = e = vn = ve = 0.0
-        else:
-            n, e = self.position_filter.update(north_m=north - self.start_ne[0], east_m=east - self.start_ne[1],
-                                               vn_m_s=vn, ve_m_s=ve, dt_s=dt)
-        return Estimate(time_s=now, depth_m=depth, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, p_rad_s=gyro_p,
-                        q_rad_s=gyro_q, r_rad_s=gyro_r, north_m=n, east_m=e, vn_m_s=vn, ve_m_s=ve, vd_m_s=vd,
-                        pressure_pa=pressure, temperature_c=temperature, position_ok=not self.config.no_position)
+        f = self.position_filter
+        # One compiled call: the sensor sample and the filter step (sitl.kernel.estimate).
+        gain = f.gain_for(dt) if dt > 0.0 and self._position_ok else 0.0
+        out = self._estimate_out
+        S, I, Q = self._sim_arrays
+        if not K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain):
+            sim.draw_sensor_normals()
+            K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain)
+        (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, _north, _east, _down,
+         vn, ve, vd, n, e, _origin_n, _origin_e, _position) = out.tolist()
+        # Positional (Estimate's field order): time, depth, roll, pitch, yaw, p, q, r, north, east,
+        # vn, ve, vd, pressure, temperature, position_ok.
+        return Estimate(now, depth, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, n, e, vn, ve, vd, pressure, temperature,
+                        self._position_ok)
 
     def battery_reading(self) -> BatteryReading:
         """The battery monitor's reading: a new one only when the battery state changed (the
         simulation updates it at its slow sub-rate, not every control step)."""
-        b = self.sim.battery
-        if b is not self._battery_state:
-            self._battery_state = b
+        sim = self.sim
+        count = sim.slow_updates  # a plain int: most steps see no slow update
+        if count != self._battery_count:
+            self._battery_count = count
+            b = sim.battery
             self._battery_reading = BatteryReading(voltage_v=b.voltage_v, current_a=b.current_a,
                                                    consumed_mah=b.consumed_mah, consumed_wh=b.consumed_wh)
         return self._battery_reading
@@ -177,11 +192,10 @@ class Emulator:
     def step(self) -> list[mavlink.MAVLink_message]:
         """Advance one control period: autopilot on the current sensors, physics sub-steps with the
         PWMs held, then due telemetry. Returns messages to send."""
-        now = self.sim.time_s
-        pwm = self.ap.update(now, self.control_dt, self.estimate(), self.battery_reading())
-        self.sim.advance(pwm, self.control_dt)
-        out = self.link.tick(self.sim.time_s)
         sim = self.sim
+        pwm = self.ap.update(sim.time_s, self.control_dt, self.estimate(), self.battery_reading())
+        sim.advance_steps(pwm, self._period_steps)
+        out = self.link.tick(sim.time_s)
         if sim.collisions != self._collisions:
             self._collisions = sim.collisions
             n, e = sim._eta[0], sim._eta[1]

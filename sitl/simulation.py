@@ -29,13 +29,15 @@ from sitl import battery as battery_model
 from sitl import kernel as K
 from sitl.battery import BatteryState
 from sitl.dynamics import model_array, seabed_limit
-from sitl.environment import CurrentProcess, EnvironmentParams, World
+from sitl.environment import SURFACE_PRESSURE_PA, CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import wrap_pi
-from sitl.normals import NormalStream
-from sitl.sensors import Measurement, SensorParams, sample_values
+from sitl.sensors import Measurement, SensorParams
 from sitl.thrusters import curve_array, lag_factor, t200_curve
 from sitl.vehicle import VehicleParams
+
+NOISE_BLOCK = 1024  # the current's normals drawn ahead at a time (512 slow updates of 2 axes)
+SENSOR_BLOCK_ROWS = 256  # sensor samples drawn ahead at a time (one generator call ~1 us, whatever its size)
 
 
 class Simulation:
@@ -73,23 +75,29 @@ class Simulation:
         self.env = env
         self.rng = rng
         current_rng, self._sensor_rng = rng.spawn(2)
-        self._sensor_normals = NormalStream(self._sensor_rng, 14)  # the sensors' only use of their stream
+        # The sensors' only use of their stream: rows of 14 normals drawn ahead in blocks, as
+        # NormalStream (the same values as one standard_normal(14) per sample), read by the kernel.
+        self.sensor_normals = np.empty((0, K.SENSOR_NORMALS))
+        """The sensors' normals drawn ahead: rows of 14, the next unused at ``I[I_SENSOR_ROW]``."""
         self.world = world
-        self.sensor_params = sensors or SensorParams()
+        self.sensor_params = sp = sensors or SensorParams()
+        self._Q = np.array([sp.depth_offset_m, sp.depth_noise_m, sp.attitude_noise_rad, sp.gyro_noise_rad_s,
+                            sp.position_noise_m, sp.velocity_noise_m_s, sp.temperature_noise_c,
+                            env.water_density_kg_m3, env.gravity_m_s2, env.water_temperature_c, SURFACE_PRESSURE_PA],
+                           dtype=float)
+        self._sample = np.empty(K.E_SIZE)
         self.dt_s = float(dt_s)
         self.n_thrusters = vehicle.n_thrusters
+        self._pwm_shape = (self.n_thrusters,)
         self.danger_clearance_m = float(danger_clearance_m)
         self.collision_radius_m = vehicle.collision_radius_m
         self._slow_steps = int(slow_update_steps)
-        self._signs = vehicle.propeller_sign_array
-        self._alloc = np.ascontiguousarray(vehicle.allocation())
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
         # The current's constants and first value; the compiled loop steps it (kernel.slow_update)
         # on normals drawn ahead from its own generator (``_noise``, next unused at I[I_NOISE]).
         self._current = CurrentProcess(env, current_rng)
         self._current_rng = current_rng
         self._noise = np.zeros(0)
-        self._noise_per_update = self._current.axes if self._current.sigma > 0.0 else 0
         self._battery_params = bp = vehicle.battery
         battery0 = battery_model.initial_state(bp)
         # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
@@ -99,11 +107,20 @@ class Simulation:
                                                          self._seabed_down, float(vehicle.hotel_load_w),
                                                          self.danger_clearance_m, float(bp.cells), bp.capacity_ah,
                                                          bp.internal_resistance_ohm, bp.initial_soc, cur.mu, cur.sigma,
-                                                         float(cur.axes), *cur.mean.tolist()], ocv_table])
-        S = self._S = np.zeros(K.S_SIZE)
+                                                         float(cur.axes), *cur.mean.tolist()], ocv_table,
+                                  # the thrusters: signs, the curve (set by _set_curve), allocation
+                                  vehicle.propeller_sign_array, np.zeros(K.C_SIZE),
+                                  np.ascontiguousarray(vehicle.allocation()).ravel()])
+        m = self.n_thrusters
+        c0 = K.P_OCV + 2 * len(battery_model.CELL_OCV_SOC) + m  # kernel.thrusters_at(P) + the signs
+        self._curve_array = self._P[c0:c0 + K.C_SIZE]  # views into the kernel's arrays
+        S = self._S = np.zeros(K.S_SIZE + 2 * m)
+        self._thrust = S[K.S_SIZE:K.S_SIZE + m]
         S[K.S_BAT_V:K.S_BAT_PCT + 1] = (battery0.voltage_v, battery0.current_a, battery0.consumed_mah,
                                         battery0.consumed_wh, battery0.remaining_pct)
         self._battery, self._battery_count = battery0, 0
+        self.slow_updates = 0
+        """Slow updates so far (the battery state changes only at one), as of the last step."""
         S[K.S_ETA:K.S_ETA + 6] = (float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
                                   wrap_pi(float(yaw_rad)))
         S[K.S_POWER] = float(vehicle.hotel_load_w)
@@ -111,8 +128,6 @@ class Simulation:
         S[K.S_MIN_GAP] = math.inf
         self._I = np.zeros(K.I_SIZE, dtype=np.int64)
         self._I[K.I_SLOW] = self._slow_steps
-        self._thrust = np.zeros(self.n_thrusters)
-        self._target = np.zeros(self.n_thrusters)
         self._set_curve(t200_curve(battery0.voltage_v))
         self.steps = 0
         self.time_s = 0.0
@@ -123,8 +138,7 @@ class Simulation:
         self.events: list[dict] = []  # collisions and dangerous passes: where, when, closest gap
         # Load (or, on a fresh install, compile) the kernel now, not in the first control period:
         # a 0-step call with neutral PWMs changes no state.
-        K.advance(self._P, S, self._I, self._thrust, self._target, self._signs, np.full(self.n_thrusters, 1500.0),
-                  self._curve_array, self._alloc, self._noise, 0)
+        K.advance(self._P, S, self._I, np.full(self.n_thrusters, 1500.0), self._noise, 0)
         self._check_world()
 
     # ----------------------------------------------------------------- state views
@@ -166,7 +180,7 @@ class Simulation:
     @property
     def battery(self) -> BatteryState:
         """The battery as of the last slow update (a new record only when it changed)."""
-        count = int(self._I[K.I_SLOW_COUNT])
+        count = self.slow_updates
         if count != self._battery_count:
             v, i, mah, wh, pct = self._S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist()
             self._battery = BatteryState(voltage_v=v, current_a=i, consumed_mah=mah, consumed_wh=wh, remaining_pct=pct)
@@ -197,7 +211,7 @@ class Simulation:
     # ----------------------------------------------------------------- stepping
     def _set_curve(self, curve) -> None:
         self._curve = curve
-        self._curve_array = curve_array(curve)
+        self._curve_array[:] = curve_array(curve)
         self._S[K.S_K_FWD] = curve.k_fwd
         self._S[K.S_K_REV] = curve.k_rev
         self._S[K.S_CURVE_V] = curve.voltage_v
@@ -209,49 +223,60 @@ class Simulation:
     def advance(self, pwm_us, duration_s: float) -> int:
         """Advance as many whole fixed steps as fit in ``duration_s`` with the PWMs held;
         returns the number of steps taken (the caller carries any remainder)."""
-        n = int(duration_s / self.dt_s + 1e-9)
+        n = self.steps_in(duration_s)
         self._run(pwm_us, n)
         return n
 
+    def steps_in(self, duration_s: float) -> int:
+        """How many whole fixed steps fit in ``duration_s`` (s): what :meth:`advance` takes."""
+        return int(duration_s / self.dt_s + 1e-9)
+
+    def advance_steps(self, pwm_us, n: int) -> None:
+        """Advance ``n`` fixed steps with the PWMs held (a caller with a fixed period counts its
+        steps once, :meth:`steps_in`)."""
+        self._run(pwm_us, n)
+
     def _run(self, pwm_us, n: int) -> None:
-        """``n`` steps: the compiled loop, stopping for the slow update and obstacle queries. The
-        thrust targets are recomputed from the PWMs at every call (cheaper than comparing them)."""
+        """``n`` steps: the compiled loop, stopping for more noise, a new thrust curve and obstacle
+        queries. The thrust targets are recomputed from the PWMs at every call (cheaper than
+        comparing them)."""
         pwm = np.asarray(pwm_us, dtype=float)
-        if pwm.shape != (self.n_thrusters,):
+        if pwm.shape != self._pwm_shape:
             raise SimulationError(f"expected {self.n_thrusters} motor PWMs, got {pwm.size}")
         S, I = self._S, self._I
-        world = self.world is not None and self.world.has_obstacles
+        # The counters come back as one list per kernel call (one read, not one numpy scalar each).
+        counts = None
         while n > 0:
-            self._draw_noise(n)
-            taken = K.advance(self._P, S, I, self._thrust, self._target, self._signs, pwm, self._curve_array,
-                              self._alloc, self._noise, n)
+            taken = K.advance(self._P, S, I, pwm, self._noise, n)
             if taken < 0:
                 raise SimulationError(f"motor PWMs must be finite, got {pwm.tolist()}")
             n -= taken
-            if I[K.I_NEED_CURVE]:
+            counts = I.tolist()
+            if counts[K.I_NEED_NOISE]:
+                I[K.I_NEED_NOISE] = 0
+                self._draw_noise()
+            if counts[K.I_NEED_CURVE]:
                 I[K.I_NEED_CURVE] = 0
                 self._set_curve(t200_curve(float(S[K.S_BAT_V])))
-            if world and I[K.I_NEED_WORLD]:
+            if counts[K.I_NEED_WORLD]:  # only ever set with obstacles (I_WORLD)
                 I[K.I_NEED_WORLD] = 0
-                self._sync_time()
+                self._sync_time(counts)
                 self._check_world()
-        self._sync_time()
+        self._sync_time(I.tolist() if counts is None else counts)
 
-    def _sync_time(self) -> None:
+    def _sync_time(self, counts: list[int]) -> None:
         # Plain attributes, not properties: time is read many times per control period.
-        self.steps = int(self._I[K.I_STEPS])
+        self.steps = counts[K.I_STEPS]
         self.time_s = self.steps * self.dt_s
+        self.slow_updates = counts[K.I_SLOW_COUNT]
 
-    def _draw_noise(self, n: int) -> None:
-        """Enough of the current's normals for the slow updates of ``n`` more steps, drawn ahead in
-        blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update."""
-        per_update = self._noise_per_update
-        if per_update:
-            need = (n // self._slow_steps + 1) * per_update
-            j = int(self._I[K.I_NOISE])
-            if self._noise.size - j < need:
-                self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(max(1024, need))])
-                self._I[K.I_NOISE] = 0
+    def _draw_noise(self) -> None:
+        """More of the current's normals for the compiled loop's slow updates, drawn ahead in
+        blocks: the same values, in the same order, as one ``standard_normal(axes)`` per update
+        (a generator's draws concatenate)."""
+        j = int(self._I[K.I_NOISE])
+        self._noise = np.concatenate([self._noise[j:], self._current_rng.standard_normal(NOISE_BLOCK)])
+        self._I[K.I_NOISE] = 0
 
     def _check_world(self) -> None:
         """Exact clearance (KD-tree) at the current position: minimum, collisions, dangerous passes.
@@ -305,11 +330,21 @@ class Simulation:
 
     def sense_values(self) -> tuple[float, ...]:
         """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
-        env = self.env
-        s = self._S[:K.S_VEL + 3].tolist()
-        return sample_values(self._sensor_normals.take(), s[K.S_ETA:K.S_ETA + 6], s[K.S_NU:K.S_NU + 6],
-                             s[K.S_VEL:K.S_VEL + 3], self.sensor_params, env.water_density_kg_m3, env.gravity_m_s2,
-                             env.water_temperature_c)
+        out = self._sample
+        if not K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out):
+            self.draw_sensor_normals()
+            K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out)
+        return tuple(out.tolist()[:15])
+
+    def draw_sensor_normals(self) -> None:
+        """The next block of sensor normals (when the compiled sample used up the last one)."""
+        self.sensor_normals = self._sensor_rng.standard_normal((SENSOR_BLOCK_ROWS, K.SENSOR_NORMALS))
+        self._I[K.I_SENSOR_ROW] = 0
+
+    @property
+    def sensor_constants(self) -> np.ndarray:
+        """The sensors' noise and the water as :func:`sitl.kernel.sense` reads them (layout Q)."""
+        return self._Q
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without
