@@ -20,7 +20,6 @@ import numpy as np
 from companion.planning.grid import GridMap
 from sitl.errors import SimulationError
 from sitl.kernel import njit
-from sitl.normals import NormalStream
 
 SURFACE_PRESSURE_PA = 101325.0
 
@@ -61,7 +60,6 @@ class CurrentProcess:
         self.sigma = env.current_std_m_s * math.sqrt(2.0 * self.mu)
         self.axes = 3 if env.current_vertical else 2
         self.rng = rng
-        self._normals = NormalStream(rng, self.axes)  # the current's only use of its generator
         self.value = self.mean.copy()
 
     def step(self, h_s: float) -> np.ndarray:
@@ -74,7 +72,7 @@ class CurrentProcess:
         mu = self.mu
         if self.sigma > 0.0:
             s = self.sigma * math.sqrt(h_s)
-            noise = self._normals.take()
+            noise = self.rng.standard_normal(k).tolist()
             for i in range(k):
                 v[i] += -mu * (v[i] - mean[i]) * h_s + s * noise[i]
         else:

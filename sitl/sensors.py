@@ -61,24 +61,16 @@ def measure(sim_state: TruthState, rng: np.random.Generator, params: SensorParam
             water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
             water_temperature_c: float = 15.0) -> Measurement:
     """Sample every sensor once from the true state (one draw of 14 normals from ``rng``)."""
-    return sample(_floats(sim_state.eta), _floats(sim_state.nu), _floats(sim_state.velocity_ned), rng, params,
-                  water_density_kg_m3=water_density_kg_m3, gravity_m_s2=gravity_m_s2,
-                  water_temperature_c=water_temperature_c)
-
-
-def sample(eta: list[float], nu: list[float], vel: list[float], rng: np.random.Generator, params: SensorParams, *,
-           water_density_kg_m3: float = 1025.0, gravity_m_s2: float = 9.81,
-           water_temperature_c: float = 15.0) -> Measurement:
-    """:func:`measure` on the true eta, nu and NED velocity as Python floats (the per-step path:
-    the same arithmetic as on numpy scalars, several times faster)."""
-    return Measurement(*sample_values(rng.standard_normal(14).tolist(), eta, nu, vel, params, water_density_kg_m3,
-                                      gravity_m_s2, water_temperature_c))
+    return Measurement(*sample_values(rng.standard_normal(14).tolist(), _floats(sim_state.eta), _floats(sim_state.nu),
+                                      _floats(sim_state.velocity_ned), params, water_density_kg_m3, gravity_m_s2,
+                                      water_temperature_c))
 
 
 def sample_values(n: list[float], eta: list[float], nu: list[float], vel: list[float], params: SensorParams,
                   water_density_kg_m3: float, gravity_m_s2: float, water_temperature_c: float) -> tuple[float, ...]:
-    """:func:`sample` given its 14 standard normals ``n`` (drawn in that order), as a tuple in
-    :class:`Measurement`'s field order (the emulator's per-step path reads it without the record)."""
+    """:func:`measure` on the true eta, nu and NED velocity (Python floats) given its 14 standard
+    normals ``n`` (drawn in that order), as a tuple in :class:`Measurement`'s field order: the
+    reference that the emulator's compiled sample (:func:`sitl.kernel.sense`) follows operation for operation."""
     depth = eta[2] + params.depth_offset_m + params.depth_noise_m * n[0]
     pa, pos, vs = params.attitude_noise_rad, params.position_noise_m, params.velocity_noise_m_s
     gy = params.gyro_noise_rad_s

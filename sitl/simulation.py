@@ -75,8 +75,9 @@ class Simulation:
         self.env = env
         self.rng = rng
         current_rng, self._sensor_rng = rng.spawn(2)
-        # The sensors' only use of their stream: rows of 14 normals drawn ahead in blocks, as
-        # NormalStream (the same values as one standard_normal(14) per sample), read by the kernel.
+        # The sensors' only use of their stream: rows of 14 normals drawn ahead in blocks, read by the
+        # kernel. A Generator fills an array one normal after another from its bit stream (C order),
+        # so a block's rows are exactly the values of one standard_normal(14) call per sample.
         self.sensor_normals = np.empty((0, K.SENSOR_NORMALS))
         """The sensors' normals drawn ahead: rows of 14, the next unused at ``I[I_SENSOR_ROW]``."""
         self.world = world

@@ -17,7 +17,6 @@ from companion.planning.grid import make_grid
 from sitl import battery
 from sitl.dynamics import FastModel, derivative, rotation_body_to_ned
 from sitl.environment import CurrentProcess, EnvironmentParams, World
-from sitl.normals import NormalStream
 from sitl.sensors import SensorParams, measure
 from sitl.simulation import Simulation
 from sitl.thrusters import (FACTORS, T200_FWD_MAX_N, T200_REV_MAX_N, mix, mix_outputs, pwm_list_to_thrust,
@@ -289,16 +288,6 @@ def test_compiled_slow_update_is_the_battery_and_current_models():
         assert S[K.S_BAT_V:K.S_BAT_PCT + 1].tolist() == [state.voltage_v, state.current_a, state.consumed_mah,
                                                           state.consumed_wh, state.remaining_pct]
         assert S[K.S_CURRENT:K.S_CURRENT + 3].tolist() == current.step(10 * h).tolist()
-
-
-def test_normals_drawn_ahead_are_the_per_call_draws():
-    # The sensors and the current take a few normals at a time from blocks drawn ahead: the values
-    # must be those of one standard_normal(k) call per take, across block boundaries.
-    for k, rows in ((14, 256), (2, 7), (3, 1)):
-        direct = np.random.default_rng(7)
-        stream = NormalStream(np.random.default_rng(7), k, rows=rows)
-        for _ in range(600):
-            assert stream.take() == direct.standard_normal(k).tolist()
 
 
 @pytest.mark.parametrize("vertical", [False, True])
