@@ -83,17 +83,11 @@ def _rotation_ecef_to_ned(origin: GeoOrigin) -> np.ndarray:
     )
 
 
+@functools.lru_cache(maxsize=64)
 def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
     """The origin's ECEF position and its ECEF -> NED rotation (read-only): the same values on
-    every call, so computed once per origin (a companion converts every position fix)."""
-    try:
-        return _origin_frame_cached(origin)
-    except TypeError:  # an unhashable origin-like object
-        return _origin_frame_cached.__wrapped__(origin)
-
-
-@functools.lru_cache(maxsize=64)
-def _origin_frame_cached(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
+    every call, so computed once per origin (a companion converts every position fix; a
+    :class:`GeoOrigin` is frozen, hence a cache key)."""
     r = _rotation_ecef_to_ned(origin)
     r.setflags(write=False)
     return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
@@ -101,10 +95,9 @@ def _origin_frame_cached(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
 
 def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
     """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
-    r = _rotation_ecef_to_ned(origin)
+    (x0, y0, z0), r = _origin_frame(origin)
     ned = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (north_m, east_m, down_m))))
     d = np.tensordot(r.T, ned, axes=1)
-    x0, y0, z0 = _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
     lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
     if np.ndim(lat) == 0:
         return float(lat), float(lon), float(alt)

@@ -318,4 +318,3 @@ def warm_up() -> None:
                 1.0, 0.05, 20.0, np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
                 np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), np.int64(0), np.zeros(2, dtype=np.int64),
                 np.zeros(2, dtype=np.bool_), np.zeros(2), np.full((2, 4), 4, dtype=np.int64))
-
