@@ -29,12 +29,11 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.pacing import Pacer
-
 from companion.errors import LinkError
 from companion.mavlink.link import DatagramLink
 from companion.mavlink.signing import Signing, SigningKey, SigningState
 from sitl.emulator import Emulator
+from sitl.pacing import Pacer
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535

@@ -11,7 +11,7 @@ import time
 os.environ.setdefault("MAVLINK20", "1")  # the GCS speaks MAVLink 2 (mission_type etc. are extensions)
 from pymavlink import mavutil  # noqa: E402
 
-from companion.mavlink.link import free_udp_port  # noqa: E402,F401 (tests import it from here)
+from companion.mavlink.ports import free_udp_port  # noqa: E402,F401 (tests import it from here)
 from sitl.launch import REPO, EmulatorProcess  # noqa: E402,F401
 
 

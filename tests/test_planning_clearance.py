@@ -12,7 +12,7 @@ import pytest
 from cli_harness import run_cli
 
 from companion.errors import MissionFileError, NoPathError
-from companion.mavlink.link import free_udp_port
+from companion.mavlink.ports import free_udp_port
 from companion.mission.spec import load_mission
 from companion.planning.clearance import ObstacleDistance, close_passes, safe_grid
 from companion.planning.grid import make_grid

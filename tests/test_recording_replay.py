@@ -13,7 +13,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.mavlink.link import free_udp_port
+from companion.mavlink.ports import free_udp_port
 from companion.recording.reader import open_log
 from companion.recording.recorder import Recorder
 from companion.recording.replay import (ReplayOptions, RequestResponder, frame_ids, plan_replay, run_replay,

@@ -11,7 +11,8 @@ from pymavlink import mavutil
 from companion.errors import LinkError
 from companion.mavlink.heartbeat import (HeartbeatMonitor, Periodic, check_own_sysid, companion_heartbeat,
                                          is_autopilot_heartbeat)
-from companion.mavlink.link import Link, Peer, free_udp_port, mavlink, new_parser, parse_endpoint
+from companion.mavlink.link import Link, Peer, mavlink, new_parser, parse_endpoint
+from companion.mavlink.ports import free_udp_port
 from companion.mavlink.router import RoutingTable, Router, decide
 from companion.testing.wait import first_match, wait_until
 

@@ -60,7 +60,7 @@ def fly(mission: str, mode: str, seed: int, current_ne: tuple[float, float], *, 
         timeout_s: float = 300.0) -> dict:
     """One flight; returns the row (planner figures from the companion, counts from the emulator)."""
     from sitl.launch import EmulatorProcess
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
 
     port = free_udp_port()

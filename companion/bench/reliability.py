@@ -160,7 +160,7 @@ def mission(n: int = 10):
 
 def _start_emulator(seed: int, speedup: float, *args: str):
     """The emulator as its own process (as in a real deployment) on a free loopback port."""
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from sitl.launch import EmulatorProcess
 
     port = free_udp_port()
@@ -285,7 +285,8 @@ def param_fetch_trial(*, loss: float, seed: int = 0, speedup: float = 5.0, fault
     Topology: GCS (255/190) -> proxy -> companion ``gcs-listen`` ... companion ``master`` -> proxy ->
     emulator. The GCS beats at 1/speedup s so the emulator's GCS failsafe sees it. Returns the row
     and {"values": {name: value}, "count": n, "by_name": PARAM_VALUE for one name asked by name}."""
-    from companion.mavlink.link import free_udp_port, mavlink
+    from companion.mavlink.link import mavlink
+    from companion.mavlink.ports import free_udp_port
     from companion.mavlink.param_fetch import ParamFetch, param_name
     from companion.runtime import CompanionConfig
     from companion.testing.faults import FaultProxy
@@ -382,7 +383,7 @@ def flight_trial(execute: str, *, loss: float, seed: int = 0, faults=None, missi
     f = faults or _faults(loss)
     proc, port = _start_emulator(seed, FLIGHT_SPEEDUP[execute], "--mission", path)
     proxy = FaultProxy(("127.0.0.1", port), up=f, down=f, seed=seed).start()
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
 
     comp = InProcessCompanion(CompanionConfig(master=f"udpout:127.0.0.1:{proxy.address[1]}",
                                               gcs=(f"udpout:127.0.0.1:{free_udp_port()}",), mission=path,
@@ -487,7 +488,8 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
          progress: Callable[[str], None] | None = None, mission: str | None = None) -> SoakResult:
     """Fly ``mission`` (default scene-2) start -> goal -> start ... for ``vehicle_s`` seconds of
     vehicle time (see module docstring)."""
-    from companion.mavlink.link import free_udp_port, mavlink
+    from companion.mavlink.link import mavlink
+    from companion.mavlink.ports import free_udp_port
     from companion.mission.spec import load_mission
     from companion.testing.faults import FaultProxy
 

@@ -51,7 +51,7 @@ def _log(folder: Path, n: int, span_s: float, seed: int = 4) -> Path:
 
 def measure(path: Path, speed: float) -> dict:
     """Replay ``path`` at ``speed`` to a loopback listener; arrival error percentiles in ms."""
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from companion.recording.reader import open_log
     from companion.recording.replay import ReplayOptions, plan_replay, run_replay
 

@@ -106,7 +106,7 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
     """Fly ``spec`` with the emulator as a child process at ``speedup`` and the companion here over
     loopback UDP; the same record as :func:`companion.campaign.trial.run_trial`. ``wall_limit_s``
     (default: generous for the speed-up) bounds the whole run in wall-clock time."""
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
     from sitl.launch import EmulatorProcess
 

@@ -1,4 +1,5 @@
-"""MAVLink links: the only module that touches sockets and serial ports.
+"""MAVLink links: the only module that reads and writes sockets and serial ports (picking a free
+port for a child to listen on is :mod:`companion.mavlink.ports`).
 
 Every link (:class:`BaseLink`) parses what it reads with a parser from an injectable factory
 (one parser per peer), checks signatures when given a :class:`~companion.mavlink.signing.Signing`,
@@ -36,7 +37,6 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import LinkError
-from companion.mavlink.ports import free_udp_port  # noqa: F401 - re-exported: the launchers' import
 
 #: The dialect module every part of the companion uses (MAVLink 2 framing, ardupilotmega).
 mavlink = mavlink2

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from companion.mavlink.link import free_udp_port, memory_pair, mavlink
+from companion.mavlink.link import memory_pair, mavlink
+from companion.mavlink.ports import free_udp_port
 
 M = mavlink
 

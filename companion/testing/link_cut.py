@@ -186,7 +186,7 @@ def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.
     """Fly ``mission`` with ``execute``; after ``fly_before_s`` of flight black out ``link``
     ("autopilot": companion <-> emulator; "gcs": GCS <-> companion) for ``cut_s``, then let the
     mission end (bounded by ``wall_timeout_s``). ``params`` go to the emulator (``--params``)."""
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
     from sitl.launch import EmulatorProcess
 

@@ -53,7 +53,7 @@ def _pump(stream, sink: queue.Queue) -> None:
 
 
 def _start(port: int, log_dir: Path, mission: str) -> tuple[subprocess.Popen, queue.Queue]:
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
 
     proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--master", f"udpout:127.0.0.1:{port}",
                              "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--mission", mission,
@@ -106,7 +106,7 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
                      timeout_s: float = 120.0) -> RestartResult:
     """SIGKILL ``companion run`` (its process group) once its stderr shows ``kill_at`` and its log
     holds link counters, read the log back, restart the same command and let it end."""
-    from companion.mavlink.link import free_udp_port
+    from companion.mavlink.ports import free_udp_port
     from companion.recording.reader import open_log
     from sitl.launch import EmulatorProcess
 
