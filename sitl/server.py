@@ -96,6 +96,8 @@ class UdpServer:
         self.link = DatagramLink.udp("sitl", config.listen, fixed_peers=outs, signing=config.signing,
                                      source=(emulator.ap.sysid, 1))
         self.sock = self.link.sock
+        self._poller = select.poll()
+        self._poller.register(self.sock, select.POLLIN)
         self.link.on_refused = self._refused
         self._refusals_reported = 0
 
@@ -175,16 +177,17 @@ class UdpServer:
 
     def poll(self) -> None:
         """Read every pending datagram, decode, hand messages to the emulator, send the replies."""
+        # Ask the kernel first: most control steps have nothing waiting, and one zero-timeout poll
+        # costs less than a recvfrom that fails with EAGAIN.
         for _ in range(8):  # bounded: a flood delays the next physics step, never stops it
-            self.handle_frames(self.link.read())
             if not self._pending():
                 break
+            self.handle_frames(self.link.read())
         if self.link.signing is not None:
             self.link.signing.state.maybe_save()
 
     def _pending(self) -> bool:
-        readable, _, _ = select.select([self.sock], [], [], 0)
-        return bool(readable)
+        return bool(self._poller.poll(0))
 
     # -- loop -------------------------------------------------------------------------------------------
     def wait_for_connection(self) -> bool:
