@@ -86,7 +86,7 @@ class RoutePlanner:
             algorithm=result.algorithm, min_clearance_m=wp.min_clearance_m,
             waypoints_ne=tuple((w.north_m, w.east_m) for w in wp.waypoints),
             planner={"length_m": result.length * self.grid.cell_size_m, "runtime_s": result.runtime_s,
-                     "lost_ants": result.lost_ants, "convergence_iteration": result.convergence_iteration,
+                     "compile_s": result.compile_s, "lost_ants": result.lost_ants, "convergence_iteration": result.convergence_iteration,
                      "waypoints": len(wp.waypoints), "turns": wp.turns, "waypoint_length_m": wp.length_m,
                      "min_hull_gap_m": result.min_hull_gap_m, "close_passes": len(result.close_passes)})
         m = self.mission
@@ -156,5 +156,5 @@ class RoutePlanner:
         self.log(f"planned with {m.algorithm}: {len(result.path)} cells, {result.length * grid.cell_size_m:.1f} m, "
                  f"{len(wp.waypoints)} waypoints, min clearance {wp.min_clearance_m:.2f} m "
                  f"(hull gap {gap.min_hull_gap_m:.2f} m, danger gap {m.danger_clearance_m:g} m), "
-                 f"{result.runtime_s:.2f} s")
+                 f"{result.runtime_text()}")
         return result, wp

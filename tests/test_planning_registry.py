@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,6 +15,8 @@ from companion.errors import PlanningError
 from companion.planning.apf import ApfParams
 from companion.planning.grid import make_grid
 from companion.planning.registry import build_params, plan
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_dispatch_by_name():
@@ -45,3 +53,27 @@ def test_wrong_kind_of_value_is_named():
 def test_unknown_algorithm():
     with pytest.raises(PlanningError, match="unknown algorithm 'dijkstra'"):
         build_params("dijkstra")
+
+
+def test_a_first_run_on_a_cold_kernel_cache_reports_its_compile_apart_from_the_run_time(tmp_path):
+    # A fresh interpreter with an empty numba cache (NUMBA_CACHE_DIR): the first plan compiles the
+    # kernels, the second finds them compiled.
+    pytest.importorskip("numba")
+    script = """
+import json
+from companion.planning.grid import make_grid
+from companion.planning.registry import plan
+import numpy as np
+g = make_grid(np.zeros((6, 6), dtype=bool))
+runs = [plan(g, (0, 0), (5, 5), "aco", seed=1, ants=2, iterations=2) for _ in range(2)]
+print(json.dumps([[r.compile_s, r.runtime_s, r.runtime_text()] for r in runs]))
+"""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-c", script], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    (first_compile, first_run, first_text), (second_compile, second_run, second_text) = json.loads(out.stdout)
+    assert first_compile > 0.1 and first_run < first_compile  # the compile is not the algorithm's time
+    assert "compiling the planner's kernels: first run only" in first_text
+    assert second_compile == 0.0 and "compiling" not in second_text
+    assert any(tmp_path.rglob("*.nbi"))  # and it compiled into the cache it was given

@@ -257,5 +257,5 @@ def _summary(job: PlanJob, result: PlanResult, wp, seed: int) -> str:
                          f"{job.mission.vehicle_radius_m:g} m); danger gap {danger:g} m {kept}")
     if result.best_length_per_iteration:
         lines.append(f"lost ants {result.lost_ants}, converged at iteration {result.convergence_iteration}, seed {seed}")
-    lines.append(f"runtime {result.runtime_s:.3f} s")
+    lines.append(f"runtime {result.runtime_text()}")
     return "\n".join(lines)

@@ -14,6 +14,7 @@ Parameter keys (from a mission's ``[planner]`` table or the ``params`` argument)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 from typing import TYPE_CHECKING, Any, Callable
@@ -173,4 +174,20 @@ def plan(grid: GridMap, start: Cell, goal: Cell, algorithm: str, *, seed: int | 
         return func(grid, start, goal)
     if algorithm == "apf":
         return func(grid, start, goal, built)
-    return func(grid, start, goal, built, np.random.default_rng(seed))
+    with _compile_timer() as compiled:
+        result = func(grid, start, goal, built, np.random.default_rng(seed))
+    compile_s = compiled.duration if compiled is not None and compiled.done else 0.0
+    if compile_s <= 0.0:
+        return result
+    # A first run on a cold kernel cache: the compile is not the algorithm's run time.
+    return dataclasses.replace(result, runtime_s=max(0.0, result.runtime_s - compile_s), compile_s=compile_s)
+
+
+def _compile_timer() -> contextlib.AbstractContextManager:
+    """numba's own timer of its "numba:compile" events (nested compiles counted once); a null
+    context without numba (the ant planners then run in Python)."""
+    try:
+        from numba.core import event
+    except ImportError:
+        return contextlib.nullcontext()
+    return event.install_listener("numba:compile", event.TimingListener())

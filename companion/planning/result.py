@@ -23,7 +23,10 @@ class PlanResult:
         path: best path as cells ``(row, col)`` from start to goal; empty when none was found.
         length: path length in cells (1 per straight step, sqrt 2 per diagonal); ``math.inf``
             when there is no path.
-        runtime_s: wall time the planner spent, seconds (measured by the caller or planner).
+        runtime_s: wall time the planner spent, seconds (measured by the caller or planner), without
+            ``compile_s``.
+        compile_s: seconds of the call numba spent compiling the planner's kernels: a first run on a
+            cold kernel cache (a fresh install); 0 once they are compiled or cached.
         success: True when ``path`` reaches the goal.
         lost_ants: ant planners: ants that died in a dead end over the whole run.
         convergence_iteration: 1-based iteration where the best length last improved (ant planners).
@@ -54,6 +57,7 @@ class PlanResult:
     message: str = ""
     min_hull_gap_m: float | None = None
     close_passes: tuple[dict[str, Any], ...] = ()
+    compile_s: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON-able dict; infinite lengths become ``None`` (JSON has no infinity)."""
@@ -63,6 +67,7 @@ class PlanResult:
             "path": [[int(r), int(c)] for r, c in self.path],
             "length": _json_float(self.length),
             "runtime_s": float(self.runtime_s),
+            "compile_s": float(self.compile_s),
             "lost_ants": int(self.lost_ants),
             "convergence_iteration": self.convergence_iteration,
             "best_length_per_iteration": [_json_float(x) for x in self.best_length_per_iteration],
@@ -74,3 +79,10 @@ class PlanResult:
             "min_hull_gap_m": None if self.min_hull_gap_m is None else _json_float(self.min_hull_gap_m),
             "close_passes": [dict(p) for p in self.close_passes],
         }
+
+    def runtime_text(self) -> str:
+        """``"0.312 s"``, plus the first run's kernel compile when there was one."""
+        text = f"{self.runtime_s:.3f} s"
+        if self.compile_s > 0.0:
+            text += f" (+{self.compile_s:.1f} s compiling the planner's kernels: first run only)"
+        return text

@@ -421,7 +421,7 @@ class Recorder:
             algorithm = algorithm or result.algorithm
             path_cells = path_cells if path_cells is not None else result.path
             convergence = convergence if convergence is not None else result.best_length_per_iteration
-            for key in ("success", "length", "runtime_s", "lost_ants", "convergence_iteration", "message"):
+            for key in ("success", "length", "runtime_s", "compile_s", "lost_ants", "convergence_iteration", "message"):
                 metrics.setdefault(key, getattr(result, key))
         path_cells = [(int(r), int(c)) for r, c in (path_cells or ())]
         path_ned: list[list[float]] = []

@@ -293,6 +293,7 @@ PLANNER_SCHEMA = generic_schema("companion.PlannerResult", "a planner run", {
         "success": {"type": "boolean"}, "message": {"type": "string", "description": "why it failed, or empty"},
         "length": {"type": "number", "description": "path length, cells"},
         "runtime_s": {"type": "number", "description": "planner run time, s"},
+        "compile_s": {"type": "number", "description": "first run on a cold cache: kernel compile, s (not in runtime_s)"},
         "lost_ants": {"type": "integer", "description": "ants that found no way (ant planners)"},
         "convergence_iteration": {"type": "integer", "description": "iteration of the best path (ant planners)"},
         "min_clearance_m": {"type": "number", "description": "waypoint line centre to obstacles, m"},
