@@ -9,6 +9,7 @@ radians from north, clockwise (NED heading).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -92,6 +93,37 @@ def point_at(points: np.ndarray, along_m: float) -> tuple[np.ndarray, float]:
     return points[k] + frac * seg, math.atan2(seg[1], seg[0])
 
 
+#: Closer than this (m) to the target, the heading is the path's, not the bearing to the target.
+AT_TARGET_M = 1e-6
+# A squared distance this far (relative) from a limit's square decides the comparison with the
+# limit by itself: its rounding error (a few 1e-16) cannot cross the limit, np.hypot's neither.
+_MARGIN = 1e-9
+
+
+def _squared_bounds(limit_m: float) -> tuple[float, float]:
+    """(limit^2 (1 - margin), limit^2 (1 + margin)) for :func:`_distance`; a limit so small that
+    its square loses precision gets bounds that decide nothing."""
+    if not limit_m >= 1e-100:
+        return -1.0, math.inf
+    sq = limit_m * limit_m
+    return sq * (1.0 - _MARGIN), sq * (1.0 + _MARGIN)
+
+
+def _distance(dn: float, de: float, bounds: tuple[float, float]) -> float:
+    """``np.hypot(dn, de)`` (m) as far as a comparison with the limit of ``bounds`` goes: 0.0 when
+    it is certainly below the limit, inf when certainly above, else np.hypot itself (NaN stays NaN).
+    Saves the ufunc call on the usual far-from-the-limit case."""
+    d2 = dn * dn + de * de
+    if d2 < bounds[0]:
+        return 0.0
+    if d2 > bounds[1]:
+        return math.inf
+    return float(np.hypot(dn, de))
+
+
+_AT_TARGET_SQ = _squared_bounds(AT_TARGET_M)
+
+
 class LosGuidance:
     """Stateful look-ahead follower over a fixed polyline (NED metres).
 
@@ -100,6 +132,11 @@ class LosGuidance:
     look-ahead point on the next leg would cut the corner by up to half the look-ahead, into the
     obstacles the planner kept clear of). The next segment starts when the vehicle is within the
     acceptance radius of the corner or has passed it (Fossen's circle-of-acceptance switching).
+
+    The path is fixed (``points`` is read-only): its per-segment constants are computed once, and
+    :meth:`update` (run at the control rate) does scalar arithmetic on them. Every float is the one
+    the array formulas (:func:`point_at`, numpy per segment) give: the same operations in the same
+    order, ``np.dot`` and ``np.hypot`` kept where Python's own would round differently.
     """
 
     def __init__(self, points_ne, params: LosParams = LosParams()) -> None:
@@ -109,51 +146,85 @@ class LosGuidance:
         # Zero-length legs (repeated points) carry no direction: drop them.
         keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9]) if len(pts) > 1 else [True]
         self.points = pts[np.asarray(keep, dtype=bool)]
+        self.points.setflags(write=False)  # the cached segment constants below describe these points
         self.params = params
         self._s = arc_lengths(self.points)
         self.length_m = float(self._s[-1])
         self.progress_m = 0.0
         self.segment = 0
+        self._cum = self._s.tolist()
+        self._xy = self.points.tolist()
+        # Per segment k: its vector as an array (for np.dot, which may fuse a multiply-add), its
+        # components, length (np.hypot of the vector, as point_at), length squared and heading.
+        self._ab = [self.points[k + 1] - self.points[k] for k in range(len(self.points) - 1)]
+        self._seg = []
+        for ab in self._ab:
+            ab.setflags(write=False)
+            length = float(np.hypot(*ab))
+            self._seg.append((float(ab[0]), float(ab[1]), length, length * length, math.atan2(ab[1], ab[0])))
+        self._radius_sq = _squared_bounds(params.acceptance_radius_m)
 
     @property
     def goal(self) -> np.ndarray:
         return self.points[-1]
 
-    def _on_segment(self, k: int, pos: np.ndarray) -> tuple[float, float, float]:
-        """(t in [0, 1] unclamped, arc length of the foot, cross-track) on segment k."""
-        a, b = self.points[k], self.points[k + 1]
-        ab = b - a
-        length = float(np.hypot(*ab))
-        t = float(np.dot(pos - a, ab) / (length * length))
-        tc = min(max(t, 0.0), 1.0)
-        foot = a + tc * ab
-        return t, float(self._s[k] + tc * length), float(np.hypot(*(pos - foot)))
+    def _t(self, k: int, dn: float, de: float) -> float:
+        """Position along segment k (0 at its start, 1 at its end; unclamped) of the point
+        (dn, de) metres from the segment's start."""
+        return float(np.dot(np.array((dn, de)), self._ab[k])) / self._seg[k][3]
+
+    def _point_at(self, along_m: float) -> tuple[float, float, float]:
+        """:func:`point_at` on this path: (north_m, east_m, heading rad)."""
+        cum, xy = self._cum, self._xy
+        last = len(xy) - 1
+        if last == 0:
+            return xy[0][0], xy[0][1], 0.0
+        along_m = min(max(along_m, 0.0), cum[-1])
+        k = min(max(bisect.bisect_right(cum, along_m) - 1, 0), last - 1)
+        while k < last - 1 and cum[k + 1] - cum[k] <= 0:
+            k += 1
+        dn, de, length, _, heading = self._seg[k]
+        frac = 0.0 if length == 0 else (along_m - cum[k]) / length
+        return xy[k][0] + frac * dn, xy[k][1] + frac * de, heading
 
     def update(self, north_m: float, east_m: float) -> Setpoint:
-        """Setpoint for a vehicle at (north_m, east_m)."""
-        pos = np.array([north_m, east_m], dtype=float)
+        """Setpoint for a vehicle at (north_m, east_m); None (unknown) counts as NaN."""
+        pn = math.nan if north_m is None else float(north_m)
+        pe = math.nan if east_m is None else float(east_m)
         radius = self.params.acceptance_radius_m
-        n_seg = len(self.points) - 1
+        xy, cum = self._xy, self._cum
+        n_seg = len(xy) - 1
+        gn, ge = xy[-1]
         if n_seg == 0:
-            to_goal = float(np.hypot(*(self.goal - pos)))
-            return Setpoint(north_m=float(self.goal[0]), east_m=float(self.goal[1]), yaw_rad=0.0, along_m=0.0,
-                            cross_track_m=to_goal, done=to_goal <= radius)
-        while self.segment < n_seg - 1:
-            t, _, _ = self._on_segment(self.segment, pos)
-            corner = self.points[self.segment + 1]
-            if float(np.hypot(*(corner - pos))) <= radius or t >= 1.0:
-                self.segment += 1
-                self.progress_m = max(self.progress_m, float(self._s[self.segment]))
+            to_goal = float(np.hypot(gn - pn, ge - pe))
+            return Setpoint(north_m=gn, east_m=ge, yaw_rad=0.0, along_m=0.0, cross_track_m=to_goal,
+                            done=to_goal <= radius)
+        k = self.segment
+        t = None  # on segment k, once computed
+        while k < n_seg - 1:
+            an, ae = xy[k]
+            t = self._t(k, pn - an, pe - ae)
+            cn, ce = xy[k + 1]
+            if t >= 1.0 or _distance(cn - pn, ce - pe, self._radius_sq) <= radius:
+                k += 1
+                t = None
+                self.segment = k
+                self.progress_m = max(self.progress_m, cum[k])
             else:
                 break
-        _, along, cross = self._on_segment(self.segment, pos)
+        an, ae = xy[k]
+        if t is None:
+            t = self._t(k, pn - an, pe - ae)
+        dn, de, length, _, _ = self._seg[k]
+        tc = min(max(t, 0.0), 1.0)
+        fn, fe = an + tc * dn, ae + tc * de
+        along = cum[k] + tc * length
+        cross = float(np.hypot(pn - fn, pe - fe))
         self.progress_m = max(self.progress_m, along)
-        end = float(self._s[self.segment + 1])
-        target, yaw = point_at(self.points, min(self.progress_m + self.params.lookahead_m, end))
-        to_goal = float(np.hypot(*(self.goal - pos)))
-        done = to_goal <= radius
-        if float(np.hypot(*(target - pos))) > 1e-6 and not done:
+        tn, te, yaw = self._point_at(min(self.progress_m + self.params.lookahead_m, cum[k + 1]))
+        done = _distance(gn - pn, ge - pe, self._radius_sq) <= radius
+        if _distance(tn - pn, te - pe, _AT_TARGET_SQ) > AT_TARGET_M and not done:
             # Head for the target itself: LOS steering, not only the path tangent.
-            yaw = math.atan2(target[1] - pos[1], target[0] - pos[0])
-        return Setpoint(north_m=float(target[0]), east_m=float(target[1]), yaw_rad=yaw, along_m=self.progress_m,
-                        cross_track_m=cross, done=done)
+            yaw = math.atan2(te - pe, tn - pn)
+        return Setpoint(north_m=tn, east_m=te, yaw_rad=yaw, along_m=self.progress_m, cross_track_m=cross,
+                        done=done)
