@@ -213,3 +213,16 @@ def test_bad_dt_and_axis_are_refused():
         make_controller("pid", "surge")
     with pytest.raises(ControlError, match="controller"):
         make_controller("lqr", "yaw")
+
+
+@pytest.mark.parametrize("kind", ["ladrc", "nladrc"])
+def test_snapshot_describes_the_last_step_however_late_it_is_asked_for(kind):
+    c = make_controller(kind, "yaw")
+    c.reset(3.0)
+    out = c.update(-3.0, 3.1, 0.02)
+    z = c.state
+    c.update(-3.0, 3.12, 0.02)  # asked for only after a second step: it is that step's
+    snap = c.snapshot()
+    assert snap.eso == c.state != z and snap.measurement == 3.12 and snap.reference == -3.0
+    assert -math.pi <= snap.tracked_reference < math.pi and snap.output != out
+    assert c.snapshot() is snap  # built once per step

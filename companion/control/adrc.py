@@ -3,7 +3,7 @@ input, angle unwrapping, the bumpless reset and the disturbance estimate."""
 
 from __future__ import annotations
 
-from companion.control.controller import ControlSnapshot, clamp
+from companion.control.controller import ControlSnapshot, clamp, step_snapshot
 from companion.control.reference import Unwrapper
 
 
@@ -18,6 +18,9 @@ class AdrcBase:
         self._u = 0.0
         self._started = False
         self._snap = ControlSnapshot(0.0, 0.0, 0.0, 0.0, 0.0)
+        # The last step's step_snapshot arguments: the snapshot is built only when asked for
+        # (a log wants it; the control loop alone does not).
+        self._step: tuple | None = None
 
     @property
     def disturbance(self) -> float:
@@ -43,5 +46,16 @@ class AdrcBase:
     def _reset_reference(self, measurement: float) -> None:
         raise NotImplementedError
 
+    def _record(self, reference: float, tracked: float, measurement: float, y: float, output: float, raw: float,
+                disturbance: float) -> None:
+        """Keep one step's values for :meth:`snapshot` (``tracked``, ``y``: unwrapped)."""
+        self._step = (reference, tracked, measurement, y, output, raw, disturbance, self._z, self.gains.angle)
+
     def snapshot(self) -> ControlSnapshot:
+        step = self._step
+        if step is not None:
+            reference, tracked, measurement, y, output, raw, disturbance, eso, angle = step
+            self._snap = step_snapshot(reference, tracked, measurement, y, output, raw, angle=angle, eso=eso,
+                                       disturbance=disturbance)
+            self._step = None
         return self._snap

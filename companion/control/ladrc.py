@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass
 
 from companion.control.adrc import AdrcBase
-from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable, step_snapshot
+from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable
 from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import SlewLimiter, near
 from companion.errors import ControlError
@@ -143,5 +143,5 @@ class LinearADRC(AdrcBase):
         u = (g.kp * (r_t - z1) + g.kd * (lim.rate_now - z2) + lim.accel_now - z3) / g.b0
         out = clamp(u, -g.output_limit, g.output_limit)
         self._u = out
-        self._snap = step_snapshot(reference, r_t, measurement, y, out, u, angle=g.angle, eso=self._z, disturbance=z3)
+        self._record(reference, r_t, measurement, y, out, u, z3)
         return out

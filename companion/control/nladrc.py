@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 from companion.control.adrc import AdrcBase
-from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable, step_snapshot
+from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable
 from companion.control.han import nleso_step, nlsef_fal, nlsef_fhan, td_step
 from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import near
@@ -137,5 +137,5 @@ class NonlinearADRC(AdrcBase):
         u = (u0 - z3) / g.b0
         out = clamp(u, -g.output_limit, g.output_limit)
         self._u = out
-        self._snap = step_snapshot(reference, v1, measurement, y, out, u, angle=g.angle, eso=self._z, disturbance=z3)
+        self._record(reference, v1, measurement, y, out, u, z3)
         return out
