@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 from companion.errors import ControlError
 
@@ -58,9 +59,15 @@ def pwm_to_effort(pwm: int) -> float:
 
 def override_channels(efforts: AxisEfforts) -> tuple[int, ...]:
     """The 18 ``chanN_raw`` values of an RC_CHANNELS_OVERRIDE for ``efforts``."""
+    return effort_channels(vars(efforts))
+
+
+def effort_channels(efforts: Mapping[str, float | None]) -> tuple[int, ...]:
+    """:func:`override_channels` for a mapping ArduSub input name -> effort (missing or None: not
+    driven), without building an :class:`AxisEfforts` (the control loop sends one every step)."""
     ch = [IGNORE] * N_CHANNELS
     for name, number in CHANNEL.items():
-        value = getattr(efforts, name)
+        value = efforts.get(name)
         if value is not None:
             ch[number - 1] = effort_to_pwm(value)
     return tuple(ch)

@@ -35,6 +35,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 from companion.control.controller import clamp, wrap_pi
+from companion.control.deadband import deadband_inverse
+from companion.control.plant import AXIS_EFFORT
+from companion.control.rc_override import effort_channels
 from companion.executors.base import ExecutorError, FlightExecutor, Route
 from companion.mavlink.link import mavlink
 from companion.mission.setpoints import LosGuidance, LosParams
@@ -161,16 +164,17 @@ class AdrcExecutor(FlightExecutor):
         """Bumpless start: every controller from where its axis is, output 0."""
         st = self.state
         self._yaw_unwrapped = st.yaw_rad
+        meas = self._measurements()
         for axis, c in self.controllers.items():
-            c.reset(self._measurement(axis))
+            c.reset(meas[axis])
         self._last_t = None
         self._fresh = False
         self.overriding = True
 
-    def _measurement(self, axis: str) -> float:
+    def _measurements(self) -> dict[str, float]:
+        """Axis -> what its controller measures (rad, m positive down; yaw unwrapped)."""
         st = self.state
-        return {"yaw": self._yaw_unwrapped, "depth": st.depth_m or 0.0, "roll": st.roll_rad,
-                "pitch": st.pitch_rad}[axis]
+        return {"yaw": self._yaw_unwrapped, "depth": st.depth_m or 0.0, "roll": st.roll_rad, "pitch": st.pitch_rad}
 
     def _control(self, dt: float) -> dict[str, float]:
         """One step: efforts (-1..1) for roll, pitch, yaw, throttle, forward, lateral."""
@@ -186,9 +190,10 @@ class AdrcExecutor(FlightExecutor):
             self.at_goal = True
         yaw_ref = self._yaw_unwrapped + wrap_pi(sp.yaw_rad - self._yaw_unwrapped)
         refs = {"yaw": yaw_ref, "depth": self.depth_ref_m, "roll": 0.0, "pitch": 0.0}
+        measured = self._measurements()
         out: dict[str, float] = {}
         for axis, c in self.controllers.items():
-            meas = self._measurement(axis)
+            meas = measured[axis]
             u = clamp(float(c.update(refs[axis], meas, dt)), -1.0, 1.0)
             out[axis] = u
             if self.on_control is not None:
@@ -210,9 +215,6 @@ class AdrcExecutor(FlightExecutor):
         forward = clamp(u_ref / a.surge_full_m_s + a.speed_kp * (u_ref - u), -lim, lim)
         lateral = clamp(v_ref / a.surge_full_m_s + a.speed_kp * (v_ref - v), -lim, lim)
         self.steps += 1
-        from companion.control import AXIS_EFFORT
-        from companion.control.deadband import deadband_inverse
-
         efforts = {"forward": forward, "lateral": lateral}
         for axis, u in out.items():
             name, sign = AXIS_EFFORT[axis]  # e.g. depth (positive down) drives throttle (+1 up) negated
@@ -294,8 +296,6 @@ def pilot_input(efforts: dict[str, float], *, message: str = "rc", target_system
     neutral), r and the s (pitch) / t (roll) extensions; ArduSub scales these by its joystick
     gain (JS_GAIN_DEFAULT 0.5: +-200 us), so they carry less authority than overrides.
     """
-    from companion.control.rc_override import AxisEfforts, override_channels
-
     e = {name: float(efforts.get(name, 0.0)) for name in INPUTS}
     e = {name: (clamp(v, -1.0, 1.0) if math.isfinite(v) else 0.0) for name, v in e.items()}
     if message == "manual_control":
@@ -305,5 +305,5 @@ def pilot_input(efforts: dict[str, float], *, message: str = "rc", target_system
         return mavlink.MAVLink_manual_control_message(
             target_system, axis("forward"), axis("lateral"), 500 + int(round(e["throttle"] * 500)), axis("yaw"), 0,
             buttons2=0, enabled_extensions=0b11, s=axis("pitch"), t=axis("roll"))
-    chans = override_channels(AxisEfforts(**e))
+    chans = effort_channels(e)
     return mavlink.MAVLink_rc_channels_override_message(target_system, target_component, *chans)
