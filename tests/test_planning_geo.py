@@ -66,3 +66,14 @@ def test_one_point_converts_as_a_one_point_array(rng):
         alt = rng.uniform(-30.0, 0.0)
         n, e, d = geodetic_to_ned(np.array([lat]), np.array([lon]), np.array([alt]), origin)
         assert geodetic_to_ned(lat, lon, alt, origin) == (n[0], e[0], d[0])
+
+
+def test_one_point_gives_the_floats_of_the_array_path(rng):
+    # Python floats take the scalar path; 0-d arrays the general one: bit for bit the same.
+    for n, e, d in zip(rng.uniform(-5000, 5000, 300), rng.uniform(-5000, 5000, 300), rng.uniform(-50, 100, 300)):
+        n, e, d = float(n), float(e), float(d)
+        point = ned_to_geodetic(n, e, d, HOME)
+        assert point == ned_to_geodetic(np.asarray(n), np.asarray(e), np.asarray(d), HOME)
+        lat, lon, alt = point
+        assert geodetic_to_ned(lat, lon, alt, HOME) == geodetic_to_ned(np.asarray(lat), np.asarray(lon),
+                                                                        np.asarray(alt), HOME)

@@ -93,9 +93,21 @@ def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
     return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
 
 
+def _is_point(*values) -> bool:
+    """All Python (or numpy float64) floats: one point, converted on numpy scalars instead of
+    0-d arrays (the same ufunc loops and IEEE operations, without the array overhead)."""
+    return all(isinstance(v, float) for v in values)
+
+
 def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
     """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
     (x0, y0, z0), r = _origin_frame(origin)
+    if _is_point(north_m, east_m, down_m):
+        # What tensordot does for one point (r.T, the view, @ ned as a 3x1 product) without its
+        # reshaping; a C-ordered copy of r.T could take another BLAS path and round differently.
+        d = np.dot(r.T, np.array([north_m, east_m, down_m]).reshape(3, 1)).reshape(3)
+        lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
+        return float(lat), float(lon), float(alt)
     ned = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (north_m, east_m, down_m))))
     d = np.tensordot(r.T, ned, axes=1)
     lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
@@ -106,8 +118,11 @@ def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
 
 def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
     """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
-    x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
     (x0, y0, z0), r = _origin_frame(origin)
+    if _is_point(lat_deg, lon_deg, alt_m):
+        x, y, z = _geodetic_to_ecef(lat_deg, lon_deg, alt_m)
+    else:
+        x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
     if np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0:
         # One point: what tensordot does for it (R @ d as a 3x1 product), without its reshaping.
         ned = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).reshape(3)
