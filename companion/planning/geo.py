@@ -46,8 +46,9 @@ def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     lon = np.radians(lon_deg)
     sin_lat = np.sin(lat)
     n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
-    x = (n + alt_m) * np.cos(lat) * np.cos(lon)
-    y = (n + alt_m) * np.cos(lat) * np.sin(lon)
+    r_cos_lat = (n + alt_m) * np.cos(lat)
+    x = r_cos_lat * np.cos(lon)
+    y = r_cos_lat * np.sin(lon)
     z = (n * (1.0 - WGS84_E2) + alt_m) * sin_lat
     return x, y, z
 
@@ -93,10 +94,10 @@ def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
     return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
 
 
-def _is_point(*values) -> bool:
-    """All Python (or numpy float64) floats: one point, converted on numpy scalars instead of
-    0-d arrays (the same ufunc loops and IEEE operations, without the array overhead)."""
-    return all(isinstance(v, float) for v in values)
+def _is_point(a, b, c) -> bool:
+    """All three Python (or numpy float64) floats: one point, converted on numpy scalars instead
+    of 0-d arrays (the same ufunc loops and IEEE operations, without the array overhead)."""
+    return isinstance(a, float) and isinstance(b, float) and isinstance(c, float)
 
 
 def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
@@ -119,17 +120,16 @@ def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
 def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
     """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
     (x0, y0, z0), r = _origin_frame(origin)
-    if _is_point(lat_deg, lon_deg, alt_m):
+    point = _is_point(lat_deg, lon_deg, alt_m)
+    if point:
         x, y, z = _geodetic_to_ecef(lat_deg, lon_deg, alt_m)
     else:
         x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
-    if np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0:
+    if point or (np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0):
         # One point: what tensordot does for it (R @ d as a 3x1 product), without its reshaping.
-        ned = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).reshape(3)
-    else:
-        ned = np.tensordot(r, np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0)), axes=1)
-    if ned.ndim == 1:
-        return float(ned[0]), float(ned[1]), float(ned[2])
+        n, e, d = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).ravel().tolist()
+        return n, e, d
+    ned = np.tensordot(r, np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0)), axes=1)
     return ned[0], ned[1], ned[2]
 
 
