@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -68,3 +69,16 @@ def test_deadband_inverse_adds_the_deadband_only_where_the_group_needs_it():
     assert deadband_inverse({"yaw": -0.005}, 0.07, ramp=0.01)["yaw"] == pytest.approx(-0.04)
     assert deadband_inverse({"yaw": 0.0}, 0.07)["yaw"] == 0.0
     assert deadband_inverse({"throttle": 0.02}, 0.07)["throttle"] == 0.02  # vertical group left alone
+
+
+def test_deadband_inverse_is_the_closed_formula_bit_for_bit():
+    # out = sign(e) min(1, |e| + d max(0, 1 - sum|others| / d) min(1, |e| / ramp)), others summed with sum()
+    rng = np.random.default_rng(5)
+    group = ("yaw", "forward", "lateral")
+    for _ in range(2000):
+        eff = {n: float(rng.normal(scale=rng.choice([0.01, 0.1]))) for n in group if rng.random() < 0.8}
+        out = deadband_inverse(eff, 0.07, 0.01)
+        for name, e in eff.items():
+            other = sum(abs(eff.get(n) or 0.0) for n in group if n != name)
+            add = 0.07 * max(0.0, 1.0 - other / 0.07) * min(1.0, abs(e) / 0.01)
+            assert out[name] == min(1.0, abs(e) + add) * (1.0 if e > 0 else -1.0)

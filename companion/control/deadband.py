@@ -24,13 +24,19 @@ def deadband_inverse(efforts: dict[str, float], deadband: float = T200_DEADBAND_
         return dict(efforts)
     out = dict(efforts)
     for group in GROUPS:
-        for name in group:
+        mags = None  # |effort| per member, once the group has a driven input to compensate
+        for i, name in enumerate(group):
             if name not in inputs:
                 continue
             e = efforts.get(name)
             if e is None or e == 0.0:
                 continue
-            other = sum(abs(efforts.get(n) or 0.0) for n in group if n != name)
+            if mags is None:
+                mags = [abs(efforts.get(n) or 0.0) for n in group]
+            other = 0.0  # the other members' sum, added in group order (as sum() would)
+            for j, m in enumerate(mags):
+                if j != i:
+                    other += m
             share = max(0.0, 1.0 - other / deadband)
             mag = abs(e)
             add = deadband * share * min(1.0, mag / ramp)
