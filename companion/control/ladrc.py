@@ -27,6 +27,7 @@ an error in b0 is a loop-gain error, tolerated roughly within -50 %..+100 % at w
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -62,11 +63,12 @@ class LinearAdrcGains:
         check_positive("ADRC output_limit", self.output_limit)
         check_positive("ADRC rate_limit", self.rate_limit, allow_none=True)
 
-    @property
+    # Cached: the gains are frozen and the control law reads both every step.
+    @functools.cached_property
     def kp(self) -> float:
         return self.wc * self.wc
 
-    @property
+    @functools.cached_property
     def kd(self) -> float:
         return 2.0 * self.wc
 

@@ -29,6 +29,7 @@ N_CHANNELS = 18     # RC_CHANNELS_OVERRIDE (MAVLink 2) carries chan1_raw..chan18
 
 #: ArduSub input name -> RC channel number (1-based), RCMAP defaults.
 CHANNEL = {"pitch": 1, "roll": 2, "throttle": 3, "yaw": 4, "forward": 5, "lateral": 6}
+_CHANNEL_INDEX = tuple((name, number - 1) for name, number in CHANNEL.items())
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -48,7 +49,7 @@ def effort_to_pwm(effort: float) -> int:
     if not math.isfinite(effort):
         raise ControlError(f"RC effort must be a finite number, got {effort!r}")
     e = -1.0 if effort < -1.0 else 1.0 if effort > 1.0 else effort
-    return int(round(PWM_NEUTRAL + PWM_SPAN * e))
+    return round(PWM_NEUTRAL + PWM_SPAN * e)  # round() of a float: the nearest int, ties to even
 
 
 def pwm_to_effort(pwm: int) -> float:
@@ -66,10 +67,10 @@ def effort_channels(efforts: Mapping[str, float | None]) -> tuple[int, ...]:
     """:func:`override_channels` for a mapping ArduSub input name -> effort (missing or None: not
     driven), without building an :class:`AxisEfforts` (the control loop sends one every step)."""
     ch = [IGNORE] * N_CHANNELS
-    for name, number in CHANNEL.items():
+    for name, index in _CHANNEL_INDEX:
         value = efforts.get(name)
         if value is not None:
-            ch[number - 1] = effort_to_pwm(value)
+            ch[index] = effort_to_pwm(value)
     return tuple(ch)
 
 

@@ -296,8 +296,10 @@ def pilot_input(efforts: dict[str, float], *, message: str = "rc", target_system
     neutral), r and the s (pitch) / t (roll) extensions; ArduSub scales these by its joystick
     gain (JS_GAIN_DEFAULT 0.5: +-200 us), so they carry less authority than overrides.
     """
-    e = {name: float(efforts.get(name, 0.0)) for name in INPUTS}
-    e = {name: (clamp(v, -1.0, 1.0) if math.isfinite(v) else 0.0) for name, v in e.items()}
+    e = {}
+    for name in INPUTS:
+        v = float(efforts.get(name, 0.0))
+        e[name] = clamp(v, -1.0, 1.0) if math.isfinite(v) else 0.0
     if message == "manual_control":
         def axis(name: str) -> int:
             return int(round(e[name] * 1000))
