@@ -20,6 +20,7 @@ A failure raises :class:`ExecutorError`; a refused command carries its :class:`C
 
 from __future__ import annotations
 
+import functools
 import math
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from typing import Any, Callable, Generator
 from companion.errors import CompanionError
 from companion.mavlink.command import CommandClient, CommandResult
 from companion.mavlink.link import mavlink
+from companion.planning.geo import GeoOrigin, geodetic_to_ned, ned_to_geodetic
 from companion.vehicle_state import MODES, VehicleState, mode_name
 
 #: Messages every executor needs and the rate it asks for (Hz), with SET_MESSAGE_INTERVAL.
@@ -302,16 +304,21 @@ class Executor:
 def mission_to_local(state: VehicleState, mission_origin, north_m: float, east_m: float) -> tuple[float, float]:
     """Mission-frame NED (metres from ``mission_origin``) -> the autopilot's LOCAL_POSITION_NED frame."""
     if state.origin is not None and mission_origin is not None:
-        from companion.planning.geo import GeoOrigin, geodetic_to_ned, ned_to_geodetic
-
         lat, lon, _ = ned_to_geodetic(north_m, east_m, 0.0, mission_origin)
-        n, e, _ = geodetic_to_ned(lat, lon, 0.0, GeoOrigin(lat_deg=state.origin[0], lon_deg=state.origin[1]))
+        n, e, _ = geodetic_to_ned(lat, lon, 0.0, _ekf_origin(state.origin[0], state.origin[1]))
         return n, e
     if state.local_north_m is None or state.north_m is None:
         raise ExecutorError("no LOCAL_POSITION_NED from the autopilot: cannot place setpoints")
     # Without a reported origin the two frames differ by a translation (both are north/east
     # aligned): measure it from the vehicle's own position in both.
     return north_m + (state.local_north_m - state.north_m), east_m + (state.local_east_m - state.east_m)
+
+
+@functools.lru_cache(maxsize=8)
+def _ekf_origin(lat_deg: float, lon_deg: float) -> GeoOrigin:
+    """The autopilot's EKF origin (GPS_GLOBAL_ORIGIN, degrees) as a GeoOrigin, built once: every
+    setpoint passes through it."""
+    return GeoOrigin(lat_deg=lat_deg, lon_deg=lon_deg)
 
 
 class FlightExecutor(Executor):
