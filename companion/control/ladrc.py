@@ -27,11 +27,12 @@ an error in b0 is a loop-gain error, tolerated roughly within -50 %..+100 % at w
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 from companion.control.adrc import AdrcBase
-from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable, step_snapshot
+from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable
 from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import SlewLimiter, near
 from companion.errors import ControlError
@@ -62,11 +63,12 @@ class LinearAdrcGains:
         check_positive("ADRC output_limit", self.output_limit)
         check_positive("ADRC rate_limit", self.rate_limit, allow_none=True)
 
-    @property
+    # Cached: the gains are frozen and the control law reads both every step.
+    @functools.cached_property
     def kp(self) -> float:
         return self.wc * self.wc
 
-    @property
+    @functools.cached_property
     def kd(self) -> float:
         return 2.0 * self.wc
 
@@ -143,5 +145,5 @@ class LinearADRC(AdrcBase):
         u = (g.kp * (r_t - z1) + g.kd * (lim.rate_now - z2) + lim.accel_now - z3) / g.b0
         out = clamp(u, -g.output_limit, g.output_limit)
         self._u = out
-        self._snap = step_snapshot(reference, r_t, measurement, y, out, u, angle=g.angle, eso=self._z, disturbance=z3)
+        self._record(reference, r_t, measurement, y, out, u, z3)
         return out

@@ -46,8 +46,9 @@ def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     lon = np.radians(lon_deg)
     sin_lat = np.sin(lat)
     n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
-    x = (n + alt_m) * np.cos(lat) * np.cos(lon)
-    y = (n + alt_m) * np.cos(lat) * np.sin(lon)
+    r_cos_lat = (n + alt_m) * np.cos(lat)
+    x = r_cos_lat * np.cos(lon)
+    y = r_cos_lat * np.sin(lon)
     z = (n * (1.0 - WGS84_E2) + alt_m) * sin_lat
     return x, y, z
 
@@ -93,9 +94,21 @@ def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
     return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
 
 
+def _is_point(a, b, c) -> bool:
+    """All three Python (or numpy float64) floats: one point, converted on numpy scalars instead
+    of 0-d arrays (the same ufunc loops and IEEE operations, without the array overhead)."""
+    return isinstance(a, float) and isinstance(b, float) and isinstance(c, float)
+
+
 def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
     """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
     (x0, y0, z0), r = _origin_frame(origin)
+    if _is_point(north_m, east_m, down_m):
+        # What tensordot does for one point (r.T, the view, @ ned as a 3x1 product) without its
+        # reshaping; a C-ordered copy of r.T could take another BLAS path and round differently.
+        d = np.dot(r.T, np.array([north_m, east_m, down_m]).reshape(3, 1)).reshape(3)
+        lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
+        return float(lat), float(lon), float(alt)
     ned = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (north_m, east_m, down_m))))
     d = np.tensordot(r.T, ned, axes=1)
     lat, lon, alt = _ecef_to_geodetic(x0 + d[0], y0 + d[1], z0 + d[2])
@@ -106,15 +119,17 @@ def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
 
 def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
     """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
-    x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
     (x0, y0, z0), r = _origin_frame(origin)
-    if np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0:
-        # One point: what tensordot does for it (R @ d as a 3x1 product), without its reshaping.
-        ned = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).reshape(3)
+    point = _is_point(lat_deg, lon_deg, alt_m)
+    if point:
+        x, y, z = _geodetic_to_ecef(lat_deg, lon_deg, alt_m)
     else:
-        ned = np.tensordot(r, np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0)), axes=1)
-    if ned.ndim == 1:
-        return float(ned[0]), float(ned[1]), float(ned[2])
+        x, y, z = _geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
+    if point or (np.ndim(x) == 0 and np.ndim(y) == 0 and np.ndim(z) == 0):
+        # One point: what tensordot does for it (R @ d as a 3x1 product), without its reshaping.
+        n, e, d = np.dot(r, np.array([x - x0, y - y0, z - z0]).reshape(3, 1)).ravel().tolist()
+        return n, e, d
+    ned = np.tensordot(r, np.stack(np.broadcast_arrays(x - x0, y - y0, z - z0)), axes=1)
     return ned[0], ned[1], ned[2]
 
 
