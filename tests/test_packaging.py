@@ -5,6 +5,13 @@ folder, and the installed copy (not this checkout) is what runs.
 The venv sees this interpreter's site-packages through a ``.pth`` line (numpy, scipy, ... are
 not installed again), and the project is built from a copy of the checkout so no ``build/``
 folder is left in the repository.
+
+The checkout's numba cache files go beside the installed kernels: numba keys a cached kernel on
+the hash of its source file, so the installed (byte-identical) sources load them and the first
+installed start does not compile the planner's and the emulator's kernels again (~35 s of CPU on
+a loaded 2-core machine, most of this file's cost). What the kernels compile to is the checkout's
+business (tests/test_kernel_warm_up.py; ``make install`` compiles them on a fresh clone); a kernel
+whose source differed would simply compile here, as on a user's first start.
 """
 
 from __future__ import annotations
@@ -47,7 +54,19 @@ def installed(tmp_path_factory) -> Path:
                            str(src)], capture_output=True, text=True, env=_env(), timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     shutil.rmtree(src)  # nothing may still point into the source tree
+    _copy_kernel_caches(site)
     return venv / "bin"
+
+
+def _copy_kernel_caches(site: Path) -> None:
+    """The checkout's numba cache (``__pycache__/*.nbi`` index, ``*.nbc`` code) into the same
+    folders of the installed packages (see the module docstring)."""
+    for package in ("companion", "sitl"):
+        for cached in (REPO / package).rglob("__pycache__/*.nb[ic]"):
+            folder = site / cached.parent.relative_to(REPO)
+            if folder.parent.is_dir():
+                folder.mkdir(exist_ok=True)
+                shutil.copy2(cached, folder / cached.name)
 
 
 def _companion(bin_dir: Path, *args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
