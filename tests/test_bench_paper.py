@@ -65,15 +65,17 @@ def test_a_process_campaign_flies_the_same_flights_as_processes_adrc_at_its_capp
 
 
 def test_processes_fly_the_same_flights_with_the_same_outcome(tiny_one):
-    """--processes: the AUTO flights as emulator children over UDP, on a process pool, give the
-    lockstep campaign's outcomes (tolerances: test_campaign_processes, which also flies ADRC over UDP;
-    the campaign's ADRC job differs only in its speed-up, checked above)."""
+    """--processes: AUTO flights as emulator children over UDP, two at once on a process pool, give
+    the lockstep campaign's outcomes (tolerances: test_campaign_processes, which also flies AUTO and
+    ADRC over UDP against lockstep; the campaign's ADRC job differs only in its speed-up, checked
+    above). Two of the four AUTO paths (A* and APF-AC): the others are the same jobs on other
+    paths, and each flight starts one more emulator child."""
     jobs = [j for j in flight_jobs(Settings(**TINY, processes=True), tiny_one["best_paths"])
-            if j[1].executor == "auto"]
+            if j[1].executor == "auto" and j[1].planner in ("astar", "apf-ac")]
     with ProcessPoolExecutor(max_workers=2) as pool:
         over_udp = [_trial_record(r) for r in run_jobs(jobs, 2, pool=pool)]
     pairs = [(a, b) for a in public(tiny_one)["flights"] for b in over_udp if a["spec"] == b["spec"]]
-    assert len(pairs) == 4
+    assert len(pairs) == 2
     for a, b in pairs:
         assert a["success"] and b["success"]
         assert b["mission_time_s"] == pytest.approx(a["mission_time_s"], rel=0.05)
