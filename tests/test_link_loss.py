@@ -263,11 +263,8 @@ def test_the_companions_heartbeats_do_not_hold_off_the_gcs_failsafe():
 
 
 def test_a_bad_on_link_loss_is_a_one_line_error():
-    import subprocess
-    import sys
-
+    from cli_harness import run_cli
     from sitl_harness import REPO
 
-    r = subprocess.run([sys.executable, "-m", "companion", "run", "--on-link-loss", "later", "--no-log"], cwd=REPO,
-                       capture_output=True, text=True, timeout=30)
+    r = run_cli("run", "--on-link-loss", "later", "--no-log", cwd=REPO)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--on-link-loss" in r.stderr, r.stderr

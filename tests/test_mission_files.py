@@ -83,15 +83,12 @@ def test_plan_reader_refuses_non_plans():
 
 
 def test_companion_plan_exports_both_files(tmp_path):
-    import subprocess
-    import sys
-
+    from cli_harness import run_cli
     from conftest import MISSIONS, REPO
 
     wpl, plan = tmp_path / "m.waypoints", tmp_path / "m.plan"
-    r = subprocess.run([sys.executable, "-m", "companion", "plan", str(MISSIONS / "simple-20.toml"), "--algorithm",
-                        "astar", "--export-waypoints", str(wpl), "--export-plan", str(plan)],
-                       cwd=REPO, capture_output=True, text=True, timeout=60)
+    r = run_cli("plan", str(MISSIONS / "simple-20.toml"), "--algorithm", "astar", "--export-waypoints", str(wpl),
+                "--export-plan", str(plan), cwd=REPO)
     assert r.returncode == 0, r.stderr
     a, b = read_wpl(wpl), read_plan(plan)
     _same(a, b)
@@ -100,12 +97,9 @@ def test_companion_plan_exports_both_files(tmp_path):
 
 
 def test_export_needs_a_mission_with_an_origin(tmp_path):
-    import subprocess
-    import sys
-
+    from cli_harness import run_cli
     from conftest import MISSIONS, REPO
 
-    r = subprocess.run([sys.executable, "-m", "companion", "plan", "--map", str(MISSIONS / "maps" / "simple-20.txt"),
-                        "--start", "19,0", "--goal", "0,19", "--algorithm", "astar", "--export-plan",
-                        str(tmp_path / "x.plan")], cwd=REPO, capture_output=True, text=True, timeout=60)
+    r = run_cli("plan", "--map", str(MISSIONS / "maps" / "simple-20.txt"), "--start", "19,0", "--goal", "0,19",
+                "--algorithm", "astar", "--export-plan", str(tmp_path / "x.plan"), cwd=REPO)
     assert r.returncode == 2 and "MISSION" in r.stderr and len(r.stderr.strip().splitlines()) == 1

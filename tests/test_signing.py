@@ -428,11 +428,9 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
     ("sitl", ["--signing-passphrase", ""], "must not be empty"),
 ])
 def test_bad_signing_and_commander_flags_give_one_line_and_exit_2(module, args, words):
-    import subprocess
-    import sys
+    from cli_harness import run_cli
 
-    proc = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=60,
-                          cwd=os.path.dirname(os.path.dirname(__file__)))
+    proc = run_cli(*args, module=module, cwd=os.path.dirname(os.path.dirname(__file__)))
     assert proc.returncode == 2 and words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 

@@ -225,10 +225,8 @@ def test_duration_run_prints_startup_line_and_json_summary_last():
 
 
 def test_bad_listen_address_is_a_one_line_error():
-    import subprocess
-    import sys
+    from cli_harness import run_cli
 
-    res = subprocess.run([sys.executable, "-m", "sitl", "--listen", "127.0.0.1:99999", "--duration", "0"],
-                         capture_output=True, text=True, timeout=60)
+    res = run_cli("--listen", "127.0.0.1:99999", "--duration", "0", module="sitl")
     assert res.returncode == 2 and res.stderr.strip() == \
         "companion-sitl: error: --listen '127.0.0.1:99999': port 99999 is outside 1..65535"

@@ -126,13 +126,11 @@ def test_param_set_is_persisted_to_params_file(tmp_path):
 
 
 def test_bad_params_file_is_a_one_line_error(tmp_path):
-    import subprocess
-    import sys
+    from cli_harness import run_cli
 
     path = tmp_path / "bad.parm"
     path.write_text("JUNK\n")
-    res = subprocess.run([sys.executable, "-m", "sitl", "--params", str(path), "--duration", "0"],
-                         capture_output=True, text=True, timeout=60)
+    res = run_cli("--params", str(path), "--duration", "0", module="sitl")
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "bad.parm:1" in res.stderr
 
