@@ -113,15 +113,15 @@ def pytest_configure_node(node):
 #: A test missing here only starts later; nothing depends on these numbers but the order.
 LONG_FIRST = {
     "test_bench_paper.py": {"test_a_process_pool": 16, "test_a_dask": 6, "test_another_seed": 8,
-                            "test_processes_fly": 12, "test_quick_writes": 13},
+                            "test_processes_fly": 9, "test_quick_writes": 13},
     "test_reliability.py": {"test_a_short_soak": 18, "test_flights_reach_the_goal": 10,
                             "test_a_full_parameter_fetch": 5, "test_a_second_auto": 4},
     "test_restart.py": {"": 21},
     "test_faults.py": {"test_mission_upload_and_read_back": 15},
     "test_companion_e2e.py": {"test_mission_reaches_the_goal": 9, "test_adrc_overrides_stop": 14,
-                              "test_no_position_estimate": 6, "test_gcs_mode_change": 5, "test_demo_prints": 7,
+                              "test_no_position_estimate": 6, "test_gcs_mode_change": 5,
                               "test_user1_goal": 5},
-    "test_packaging.py": {"test_installed_demo": 16, "test_installed_bench": 9, "test_the_installed_package": 6},
+    "test_packaging.py": {"test_installed_demo": 7, "test_installed_bench": 5, "test_the_installed_package": 6},
     "test_fault_reports.py": {"test_demo_reports_an_emulator_killed": 4},
     "test_executor_adrc.py": {"test_a_full_mission": 10, "test_manual_control": 5},
     "test_campaign_processes.py": {"test_adrc_over_udp": 8, "test_auto_over_udp": 5},

@@ -530,13 +530,5 @@ def test_leg_cutting_across_an_obstacle_is_refused():
     with pytest.raises(PlanningError, match="crosses an obstacle"):
         check_path(_grid(), path, (2, 1), (2, 3), [(2, 1), (2, 3)])
 
-
-def test_demo_prints_a_summary_and_writes_the_plot(tmp_path):
-    r = _cli("demo", "--speedup", "20", "--no-log", "--out", str(tmp_path), "--gcs-listen", "none",
-             "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", timeout_s=120, real=True)
-    assert r.returncode == 0, r.stderr[-500:]
-    for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
-                   "dangerous passes", "min clearance"):
-        assert figure in r.stdout
-    png = tmp_path / "demo-scene-2.png"
-    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+# The demo's summary and plot: tests/test_packaging.py (the installed demo, the same code, asserts
+# them); the demo's default mission with --no-log: tests/test_fault_reports.py.

@@ -96,14 +96,17 @@ def test_installed_plan_still_takes_a_path(installed, tmp_path):
     assert "tiny.toml" in proc.stdout
 
 
-def test_installed_demo_flies_by_name_and_writes_logs_under_the_users_folder(installed, tmp_path):
+def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_the_users_folder(installed, tmp_path):
     proc = _companion(installed, "demo", "scene-2", "--speedup", "20", "--log-dir", "rel-logs", "--out", "rel-out",
                       "--gcs-listen", "none", cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    for figure in ("mission SUCCEEDED", "planner apf-ac", "mission time", "energy", "collisions",
+                   "dangerous passes", "min clearance"):
+        assert figure in proc.stdout
     logs = sorted(p.name for p in (tmp_path / "rel-logs").iterdir())
     assert any(n.endswith("-demo-scene-2.mcap") for n in logs), logs
     assert any(n.endswith("-sitl-truth.mcap") for n in logs), logs  # the emulator child ran in our folder
-    assert (tmp_path / "rel-out" / "demo-scene-2.png").is_file()
+    assert (tmp_path / "rel-out" / "demo-scene-2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "plot: rel-out/demo-scene-2.png" in proc.stdout
 
 
