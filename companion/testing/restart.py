@@ -116,6 +116,11 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
     t0 = time.monotonic()
     emulator = EmulatorProcess("--mission", mission, "--seed", str(seed), port=free_udp_port(), speedup=f"{speedup:g}")
     try:
+        # The companion waits a fixed 20 s for a heartbeat once it has planned: on a loaded machine
+        # an emulator still starting then (or one that could not bind its port) failed the run as
+        # "no heartbeat". Its startup line says its socket is bound.
+        if emulator.wait_started(timeout_s) is None:
+            raise RuntimeError(f"the emulator did not start: {emulator.exit_reason() or 'no startup line'}")
         proc, err = _start(emulator.port, first, mission)
         seen: list[str] = []
         try:
