@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import select
 import socket
+import time
 
 import numpy as np
 import pytest
@@ -50,9 +51,15 @@ def test_the_proxy_drops_duplicates_and_reorders_datagrams_upstream():
         n = 400
         for i in range(n):
             client.sendto(i.to_bytes(2, "big"), proxy.address)
-        got = [int.from_bytes(d, "big") for d in _drain(server, n, 1.0)]
-        proxy.stop()
         st = proxy.stats.up
+        # Read until every datagram is in the proxy and each one's copies are here (not until a 1 s
+        # gap, which a proxy stalled on a loaded machine cut short); reading all along, as the
+        # socket's buffer holds only a few hundred datagrams.
+        got: list[int] = []
+        deadline = time.monotonic() + 30
+        while not (st.received == n and len(got) >= n - st.dropped + st.duplicated) and time.monotonic() < deadline:
+            got += [int.from_bytes(d, "big") for d in _drain(server, 1, 0.05)]
+        proxy.stop()
         assert st.received == n and st.dropped > 0 and st.duplicated > 0 and st.reordered > 0
         assert len(got) == st.delivered == n - st.dropped + st.duplicated
         assert any(b < a for a, b in zip(got, got[1:]))  # some arrive out of order
