@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
@@ -125,8 +123,7 @@ def test_the_report_numbers_are_the_runs_numbers(quick):
 
 
 def test_a_process_campaign_needs_a_finite_speedup():
-    proc = subprocess.run([sys.executable, "-m", "companion", "bench", "paper", "--processes", "--speedup", "inf"],
-                          capture_output=True, text=True, cwd=REPO, timeout=120)
+    proc = run_cli("bench", "paper", "--processes", "--speedup", "inf", cwd=REPO)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "--speedup must be a positive number" in proc.stderr
 

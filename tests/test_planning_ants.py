@@ -239,17 +239,6 @@ def test_bench_planning_writes_table_and_json(tmp_path, capsys):
     assert (out / "convergence-simple-20.png").stat().st_size > 0
 
 
-def test_bench_planning_json_prints_one_object(tmp_path, capsys):
-    import json
-
-    from companion.cli import main
-
-    assert main(["bench", "planning", "--runs", "1", "--maps", "simple-20", "--skip-extra", "--ablation-runs", "0",
-                 "--json", "--out", str(tmp_path)]) == 0
-    data = json.loads(capsys.readouterr().out)
-    assert data["maps"]["simple-20"]["planners"]["apf-ac"]["runs"] == 1 and "ablation" not in data
-
-
 def test_bench_planning_rejects_unknown_map(tmp_path, capsys):
     from companion.cli import main
 
@@ -265,7 +254,7 @@ def test_start_on_goal_gives_one_cell_path(name):
     assert r.success and r.path == ((1, 2),) and r.length == 0.0 and r.lost_ants == 0
 
 
-def test_bench_planning_takes_a_mission_file_by_path(tmp_path, capsys):
+def test_bench_planning_takes_a_mission_file_by_path_and_json_prints_one_object(tmp_path, capsys):
     import json
 
     from mission_helpers import write_mission
@@ -275,5 +264,6 @@ def test_bench_planning_takes_a_mission_file_by_path(tmp_path, capsys):
     write_mission(tmp_path, ["000000", "000000", "001100", "001100", "000000", "000000"], (5, 0), (0, 5))
     assert main(["bench", "planning", "--runs", "1", "--maps", str(tmp_path / "tiny.toml"), "--skip-extra",
                  "--ablation-runs", "0", "--json", "--out", str(tmp_path / "out")]) == 0
-    data = json.loads(capsys.readouterr().out)
+    data = json.loads(capsys.readouterr().out)  # stdout is one JSON object and nothing else
     assert list(data["maps"]) == ["tiny"] and data["maps"]["tiny"]["planners"]["astar"]["success_rate"] == 1.0
+    assert data["maps"]["tiny"]["planners"]["apf-ac"]["runs"] == 1 and "ablation" not in data
