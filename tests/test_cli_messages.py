@@ -26,19 +26,25 @@ def _process(*args: str) -> subprocess.CompletedProcess:
                           timeout=60)
 
 
-@pytest.mark.parametrize("command", [[], ["plan"], ["demo"], ["run"], ["log"], ["replay"], ["bench"]])
-def test_help_loads_none_of_the_heavy_libraries(command):
-    code = ("import contextlib, io, sys\n"
+HELP_COMMANDS = [[], ["plan"], ["demo"], ["run"], ["log"], ["replay"], ["bench"]]
+
+
+def test_help_loads_none_of_the_heavy_libraries():
+    """Each command's --help in turn in one fresh interpreter, the heavy modules listed after each
+    (what one loaded stays loaded, so the first command that loads one is the one named)."""
+    code = ("import contextlib, io, json, sys\n"
             "from companion.cli import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    try:\n"
-            f"        main({[*command, '--help']!r})\n"
-            "    except SystemExit:\n"
-            "        pass\n"
-            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n")
+            f"for command in {HELP_COMMANDS!r}:\n"
+            "    with contextlib.redirect_stdout(io.StringIO()):\n"
+            "        try:\n"
+            "            main([*command, '--help'])\n"
+            "        except SystemExit:\n"
+            "            pass\n"
+            f"    print(json.dumps([command, sorted(m for m in {HEAVY!r} if m in sys.modules)]))\n")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
+    loaded = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert loaded == [[command, []] for command in HELP_COMMANDS]
 
 
 def test_an_argument_error_is_one_line_naming_the_option_and_the_help():
