@@ -39,7 +39,10 @@ def _run(script: str) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def test_the_planner_warm_up_leaves_nothing_for_the_shipped_planners_to_compile():
+def test_the_planner_and_emulator_warm_ups_leave_nothing_for_planners_and_an_emulator_to_compile():
+    """One fresh interpreter for both: the planner's kernels first, then the emulator's. The two
+    sets are disjoint and the planners never call the emulator's kernels, so the emulator's
+    snapshot (after its own warm-up) is what it would be in an interpreter of its own."""
     added = _run("""
 from companion.mission.spec import load_mission
 from companion.planning import kernels as K
@@ -50,13 +53,8 @@ before = {n: list(d.signatures) for n, d in found.items()}
 m = load_mission("scene-2")
 for algorithm in ("apf-ac", "aco", "iaco"):
     plan(m.load_grid(), m.start, m.goal, algorithm, params=dict(m.planner) if algorithm == m.algorithm else {})
-print(json.dumps(added(found, before)))
-""")
-    assert added == {}
+planner = added(found, before)
 
-
-def test_the_emulator_warm_up_leaves_nothing_for_an_emulator_start_and_flight_to_compile():
-    added = _run("""
 from sitl import environment, kernel, warm_up
 from sitl.autopilot import motors
 from sitl.emulator import Emulator, EmulatorConfig
@@ -66,9 +64,9 @@ before = {n: list(d.signatures) for n, d in found.items()}
 emu = Emulator(EmulatorConfig(mission_file="missions/scene-2.toml", seed=1))
 for _ in range(300):  # 3 s of vehicle time
     emu.step()
-print(json.dumps(added(found, before)))
+print(json.dumps({"planner": planner, "emulator": added(found, before)}))
 """)
-    assert added == {}
+    assert added == {"planner": {}, "emulator": {}}
 
 
 def test_the_demo_warm_up_leaves_nothing_for_the_demo_s_first_plan_and_emulator_to_compile():
