@@ -219,9 +219,12 @@ def test_ground_stations_through_the_companion_see_fly_and_read_params(emulator)
         pv = b.recv("PARAM_VALUE", 5, lambda m: m.param_id == "WPNAV_SPEED")
         assert pv is not None and pv.param_value == pytest.approx(100.0)
         # The companion asked for GLOBAL_POSITION_INT at 5 Hz (ArduSub's default stream is 3 Hz).
+        # The rate is the median interval of the vehicle's own stamps: a datagram a loaded machine
+        # drops (at 20x) doubles one interval instead of lowering the rate.
         stamps: list[int] = []
         a.recv("GLOBAL_POSITION_INT", 1.0, lambda m: stamps.append(m.time_boot_ms) and False)
-        rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
+        assert len(stamps) >= 5, stamps
+        rate_hz = 1000.0 / float(np.median(np.diff(stamps)))
         assert rate_hz == pytest.approx(5.0, rel=0.15)
     finally:
         run.stop()
