@@ -135,8 +135,6 @@ class Emulator:
         self._estimate_out = np.zeros(K.E_SIZE)
         self._estimate_out[K.E_ORIGIN_N:K.E_POSITION + 1] = (self.start_ne[0], self.start_ne[1],
                                                               1.0 if self._position_ok else 0.0)
-        # The simulation's kernel arrays (state, counters, sensor constants): fixed for its life.
-        self._sim_arrays = (self.sim._S, self.sim._I, self.sim.sensor_constants)
         self._collisions = 0
         self._dangerous = 0
         self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
@@ -162,10 +160,7 @@ class Emulator:
         # One compiled call: the sensor sample and the filter step (sitl.kernel.estimate).
         gain = f.gain_for(dt) if dt > 0.0 and self._position_ok else 0.0
         out = self._estimate_out
-        S, I, Q = self._sim_arrays
-        if not K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain):
-            sim.draw_sensor_normals()
-            K.estimate(S, I, Q, sim.sensor_normals, f.state, out, dt, gain)
+        sim.sample_with(K.estimate, f.state, out, dt, gain)
         (depth, pressure, temperature, roll, pitch, yaw, gyro_p, gyro_q, gyro_r, _north, _east, _down,
          vn, ve, vd, n, e, _origin_n, _origin_e, _position) = out.tolist()
         # Positional (Estimate's field order): time, depth, roll, pitch, yaw, p, q, r, north, east,

@@ -332,20 +332,21 @@ class Simulation:
     def sense_values(self) -> tuple[float, ...]:
         """:meth:`sense` as a tuple in :class:`~sitl.sensors.Measurement`'s field order."""
         out = self._sample
-        if not K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out):
-            self.draw_sensor_normals()
-            K.sample_next(self._S, self._I, self._Q, self.sensor_normals, out)
+        self.sample_with(K.sample_next, out)
         return tuple(out.tolist()[:15])
 
-    def draw_sensor_normals(self) -> None:
-        """The next block of sensor normals (when the compiled sample used up the last one)."""
+    def sample_with(self, sampler, *args) -> None:
+        """Call a compiled sensor sampler, ``sampler(S, I, Q, normals, *args)`` (:func:`sitl.kernel.sample_next`,
+        or the emulator's :func:`sitl.kernel.estimate`), on this simulation's state, sensor constants
+        and drawn-ahead normals. A sampler does nothing and returns False when the block of normals
+        is used up: the next block is drawn then, and it is called again."""
+        if not sampler(self._S, self._I, self._Q, self.sensor_normals, *args):
+            self._draw_sensor_normals()
+            sampler(self._S, self._I, self._Q, self.sensor_normals, *args)
+
+    def _draw_sensor_normals(self) -> None:
         self.sensor_normals = self._sensor_rng.standard_normal((SENSOR_BLOCK_ROWS, K.SENSOR_NORMALS))
         self._I[K.I_SENSOR_ROW] = 0
-
-    @property
-    def sensor_constants(self) -> np.ndarray:
-        """The sensors' noise and the water as :func:`sitl.kernel.sense` reads them (layout Q)."""
-        return self._Q
 
     def summary(self) -> dict:
         """JSON-able ground-truth summary of the run so far (``min_clearance_m`` is None without

@@ -35,9 +35,8 @@ def warm_up() -> None:
     sim = Simulation(vehicle, EnvironmentParams(), np.random.default_rng(0), world=world, north_m=1.5, east_m=1.5)
     sim.sense()
     # The emulator's per-step estimate (sitl.emulator.Emulator.estimate), with its argument types.
-    kernel.estimate(sim._S, sim._I, sim.sensor_constants, sim.sensor_normals,
-                    PositionFilter(velocity_noise_m_s=0.0, position_noise_m=0.0).state, np.zeros(kernel.E_SIZE),
-                    0.0, 0.0)
+    sim.sample_with(kernel.estimate, PositionFilter(velocity_noise_m_s=0.0, position_noise_m=0.0).state,
+                    np.zeros(kernel.E_SIZE), 0.0, 0.0)
     make_mixer(vehicle.frame)
 
 
