@@ -180,14 +180,15 @@ class UdpServer:
         # Ask the kernel first: most control steps have nothing waiting, and one zero-timeout poll
         # costs less than a recvfrom that fails with EAGAIN.
         for _ in range(8):  # bounded: a flood delays the next physics step, never stops it
-            if not self._pending():
+            if not self._readable(0.0):
                 break
             self.handle_frames(self.link.read())
         if self.link.signing is not None:
             self.link.signing.state.maybe_save()
 
-    def _pending(self) -> bool:
-        return bool(self._poller.poll(0))
+    def _readable(self, timeout_s: float) -> bool:
+        """A datagram is waiting, or arrives within ``timeout_s`` (s; 0: just look)."""
+        return bool(self._poller.poll(timeout_s * 1000.0))
 
     # -- loop -------------------------------------------------------------------------------------------
     def wait_for_connection(self) -> bool:
@@ -195,8 +196,7 @@ class UdpServer:
         vehicle's clock held at boot, as ArduPilot SITL waits for its first connection. False when
         :attr:`stop_requested` was set first (checked every 0.2 s)."""
         while not self.stop_requested:
-            readable, _, _ = select.select([self.sock], [], [], 0.2)
-            if readable:
+            if self._readable(0.2):
                 return True
         return False
 
@@ -228,8 +228,7 @@ class UdpServer:
                     if wait <= 0:
                         break
                     # Sleep on the socket so commands are answered as soon as they arrive.
-                    readable, _, _ = select.select([self.sock], [], [], wait)
-                    if readable:
+                    if self._readable(wait):
                         self.poll()
                     else:
                         break
