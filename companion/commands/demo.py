@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from companion.argtypes import non_negative_int, positive_float, speedup, speedup_text
 from companion.errors import CompanionError, UsageError
+from companion.planning.result import compile_note
 
 if TYPE_CHECKING:
     from sitl.launch import EmulatorSummary
@@ -149,18 +150,13 @@ def _fmt(v, unit: str = "", digits: int = 2) -> str:
     return f"{v:.{digits}f}{unit}" if isinstance(v, float) else f"{v}{unit}"
 
 
-def _compiled(planner: dict) -> str:
-    compile_s = planner.get("compile_s") or 0.0
-    return f" (+{compile_s:.1f} s compiling its kernels: first run only)" if compile_s > 0.0 else ""
-
-
 def format_summary(report, emu: EmulatorSummary | None, wall_s: float, recorder=None) -> str:
     p = report.planner
     emu = emu or {}
     lines = [
         f"mission {'SUCCEEDED' if report.success else 'FAILED'}: {report.reason}",
         f"planner {report.algorithm}: path {_fmt(p.get('length_m'), ' m')}, {p.get('waypoints', 'n/a')} waypoints, "
-        f"{p.get('turns', 'n/a')} turns, runtime {_fmt(p.get('runtime_s'), ' s', 3)}{_compiled(p)}, lost ants {p.get('lost_ants', 'n/a')}, "
+        f"{p.get('turns', 'n/a')} turns, runtime {_fmt(p.get('runtime_s'), ' s', 3)}{compile_note(p.get('compile_s'))}, lost ants {p.get('lost_ants', 'n/a')}, "
         f"converged at iteration {p.get('convergence_iteration', 'n/a')}",
         f"mission time {_fmt(report.mission_time_s, ' s', 1)} (vehicle time; {wall_s:.1f} s wall)",
         f"distance {_fmt(emu.get('distance_m'), ' m')}, energy {_fmt(emu.get('energy_wh'), ' Wh', 3)}, "

@@ -82,7 +82,12 @@ class PlanResult:
 
     def runtime_text(self) -> str:
         """``"0.312 s"``, plus the first run's kernel compile when there was one."""
-        text = f"{self.runtime_s:.3f} s"
-        if self.compile_s > 0.0:
-            text += f" (+{self.compile_s:.1f} s compiling the planner's kernels: first run only)"
-        return text
+        return f"{self.runtime_s:.3f} s{compile_note(self.compile_s)}"
+
+
+def compile_note(compile_s: float | None) -> str:
+    """What to say after a planner's run time about its kernel compile (s): nothing when there was
+    none, else ``" (+5.4 s compiling the planner's kernels: first run only)"``."""
+    if not compile_s:
+        return ""
+    return f" (+{compile_s:.1f} s compiling the planner's kernels: first run only)"
