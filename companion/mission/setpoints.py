@@ -148,11 +148,11 @@ class LosGuidance:
         self.points = pts[np.asarray(keep, dtype=bool)]
         self.points.setflags(write=False)  # the cached segment constants below describe these points
         self.params = params
-        self._s = arc_lengths(self.points)
-        self.length_m = float(self._s[-1])
+        cum = arc_lengths(self.points)
+        self.length_m = float(cum[-1])
         self.progress_m = 0.0
         self.segment = 0
-        self._cum = self._s.tolist()
+        self._cum = cum.tolist()
         self._xy = self.points.tolist()
         # Per segment k: its vector as an array (for np.dot, which may fuse a multiply-add), its
         # components, length (np.hypot of the vector, as point_at), length squared and heading.
