@@ -49,13 +49,17 @@ def test_the_proxy_drops_duplicates_and_reorders_datagrams_upstream():
     proxy = FaultProxy(server.getsockname(), up=Faults(drop=0.3, duplicate=0.2, reorder=0.2), seed=5).start()
     try:
         n = 400
+        st = proxy.stats.up
+        # The server reads while the client sends: a socket's default buffer holds only ~160 of
+        # these datagrams, and the kernel drops what does not fit (CI lost 19 of 320 when all 400
+        # were sent before the first read). A larger buffer is asked for too, as a second guard.
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        got: list[int] = []
         for i in range(n):
             client.sendto(i.to_bytes(2, "big"), proxy.address)
-        st = proxy.stats.up
-        # Read until every datagram is in the proxy and each one's copies are here (not until a 1 s
-        # gap, which a proxy stalled on a loaded machine cut short); reading all along, as the
-        # socket's buffer holds only a few hundred datagrams.
-        got: list[int] = []
+            got += [int.from_bytes(d, "big") for d in _drain(server, n, 0)]
+        # Then read until every datagram is in the proxy and each one's copies are here (not until
+        # a 1 s gap, which a proxy stalled on a loaded machine cut short).
         deadline = time.monotonic() + 30
         while not (st.received == n and len(got) >= n - st.dropped + st.duplicated) and time.monotonic() < deadline:
             got += [int.from_bytes(d, "big") for d in _drain(server, 1, 0.05)]
