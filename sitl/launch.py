@@ -26,9 +26,31 @@ from pathlib import Path
 from typing import IO, Any, Callable
 
 from companion.errors import CompanionError
+from sitl import forked
 
 REPO = Path(__file__).resolve().parents[1]
 _PR_SET_PDEATHSIG = 1
+
+DEFAULT_LAUNCH = "exec"
+"""How :class:`EmulatorProcess` starts the emulator when not told: ``"exec"``. The test suite sets
+``"fork"`` in its own processes (``tests/conftest.py``), where hundreds of starts would each spend
+~2 s importing and loading what the test process has loaded already."""
+_preloaded = False
+
+
+def _fork_emulator(argv: list[str], cwd: str | Path | None) -> forked.ForkedProcess:
+    """``python -m sitl ARGV`` as a child forked from this process, which first imports the
+    emulator and loads its compiled kernels (once), so that the child starts with them."""
+    global _preloaded
+    import sitl.__main__ as sitl_main
+
+    if not _preloaded:
+        from sitl.warm_up import warm_up
+
+        warm_up()
+        _preloaded = True
+    return forked.ForkedProcess(sitl_main.main, argv, program=str(REPO / "sitl" / "__main__.py"),
+                                cwd=cwd, in_child=die_with_parent_hook())
 
 
 def _die_with_parent() -> None:
@@ -95,9 +117,14 @@ class EmulatorProcess:
         port: UDP port to listen on (127.0.0.1).
         speedup: speed-up factor (``inf`` or ``"max"``: as fast as possible).
         cwd: working directory of the child (default: ours, so paths the user gave mean what they meant).
+        launch: ``"exec"`` (a fresh interpreter, as a user starts it) or ``"fork"`` (a child forked
+            from this process after it has loaded the emulator once: ~2 s of CPU less per start, see
+            :mod:`sitl.forked`; start-up and memory figures then mean nothing). Default
+            :data:`DEFAULT_LAUNCH`.
     """
 
-    def __init__(self, *args: str, port: int, speedup: float | str = 1.0, cwd: str | Path | None = None) -> None:
+    def __init__(self, *args: str, port: int, speedup: float | str = 1.0, cwd: str | Path | None = None,
+                 launch: str | None = None) -> None:
         self.port = port
         self._summary_dir = tempfile.TemporaryDirectory(prefix="sitl-summary-")
         self._summary_path = Path(self._summary_dir.name) / "summary.json"
@@ -111,8 +138,11 @@ class EmulatorProcess:
         self.started_at: float | None = None
         """``time.perf_counter()`` when the startup line arrived (the simulation loop starts then)."""
         try:
-            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                         cwd=None if cwd is None else str(cwd), preexec_fn=die_with_parent_hook())
+            if (launch or DEFAULT_LAUNCH) == "fork" and forked.AVAILABLE:
+                self.proc = _fork_emulator(cmd[3:], cwd)
+            else:
+                self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                                             cwd=None if cwd is None else str(cwd), preexec_fn=die_with_parent_hook())
         except OSError as exc:
             self._summary_dir.cleanup()
             raise CompanionError(f"cannot start the emulator: {exc.strerror or exc}") from None
