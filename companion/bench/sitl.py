@@ -71,7 +71,8 @@ def measure(duration_s: float = 300.0, vehicle: str = "bluerov2-heavy", physics_
     reader = threading.Thread(target=drain, daemon=True)
     reader.start()
     emulator = EmulatorProcess("--out", f"127.0.0.1:{port}", "--duration", str(duration_s), "--vehicle", vehicle,
-                               "--physics-hz", str(physics_hz), port=listen_port, speedup="max")
+                               "--physics-hz", str(physics_hz), port=listen_port, speedup="max",
+                               launch="exec")  # a fresh interpreter: the peak memory is the emulator's own
     emulator.wait_started()  # the startup line: the loop starts now
     emulator.proc.wait()
     wall = time.perf_counter() - (emulator.started_at or time.perf_counter())
