@@ -13,7 +13,8 @@ The child starts as close to a fresh interpreter as a fork allows:
   parent is held open behind its back; the parent's objects are frozen out of the garbage collector
   first, so none of them later closes a descriptor number the child has reused;
 - signal dispositions are Python's defaults; faulthandler is off;
-- it ends as an interpreter does (non-daemon threads joined, streams flushed), with ``main``'s
+- it ends as an interpreter does (non-daemon threads joined, its own ``atexit`` handlers run, none
+  of the parent's, streams flushed), with ``main``'s
   return value, ``SystemExit`` code, 1 after an uncaught exception (traceback on stderr), or the
   signal for an uncaught ``KeyboardInterrupt``.
 
@@ -23,6 +24,7 @@ and other POSIX systems only (``os.fork``).
 
 from __future__ import annotations
 
+import atexit
 import faulthandler
 import gc
 import io
@@ -107,6 +109,7 @@ class ForkedProcess:
         try:
             faulthandler.disable()
             gc.freeze()  # the parent's objects are never collected here (their descriptors close below)
+            atexit._clear()  # the parent's exit handlers are not this process's
             devnull = os.open(os.devnull, os.O_RDONLY)
             os.dup2(devnull, 0)
             os.dup2(out_w, 1)
@@ -138,7 +141,8 @@ class ForkedProcess:
             except BaseException:
                 traceback.print_exc()
                 code = 1
-            threading._shutdown()  # as the interpreter does at exit: join non-daemon threads
+            threading._shutdown()  # as the interpreter does at exit: join non-daemon threads, ...
+            atexit._run_exitfuncs()  # ... then run the exit handlers registered here
         except BaseException:
             try:
                 traceback.print_exc()

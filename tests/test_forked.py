@@ -38,6 +38,26 @@ def _exits(argv):
     sys.exit(argv[0] if not argv[0].isdigit() else int(argv[0]))
 
 
+def _registers_an_exit_handler(argv):
+    import atexit
+    import threading
+    import time
+
+    atexit.register(print, "at exit")
+    threading.Thread(target=lambda: (time.sleep(0.2), print("thread done"))).start()
+    return 0
+
+
+def test_the_child_ends_as_an_interpreter_does_joining_threads_and_running_its_exit_handlers():
+    import atexit
+
+    atexit.register(print, "the parent's handler")  # never run by the child
+    try:
+        assert _run(_registers_an_exit_handler) == (0, "thread done\nat exit\n", "")
+    finally:
+        atexit.unregister(print)
+
+
 def _raises(argv):
     raise RuntimeError("boom")
 
