@@ -87,7 +87,12 @@ class ForkedProcess:
             raise OSError("this platform cannot fork")
         out_r, out_w = os.pipe()
         err_r, err_w = os.pipe()
-        pid = os.fork()
+        try:
+            pid = os.fork()
+        except OSError:
+            for fd in (out_r, out_w, err_r, err_w):
+                os.close(fd)
+            raise
         if pid == 0:  # pragma: no cover - runs in the child, which never returns from here
             self._child(main, list(argv), program, cwd, start_new_session, in_child, out_w, err_w)
         os.close(out_w)
