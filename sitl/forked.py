@@ -76,13 +76,11 @@ class ForkedProcess:
         argv: its command-line arguments.
         program: ``sys.argv[0]`` in the child (argparse names the program from it when unset).
         cwd: the child's working directory (default: ours).
-        start_new_session: the child calls ``setsid()`` (its own process group, as Popen's flag).
         in_child: called in the child before ``main`` (e.g. ``prctl(PR_SET_PDEATHSIG)``).
     """
 
     def __init__(self, main: Callable[[list[str]], int | None], argv: list[str], *, program: str,
-                 cwd: str | Path | None = None, start_new_session: bool = False,
-                 in_child: Callable[[], None] | None = None) -> None:
+                 cwd: str | Path | None = None, in_child: Callable[[], None] | None = None) -> None:
         if not AVAILABLE:
             raise OSError("this platform cannot fork")
         out_r, out_w = os.pipe()
@@ -94,7 +92,7 @@ class ForkedProcess:
                 os.close(fd)
             raise
         if pid == 0:  # pragma: no cover - runs in the child, which never returns from here
-            self._child(main, list(argv), program, cwd, start_new_session, in_child, out_w, err_w)
+            self._child(main, list(argv), program, cwd, in_child, out_w, err_w)
         os.close(out_w)
         os.close(err_w)
         self.pid = pid
@@ -109,7 +107,7 @@ class ForkedProcess:
         self._lock = threading.Lock()
 
     @staticmethod
-    def _child(main, argv, program, cwd, start_new_session, in_child, out_w, err_w) -> None:  # pragma: no cover
+    def _child(main, argv, program, cwd, in_child, out_w, err_w) -> None:  # pragma: no cover
         code = 1
         try:
             faulthandler.disable()
@@ -132,8 +130,6 @@ class ForkedProcess:
             sys.argv = [program, *argv]
             if cwd is not None:
                 os.chdir(cwd)
-            if start_new_session:
-                os.setsid()
             if in_child is not None:
                 in_child()
             try:
