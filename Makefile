@@ -14,6 +14,8 @@ PYTEST_ARGS ?=
 TEST_WORKERS ?= 3
 
 .PHONY: demo test install bench clean
+# A recipe that fails leaves no target behind (a venv without pip, a stamp), so the next run redoes it.
+.DELETE_ON_ERROR:
 
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile
 # The named dependencies as pyproject.toml pins them (one list of versions).
@@ -27,8 +29,16 @@ WARM_UP := from companion.commands.demo import warm_up; warm_up()
 # emulator start instead of 2.5 s and 174 MB on this machine. The warm-up and these imports write it.
 BYTECODE := $(WARM_UP); import companion.runtime, companion.cli, sitl.server, sitl.__main__
 
+# The venv gets the interpreter's own bundled pip wheel (the one `python -m venv` installs), put in by
+# the interpreter's pip without byte-compiling it: 3 s here, where `python -m venv` took 9 s (its
+# ensurepip byte-compiles pip and setuptools; nothing here needs setuptools in the venv, which
+# Python 3.12's venvs leave out too). Where the interpreter has no pip >= 22.3 (`--python`) or no
+# bundled wheel, ensurepip as usual.
+ENSUREPIP_WHEELS := $(PYTHON) -c 'import ensurepip, os; print(os.path.join(os.path.dirname(ensurepip.__file__), "_bundled"))'
 $(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv --without-pip $(VENV)
+	@$(PYTHON) -m pip --python $(BIN)/python install --quiet --disable-pip-version-check --no-compile --no-index \
+		--find-links "$$($(ENSUREPIP_WHEELS))" pip 2>/dev/null || $(BIN)/python -m ensurepip --default-pip
 
 # A first run compiles the planner's and the emulator's numba kernels (6-9 s of CPU; numba caches
 # them beside the sources, each file written whole). pip keeps one core busy at most, so the
