@@ -33,8 +33,9 @@ _PR_SET_PDEATHSIG = 1
 
 DEFAULT_LAUNCH = "exec"
 """How :class:`EmulatorProcess` starts the emulator when not told: ``"exec"``. The test suite sets
-``"fork"`` in its own processes (``tests/conftest.py``), where hundreds of starts would each spend
+``"fork"`` in its own processes (``tests/conftest.py``), where some fifty starts would each spend
 ~2 s importing and loading what the test process has loaded already."""
+LAUNCHES = ("exec", "fork")
 _preloaded = False
 
 
@@ -125,6 +126,9 @@ class EmulatorProcess:
 
     def __init__(self, *args: str, port: int, speedup: float | str = 1.0, cwd: str | Path | None = None,
                  launch: str | None = None) -> None:
+        launch = launch or DEFAULT_LAUNCH
+        if launch not in LAUNCHES:
+            raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
         self.port = port
         self._summary_dir = tempfile.TemporaryDirectory(prefix="sitl-summary-")
         self._summary_path = Path(self._summary_dir.name) / "summary.json"
@@ -138,7 +142,7 @@ class EmulatorProcess:
         self.started_at: float | None = None
         """``time.perf_counter()`` when the startup line arrived (the simulation loop starts then)."""
         try:
-            if (launch or DEFAULT_LAUNCH) == "fork" and forked.AVAILABLE:
+            if launch == "fork" and forked.AVAILABLE:
                 self.proc = _fork_emulator(cmd[3:], cwd)
             else:
                 self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,

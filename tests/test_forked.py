@@ -131,3 +131,8 @@ def test_a_forked_emulator_flies_the_exec_d_emulators_flight(tmp_path):
         summaries[launch] = {k: v for k, v in summary.items() if k not in ("wall_s", "cpu_s")}
     assert summaries["fork"] == summaries["exec"]
     assert summaries["exec"]["time_s"] == 20.0 and summaries["exec"]["distance_m"] > 0
+
+
+def test_an_unknown_launch_is_refused():
+    with pytest.raises(ValueError, match="launch must be one of exec, fork, got 'spawn'"):
+        EmulatorProcess(port=free_udp_port(), launch="spawn")
