@@ -487,9 +487,15 @@ def test_mavproxy_and_a_script_share_the_companion(emulator, tmp_path):
         assert hb is not None and hb.type == M.MAV_TYPE_SUBMARINE  # vehicle -> companion -> MAVProxy -> script
         assert direct.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1) is not None
         assert 255 in run.companion.router.gcs_sysids and 254 in run.companion.router.gcs_sysids
-        script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
-        pv = first_match(lambda: script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2), 10,
-                         lambda m: m.param_id == "WPNAV_RADIUS")
+        # Asked again each second, as a ground station does: one request through two routers at 20x
+        # on a loaded machine was once lost (a full socket buffer in MAVProxy or the script drops it).
+        pv = None
+        for _ in range(10):
+            script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
+            pv = first_match(lambda: script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2), 1.0,
+                             lambda m: m.param_id == "WPNAV_RADIUS")
+            if pv is not None:
+                break
         assert pv is not None and pv.param_value == pytest.approx(200.0)
     finally:
         proxy.terminate()
