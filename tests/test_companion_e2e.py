@@ -192,6 +192,16 @@ class Gcs:
 
         return first_match(receive, timeout_s, lambda m: m.get_type() == mtype and cond(m))
 
+    def request(self, fn, *args, answer: str, cond=lambda m: True, tries: int = 5, every_s: float = 1.0):
+        """Send a request and wait for its answer, sending again every ``every_s`` (wall) seconds up
+        to ``tries`` times, as a ground station does; the answer, or None."""
+        for _ in range(tries):
+            self.send(fn, *args)
+            reply = self.recv(answer, every_s, cond)
+            if reply is not None:
+                return reply
+        return None
+
     def close(self) -> None:
         self._closed.set()
         self._thread.join(2)
@@ -210,13 +220,15 @@ def test_ground_stations_through_the_companion_see_fly_and_read_params(emulator)
         assert own.type == M.MAV_TYPE_ONBOARD_CONTROLLER and own.autopilot == M.MAV_AUTOPILOT_INVALID
         assert own.get_srcSystem() == 1
         assert a.recv("GLOBAL_POSITION_INT", 5) is not None and b.recv("ATTITUDE", 5) is not None
-        a.send(a.conn.mav.command_long_send, 1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                     MODES["ALT_HOLD"], 0, 0, 0, 0, 0)
-        ack = a.recv("COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
+        # Single requests are sent again until answered, as a ground station does: under load a
+        # datagram among 20x telemetry can be lost.
+        ack = a.request(a.conn.mav.command_long_send, 1, 1, M.MAV_CMD_DO_SET_MODE, 0,
+                        M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES["ALT_HOLD"], 0, 0, 0, 0, 0,
+                        answer="COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         assert b.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODES["ALT_HOLD"])
-        b.send(b.conn.mav.param_request_read_send, 1, 1, b"WPNAV_SPEED", -1)
-        pv = b.recv("PARAM_VALUE", 5, lambda m: m.param_id == "WPNAV_SPEED")
+        pv = b.request(b.conn.mav.param_request_read_send, 1, 1, b"WPNAV_SPEED", -1, answer="PARAM_VALUE",
+                       cond=lambda m: m.param_id == "WPNAV_SPEED")
         assert pv is not None and pv.param_value == pytest.approx(100.0)
         # The companion asked for GLOBAL_POSITION_INT at 5 Hz (ArduSub's default stream is 3 Hz).
         # The rate is the median interval of the vehicle's own stamps: a datagram a loaded machine
