@@ -18,7 +18,7 @@ from mission_helpers import scene2_leg
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
-from companion.testing.wait import first_match, wait_until
+from companion.testing.wait import first_match, request_until_answered, wait_until
 
 M = mavutil.mavlink
 MISSION = str(REPO / "missions" / "scene-2.toml")
@@ -192,15 +192,10 @@ class Gcs:
 
         return first_match(receive, timeout_s, lambda m: m.get_type() == mtype and cond(m))
 
-    def request(self, fn, *args, answer: str, cond=lambda m: True, tries: int = 5, every_s: float = 1.0):
-        """Send a request and wait for its answer, sending again every ``every_s`` (wall) seconds up
-        to ``tries`` times, as a ground station does; the answer, or None."""
-        for _ in range(tries):
-            self.send(fn, *args)
-            reply = self.recv(answer, every_s, cond)
-            if reply is not None:
-                return reply
-        return None
+    def request(self, fn, *args, answer: str, cond=lambda m: True):
+        """Send a request (``fn(*args)``) and wait for its ``answer`` message, sending it again each
+        second up to 5 times, as a ground station does; the answer, or None."""
+        return request_until_answered(lambda: self.send(fn, *args), lambda t: self.recv(answer, t, cond))
 
     def close(self) -> None:
         self._closed.set()
@@ -501,13 +496,10 @@ def test_mavproxy_and_a_script_share_the_companion(emulator, tmp_path):
         assert 255 in run.companion.router.gcs_sysids and 254 in run.companion.router.gcs_sysids
         # Asked again each second, as a ground station does: one request through two routers at 20x
         # on a loaded machine was once lost (a full socket buffer in MAVProxy or the script drops it).
-        pv = None
-        for _ in range(10):
-            script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
-            pv = first_match(lambda: script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2), 1.0,
-                             lambda m: m.param_id == "WPNAV_RADIUS")
-            if pv is not None:
-                break
+        pv = request_until_answered(
+            lambda: script.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1),
+            lambda t: first_match(lambda: script.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2), t,
+                                  lambda m: m.param_id == "WPNAV_RADIUS"), tries=10)
         assert pv is not None and pv.param_value == pytest.approx(200.0)
     finally:
         proxy.terminate()

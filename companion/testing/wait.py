@@ -33,3 +33,16 @@ def first_match(receive: Callable[[], T | None], timeout_s: float,
         if item is not None and cond(item):
             return item
     return None
+
+
+def request_until_answered(send: Callable[[], object], answer: Callable[[float], T | None], *, tries: int = 5,
+                           every_s: float = 1.0) -> T | None:
+    """Send a request and wait ``every_s`` seconds for its answer (``answer(timeout_s)``, e.g. a
+    :func:`first_match` over a link), sending again up to ``tries`` times, as a ground station
+    repeats a request a lossy link dropped; the answer, or None."""
+    for _ in range(tries):
+        send()
+        reply = answer(every_s)
+        if reply is not None:
+            return reply
+    return None
