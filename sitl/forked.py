@@ -14,9 +14,8 @@ The child starts as close to a fresh interpreter as a fork allows:
   first, so none of them later closes a descriptor number the child has reused;
 - signal dispositions are Python's defaults; faulthandler is off;
 - it ends as an interpreter does (non-daemon threads joined, its own ``atexit`` handlers run, none
-  of the parent's, streams flushed), with ``main``'s
-  return value, ``SystemExit`` code, 1 after an uncaught exception (traceback on stderr), or the
-  signal for an uncaught ``KeyboardInterrupt``.
+  of the parent's, streams flushed), with ``main``'s return value, ``SystemExit`` code, 1 after an
+  uncaught exception (traceback on stderr), or the signal for an uncaught ``KeyboardInterrupt``.
 
 Not for start-up time or memory figures: the child inherits the parent's imports and pages. Linux
 and other POSIX systems only (``os.fork``).

@@ -11,6 +11,7 @@ killed with SIGKILL (or a test runner hitting its timeout) leaves no emulator sp
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
 import math
 import os
@@ -36,21 +37,22 @@ DEFAULT_LAUNCH = "exec"
 ``"fork"`` in its own processes (``tests/conftest.py``), where some fifty starts would each spend
 ~2 s importing and loading what the test process has loaded already."""
 LAUNCHES = ("exec", "fork")
-_preloaded = False
+
+
+@functools.cache
+def _loaded_emulator_main() -> Callable[[list[str]], int]:
+    """``sitl.__main__.main``, after importing the emulator and loading its compiled kernels here
+    (once per process), so that every child forked from this process starts with them."""
+    import sitl.__main__ as sitl_main
+    from sitl.warm_up import warm_up
+
+    warm_up()
+    return sitl_main.main
 
 
 def _fork_emulator(argv: list[str], cwd: str | Path | None) -> forked.ForkedProcess:
-    """``python -m sitl ARGV`` as a child forked from this process, which first imports the
-    emulator and loads its compiled kernels (once), so that the child starts with them."""
-    global _preloaded
-    import sitl.__main__ as sitl_main
-
-    if not _preloaded:
-        from sitl.warm_up import warm_up
-
-        warm_up()
-        _preloaded = True
-    return forked.ForkedProcess(sitl_main.main, argv, program=str(REPO / "sitl" / "__main__.py"),
+    """``python -m sitl ARGV`` as a child forked from this process."""
+    return forked.ForkedProcess(_loaded_emulator_main(), argv, program=str(REPO / "sitl" / "__main__.py"),
                                 cwd=cwd, in_child=die_with_parent_hook())
 
 
@@ -120,8 +122,8 @@ class EmulatorProcess:
         cwd: working directory of the child (default: ours, so paths the user gave mean what they meant).
         launch: ``"exec"`` (a fresh interpreter, as a user starts it) or ``"fork"`` (a child forked
             from this process after it has loaded the emulator once: ~2 s of CPU less per start, see
-            :mod:`sitl.forked`; start-up and memory figures then mean nothing). Default
-            :data:`DEFAULT_LAUNCH`.
+            :mod:`sitl.forked`; start-up and memory figures then mean nothing; exec where the
+            platform cannot fork). Default :data:`DEFAULT_LAUNCH`.
     """
 
     def __init__(self, *args: str, port: int, speedup: float | str = 1.0, cwd: str | Path | None = None,
@@ -132,10 +134,8 @@ class EmulatorProcess:
         self.port = port
         self._summary_dir = tempfile.TemporaryDirectory(prefix="sitl-summary-")
         self._summary_path = Path(self._summary_dir.name) / "summary.json"
-        cmd = [sys.executable, "-m", "sitl", "--listen", f"127.0.0.1:{port}", "--speedup", speedup_arg(speedup),
-               "--summary", str(self._summary_path), *args]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        argv = ["--listen", f"127.0.0.1:{port}", "--speedup", speedup_arg(speedup), "--summary", str(self._summary_path),
+                *args]
         self._lines: list[str] = []
         self._errors: list[str] = []
         self._started = threading.Event()
@@ -143,9 +143,12 @@ class EmulatorProcess:
         """``time.perf_counter()`` when the startup line arrived (the simulation loop starts then)."""
         try:
             if launch == "fork" and forked.AVAILABLE:
-                self.proc = _fork_emulator(cmd[3:], cwd)
+                self.proc = _fork_emulator(argv, cwd)
             else:
-                self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                env = dict(os.environ, PYTHONUNBUFFERED="1")
+                env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+                self.proc = subprocess.Popen([sys.executable, "-m", "sitl", *argv], stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, text=True, env=env,
                                              cwd=None if cwd is None else str(cwd), preexec_fn=die_with_parent_hook())
         except OSError as exc:
             self._summary_dir.cleanup()
