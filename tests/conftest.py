@@ -195,7 +195,7 @@ def pytest_configure(config):
     """Markers, xdist groups, and the emulator's launch. Emulators the tests start through
     :class:`sitl.launch.EmulatorProcess` are forked from the test process (which loads the emulator
     once) rather than exec'd: each is still a real process on loopback UDP, without ~2 s of imports
-    and kernel loading per start (about a hundred starts in a run). Processes the tests exec
+    and kernel loading per start (some fifty starts in a run). Processes the tests exec
     (``companion demo``, the installed package) launch their emulators by exec, as a user's do;
     ``tests/test_forked.py`` checks that both launches fly the same flight."""
     import sitl.launch
