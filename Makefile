@@ -13,6 +13,19 @@ PYTEST_ARGS ?=
 # real-process link-cut tests (wall-clock paced at 5x) then miss their timing.
 TEST_WORKERS ?= 3
 
+# Bytecode caches on for everything make runs, even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1, as on this machine): pip is installed --no-compile, so without them each
+# pip run compiled pip (and the editable build's setuptools, in each of its hook processes) from
+# source again; the tests and the demo need them too (below).
+export PYTHONDONTWRITEBYTECODE :=
+
+# Bytecode caches on for everything make runs, even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1, as on this machine): pip is installed --no-compile, so without them each
+# pip run compiled pip (and the editable build's setuptools, in each of its hook processes) from
+# source again; without them pytest rewrote every test module in every worker (about 4 s of CPU
+# each) and every command recompiled what it imports.
+export PYTHONDONTWRITEBYTECODE :=
+
 .PHONY: demo test install bench clean
 # A recipe that fails leaves no target behind (a venv without pip, a stamp), so the next run redoes it.
 .DELETE_ON_ERROR:
@@ -20,14 +33,13 @@ TEST_WORKERS ?= 3
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile
 # The named dependencies as pyproject.toml pins them (one list of versions).
 DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(*(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))'
-# What the numba kernels need to compile (scipy: the emulator's world, and numba imports it).
-KERNEL_DEPS := numpy scipy numba
-WARM_UP := from companion.commands.demo import warm_up; warm_up()
+# One part of the demo's warm-up (companion.commands.demo.WARM_UP_PARTS), compiled in its own process.
+WARM = PYTHONPATH=. $(BIN)/python -c 'from companion.commands.demo import warm_up; warm_up("$(1)")'
 # With --no-compile and an environment that sets PYTHONDONTWRITEBYTECODE=1, nothing would ever write
 # the bytecode of what our commands import: every companion and emulator start then compiled ~530
 # modules (numba, pymavlink's 2.2 MB dialect, ...) from source, 4.5 s of CPU and a 219 MB peak per
 # emulator start instead of 2.5 s and 174 MB on this machine. The warm-up and these imports write it.
-BYTECODE := $(WARM_UP); import companion.runtime, companion.cli, sitl.server, sitl.__main__
+BYTECODE := import companion.runtime, companion.cli, sitl.server, sitl.__main__
 
 # The venv gets the interpreter's own bundled pip wheel (the one `python -m venv` installs), put in by
 # the interpreter's pip without byte-compiling it: 3 s here, where `python -m venv` took 9 s (its
@@ -40,39 +52,38 @@ $(BIN)/python:
 	@$(PYTHON) -m pip --python $(BIN)/python install --quiet --disable-pip-version-check --no-compile --no-index \
 		--find-links "$$($(ENSUREPIP_WHEELS))" pip 2>/dev/null || $(BIN)/python -m ensurepip --default-pip
 
-# A first run compiles the planner's and the emulator's numba kernels (6-9 s of CPU; numba caches
-# them beside the sources, each file written whole). pip keeps one core busy at most, so the
-# kernels' packages go in first and the kernels compile on spare CPU (nice 19) while pip installs
-# the rest: the same compile, the same cache (and the bytecode of the modules it imports, which the
-# demo imports too). It only ever uses what is idle: whatever it has not finished when pip ends is
-# stopped, and the first run compiles that part, as without it (on a busy machine, all of it).
+# A first run compiles the planner's and the emulator's numba kernels: about 26 s of CPU here (numba
+# caches them beside the sources). pip keeps one core busy at most, so the compile runs beside it,
+# in three processes (the warm-up's parts): the autopilot's controllers as soon as numpy and numba
+# are in (they need nothing else), the planner and the physics once scipy is, while pip installs
+# the rest. The same compile and the same cache a first demo would make (and the bytecode of the
+# modules it imports); the stamp waits for it, so the demo only loads. numba picks numpy's version:
+# scipy is resolved after it and keeps it.
 $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
-	$(PIP_INSTALL) $$($(DEPS_OF) $(KERNEL_DEPS))
-	@PYTHONDONTWRITEBYTECODE= PYTHONPATH=. nice -n 19 $(BIN)/python -c "$(WARM_UP)" & \
-	warm=$$!; $(PIP_INSTALL) -e .; rc=$$?; \
-	kill $$warm 2>/dev/null; wait $$warm 2>/dev/null; \
-	exit $$rc
+	$(PIP_INSTALL) $$($(DEPS_OF) numpy numba)
+	@$(call WARM,controllers) & c=$$!; p=; s=; \
+	$(PIP_INSTALL) $$($(DEPS_OF) scipy) && { \
+		$(call WARM,planner) & p=$$!; $(call WARM,physics) & s=$$!; \
+		$(PIP_INSTALL) -e .; }; rc=$$?; \
+	[ $$rc = 0 ] || kill $$c $$p $$s 2>/dev/null; wait; exit $$rc
 	@touch $@
 
-$(TEST_STAMP): pyproject.toml setup.py | $(BIN)/python
-	$(PIP_INSTALL) -e '.[test]'
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -c "$(BYTECODE)"
-	@touch $@ $(DEMO_STAMP)
+# The test extras on top of the demo's set-up, by name (the editable install is in already).
+TEST_DEPS := $(BIN)/python -c 'import tomllib; print(*tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["test"], sep="\n")'
+$(TEST_STAMP): $(DEMO_STAMP)
+	$(TEST_DEPS) | $(PIP_INSTALL) -r /dev/stdin
+	$(BIN)/python -c "$(BYTECODE)"
+	@touch $@
 
 install: $(TEST_STAMP)
 
-# Bytecode caches on, as for the tests (below): the second run then starts faster.
 demo: $(DEMO_STAMP)
-	PYTHONDONTWRITEBYTECODE= $(BIN)/companion demo
+	$(BIN)/companion demo
 
-# Bytecode caches on for the tests even where the environment turns them off
-# (PYTHONDONTWRITEBYTECODE=1): without them pytest rewrites every test module again in every worker
-# (about 4 s of CPU each) and every emulator child recompiles the project (0.1 s each, ~150 of them).
 test: $(TEST_STAMP)
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
-# Bytecode on, as for the tests: the emulator's start-up and peak memory are part of the figures.
-bench: export PYTHONDONTWRITEBYTECODE =
+# Bytecode on (above), as for the tests: the emulator's start-up and peak memory are part of the figures.
 bench: $(TEST_STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/companion bench planning --runs 30 --movingai-runs 10

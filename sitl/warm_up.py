@@ -1,10 +1,10 @@
 """``python -m sitl.warm_up``: compile (or load from numba's on-disk cache) the emulator's kernels
 now, with the argument types an emulator start uses, so its first start only loads them.
 
-``make demo`` runs it (through :func:`companion.commands.demo.warm_up`) in the background while pip
-installs the rest of the project: the ~3 s of CPU a fresh install's first emulator start spends
-compiling moves onto the core pip leaves idle. It needs only numpy, scipy and numba (and our own
-sources on the path). The kernels are the ones a real start compiles: the physics step (through a
+``make demo`` runs its two parts (through :func:`companion.commands.demo.warm_up`) in processes of
+their own while pip installs the rest of the project: the ~20 s of CPU a fresh install's first
+emulator start would spend compiling moves onto the core pip leaves idle. :func:`controllers` needs
+only numpy and numba, :func:`physics` scipy too (and our own sources on the path). The kernels are the ones a real start compiles: the physics step (through a
 real :class:`Simulation` with a world that has an obstacle), the clearance search, the sensor sample
 and the emulator's per-step estimate, the 6-DOF mixer, and the autopilot's controllers
 (:mod:`sitl.autopilot.control_kernel`, built at import: their signatures are explicit).
@@ -17,9 +17,15 @@ import sys
 import numpy as np
 
 
-def warm_up() -> None:
-    """Build what an emulator start builds that calls a compiled kernel (nothing is kept)."""
-    import sitl.autopilot.control_kernel  # noqa: F401  (compiles or loads the controllers' kernels)
+def controllers() -> None:
+    """Compile (or load) the autopilot's controller kernels: they are built at import, with explicit
+    signatures, and need only numpy and numba (no scipy), so ``make demo`` starts them first."""
+    import sitl.autopilot.control_kernel  # noqa: F401
+
+
+def physics() -> None:
+    """Build what an emulator start builds that calls a compiled kernel, but for the controllers
+    (:func:`controllers`; this part never imports them, so the two can compile side by side)."""
     from companion.planning.grid import GridMap
     from sitl import kernel
     from sitl.autopilot.motors import make_mixer
@@ -38,6 +44,12 @@ def warm_up() -> None:
     sim.sample_with(kernel.estimate, PositionFilter(velocity_noise_m_s=0.0, position_noise_m=0.0).state,
                     np.zeros(kernel.E_SIZE), 0.0, 0.0)
     make_mixer(vehicle.frame)
+
+
+def warm_up() -> None:
+    """Build what an emulator start builds that calls a compiled kernel (nothing is kept)."""
+    controllers()
+    physics()
 
 
 def main() -> int:
