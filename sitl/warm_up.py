@@ -4,10 +4,11 @@ now, with the argument types an emulator start uses, so its first start only loa
 ``make demo`` runs its two parts (through :func:`companion.commands.demo.warm_up`) in processes of
 their own while pip installs the rest of the project: the ~20 s of CPU a fresh install's first
 emulator start would spend compiling moves onto the core pip leaves idle. :func:`controllers` needs
-only numpy and numba, :func:`physics` scipy too (and our own sources on the path). The kernels are the ones a real start compiles: the physics step (through a
-real :class:`Simulation` with a world that has an obstacle), the clearance search, the sensor sample
-and the emulator's per-step estimate, the 6-DOF mixer, and the autopilot's controllers
-(:mod:`sitl.autopilot.control_kernel`, built at import: their signatures are explicit).
+only numpy and numba, :func:`physics` scipy too (and our own sources on the path). The kernels are
+the ones a real start compiles: the physics step (through a real :class:`Simulation` with a world
+that has an obstacle), the clearance search, the sensor sample and the emulator's per-step
+estimate, the 6-DOF mixer, and the autopilot's controllers (:mod:`sitl.autopilot.control_kernel`,
+built at import: their signatures are explicit).
 """
 
 from __future__ import annotations

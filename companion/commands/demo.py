@@ -123,7 +123,8 @@ def warm_up(*parts: str, mission_name: str = DEFAULT_MISSION) -> None:
 
     unknown = set(parts) - set(WARM_UP_PARTS)
     if unknown:
-        raise ValueError(f"unknown warm-up part(s) {', '.join(sorted(unknown))}; choose from {', '.join(WARM_UP_PARTS)}")
+        raise ValueError(f"unknown warm-up part(s) {', '.join(sorted(unknown))}; "
+                         f"choose from {', '.join(WARM_UP_PARTS)}")
     for part in parts or WARM_UP_PARTS:
         if part == "controllers":
             emulator_kernels.controllers()
