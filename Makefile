@@ -47,7 +47,11 @@ BYTECODE := import companion.runtime, companion.cli, sitl.server, sitl.__main__
 # Python 3.12's venvs leave out too). Where the interpreter has no pip >= 22.3 (`--python`) or no
 # bundled wheel, ensurepip as usual.
 ENSUREPIP_WHEELS := $(PYTHON) -c 'import ensurepip, os; print(os.path.join(os.path.dirname(ensurepip.__file__), "_bundled"))'
+# The interpreter must be new enough for pyproject.toml's requires-python (read without tomllib,
+# which older Pythons lack): one clear line instead of a traceback from the first tomllib call.
+PYTHON_CHECK := import re, sys; need = tuple(map(int, re.search(r"requires-python\D*(\d+)\.(\d+)", open("pyproject.toml").read()).groups())); sys.version_info[:2] >= need or sys.exit("make: $(PYTHON) is Python %d.%d; uw-companion needs %d.%d or newer: make PYTHON=python%d.%d ..." % (*sys.version_info[:2], *need, *need))
 $(BIN)/python:
+	@$(PYTHON) -c '$(PYTHON_CHECK)'
 	$(PYTHON) -m venv --without-pip $(VENV)
 	@$(PYTHON) -m pip --python $(BIN)/python install --quiet --disable-pip-version-check --no-compile --no-index \
 		--find-links "$$($(ENSUREPIP_WHEELS))" pip 2>/dev/null || $(BIN)/python -m ensurepip --default-pip

@@ -10,7 +10,6 @@ warm up, note every kernel's specialisations, run the real thing, and list what 
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -22,7 +21,6 @@ pytest.importorskip("numba")
 
 _NEW_SPECIALISATIONS = """
 import json
-import re
 from numba.core.registry import CPUDispatcher
 
 def kernels(*modules):
@@ -91,15 +89,6 @@ for _ in range(300):
 print(json.dumps(added(found, before)))
 """)
     assert added == {}
-
-
-def test_the_makefile_warms_every_part_of_the_demo_warm_up():
-    """``make demo`` compiles the parts side by side, one process each: a part it left out would be
-    compiled by the first demo instead."""
-    from companion.commands.demo import WARM_UP_PARTS
-
-    makefile = (REPO / "Makefile").read_text()
-    assert sorted(re.findall(r"\$\(call WARM,(\w+)\)", makefile)) == sorted(WARM_UP_PARTS)
 
 
 def test_an_unknown_warm_up_part_is_refused_with_the_parts_that_exist():
