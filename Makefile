@@ -16,12 +16,6 @@ TEST_WORKERS ?= 3
 # Bytecode caches on for everything make runs, even where the environment turns them off
 # (PYTHONDONTWRITEBYTECODE=1, as on this machine): pip is installed --no-compile, so without them each
 # pip run compiled pip (and the editable build's setuptools, in each of its hook processes) from
-# source again; the tests and the demo need them too (below).
-export PYTHONDONTWRITEBYTECODE :=
-
-# Bytecode caches on for everything make runs, even where the environment turns them off
-# (PYTHONDONTWRITEBYTECODE=1, as on this machine): pip is installed --no-compile, so without them each
-# pip run compiled pip (and the editable build's setuptools, in each of its hook processes) from
 # source again; without them pytest rewrote every test module in every worker (about 4 s of CPU
 # each) and every command recompiled what it imports.
 export PYTHONDONTWRITEBYTECODE :=
