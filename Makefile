@@ -25,8 +25,9 @@ export PYTHONDONTWRITEBYTECODE :=
 .DELETE_ON_ERROR:
 
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile
-# The named dependencies as pyproject.toml pins them (one list of versions).
-DEPS_OF := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(*(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))'
+# pyproject.toml's dependencies (as it pins them: one list of versions), `only` or `except` the named ones.
+DEPS := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; only = sys.argv[1] == "only"; print(*(d for d in deps if (re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[2:]) == only))'
+KERNEL_DEPS := numpy scipy numba
 # One part of the demo's warm-up (companion.commands.demo.WARM_UP_PARTS), compiled in its own process.
 WARM = PYTHONPATH=. $(BIN)/python -c 'from companion.commands.demo import warm_up; warm_up("$(1)")'
 # With --no-compile and an environment that sets PYTHONDONTWRITEBYTECODE=1, nothing would ever write
@@ -50,19 +51,23 @@ $(BIN)/python:
 	@$(PYTHON) -m pip --python $(BIN)/python install --quiet --disable-pip-version-check --no-compile --no-index \
 		--find-links "$$($(ENSUREPIP_WHEELS))" pip 2>/dev/null || $(BIN)/python -m ensurepip --default-pip
 
-# A first run compiles the planner's and the emulator's numba kernels: about 26 s of CPU here (numba
-# caches them beside the sources). pip keeps one core busy at most, so the compile runs beside it,
-# in three processes (the warm-up's parts): the autopilot's controllers as soon as numpy and numba
-# are in (they need nothing else), the planner and the physics once scipy is, while pip installs
-# the rest. The same compile and the same cache a first demo would make (and the bytecode of the
-# modules it imports); the stamp waits for it, so the demo only loads. numba picks numpy's version:
-# scipy is resolved after it and keeps it.
+# pip keeps one core busy at most, so the set-up runs side by side what does not depend on each
+# other: the project's editable install (--no-deps: its build needs none of them) beside numpy and
+# numba (installed together: numba decides numpy's version; scipy is resolved after and keeps it);
+# then the kernels compile (about 26 s of CPU here, cached by numba beside the sources) in three
+# processes, the warm-up's parts, while pip installs scipy and the other dependencies: the
+# autopilot's controllers as soon as numpy and numba are in (they need nothing else), the planner
+# and the physics once scipy is. The same compile and cache a first demo would make (and the
+# bytecode of what it imports); the stamp waits for it, so the demo only loads. A failure stops
+# the rest.
 $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
-	$(PIP_INSTALL) $$($(DEPS_OF) numpy numba)
-	@$(call WARM,controllers) & c=$$!; p=; s=; \
-	$(PIP_INSTALL) $$($(DEPS_OF) scipy) && { \
+	@$(PIP_INSTALL) --no-deps -e . & e=$$!; \
+	$(PIP_INSTALL) $$($(DEPS) only numpy numba); rc=$$?; \
+	wait $$e || rc=$$?; [ $$rc = 0 ] || exit $$rc; \
+	$(call WARM,controllers) & c=$$!; p=; s=; \
+	$(PIP_INSTALL) $$($(DEPS) only scipy) && { \
 		$(call WARM,planner) & p=$$!; $(call WARM,physics) & s=$$!; \
-		$(PIP_INSTALL) -e .; }; rc=$$?; \
+		$(PIP_INSTALL) $$($(DEPS) except $(KERNEL_DEPS)); }; rc=$$?; \
 	[ $$rc = 0 ] || kill $$c $$p $$s 2>/dev/null; wait; exit $$rc
 	@touch $@
 
