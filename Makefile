@@ -71,10 +71,12 @@ $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
 	[ $$rc = 0 ] || kill $$c $$p $$s 2>/dev/null; wait; exit $$rc
 	@touch $@
 
-# The test extras on top of the demo's set-up, by name (the editable install is in already).
+# The test extras on top of the demo's set-up, by name (the editable install is in already), through a
+# file: a pipe would hide a failure of the first command.
 TEST_DEPS := $(BIN)/python -c 'import tomllib; print(*tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["test"], sep="\n")'
 $(TEST_STAMP): $(DEMO_STAMP)
-	$(TEST_DEPS) | $(PIP_INSTALL) -r /dev/stdin
+	$(TEST_DEPS) > $(VENV)/test-requirements.txt
+	$(PIP_INSTALL) -r $(VENV)/test-requirements.txt
 	$(BIN)/python -c "$(BYTECODE)"
 	@touch $@
 
