@@ -25,8 +25,9 @@ export PYTHONDONTWRITEBYTECODE :=
 .DELETE_ON_ERROR:
 
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile
-# pyproject.toml's dependencies (as it pins them: one list of versions), `only` or `except` the named ones.
-DEPS := $(BIN)/python -c 'import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; only = sys.argv[1] == "only"; print(*(d for d in deps if (re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[2:]) == only))'
+# pyproject.toml's dependencies as it pins them (one list of versions), one per line: `only NAMES`
+# or `except NAMES` of the project's own, `extra GROUP` for an optional group.
+DEPS := $(BIN)/python -c 'import re, sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; mode, *names = sys.argv[1:]; deps = p["optional-dependencies"][names[0]] if mode == "extra" else [d for d in p["dependencies"] if (re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in names) == (mode == "only")]; print(*deps, sep="\n")'
 KERNEL_DEPS := numpy scipy numba
 # One part of the demo's warm-up (companion.commands.demo.WARM_UP_PARTS), compiled in its own process.
 WARM = PYTHONPATH=. $(BIN)/python -c 'from companion.commands.demo import warm_up; warm_up("$(1)")'
@@ -73,9 +74,8 @@ $(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
 
 # The test extras on top of the demo's set-up, by name (the editable install is in already), through a
 # file: a pipe would hide a failure of the first command.
-TEST_DEPS := $(BIN)/python -c 'import tomllib; print(*tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["test"], sep="\n")'
 $(TEST_STAMP): $(DEMO_STAMP)
-	$(TEST_DEPS) > $(VENV)/test-requirements.txt
+	$(DEPS) extra test > $(VENV)/test-requirements.txt
 	$(PIP_INSTALL) -r $(VENV)/test-requirements.txt
 	$(BIN)/python -c "$(BYTECODE)"
 	@touch $@
