@@ -76,6 +76,9 @@ class VehicleState:
     mission_seen_s: float | None = None  # companion clock of the newest MISSION_CURRENT
     reached: set[int] = field(default_factory=set)
     statustexts: list[tuple[float, str, int]] = field(default_factory=list)
+    # Companion clock (s) of the newest autopilot HEARTBEAT and of the one before it.
+    heartbeat_s: float | None = None
+    previous_heartbeat_s: float | None = None
 
     @property
     def local_ned(self) -> tuple[float, float, float] | None:
@@ -102,6 +105,7 @@ class VehicleState:
             if armed != self.armed:
                 changed.add("armed")
             self.custom_mode, self.armed = mode, armed
+            self.previous_heartbeat_s, self.heartbeat_s = self.heartbeat_s, now
             return frozenset(changed)
         if mtype in TIMED:
             boot_ms = getattr(msg, "time_boot_ms", None)

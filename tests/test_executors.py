@@ -184,6 +184,32 @@ def test_disarm_while_heard_fails_the_mission():
     assert ex.outcome.reason == "the vehicle disarmed during the mission"
 
 
+def test_a_failsafes_words_name_the_disarm_even_when_read_seconds_before_its_heartbeat():
+    s = Scripted()
+    ex = _guided(s, _route())
+    _to_streaming(s, ex)
+    s.heartbeat(MODES["GUIDED"], armed=True)
+    s.now += 0.9
+    s.text("GCS Failsafe")
+    s.now += 3.5  # the companion read nothing for 3.5 s (a loaded machine): longer than REASON_WINDOW_S
+    s.heartbeat(MODES["GUIDED"], armed=False)
+    s.advance(0.1)
+    assert ex.outcome.reason == "the vehicle disarmed during the mission: autopilot said 'GCS Failsafe'"
+
+
+def test_words_from_before_the_last_armed_heartbeats_do_not_name_a_disarm():
+    s = Scripted()
+    ex = _guided(s, _route())
+    _to_streaming(s, ex)
+    s.text("Leak detected")
+    for _ in range(4):  # four more armed heartbeats, 1 s apart: the words were not about this disarm
+        s.advance(1.0)
+        s.heartbeat(MODES["GUIDED"], armed=True)
+    s.heartbeat(MODES["GUIDED"], armed=False)
+    s.advance(0.1)
+    assert ex.outcome.reason == "the vehicle disarmed during the mission"
+
+
 def test_no_position_estimate_is_refused_with_a_reason():
     s = Scripted()
     ex = GuidedExecutor(s.state, plan=lambda st: _route(), settings=ExecutorSettings(position_timeout_s=1.0),
