@@ -76,9 +76,10 @@ class VehicleState:
     mission_seen_s: float | None = None  # companion clock of the newest MISSION_CURRENT
     reached: set[int] = field(default_factory=set)
     statustexts: list[tuple[float, str, int]] = field(default_factory=list)
-    # Companion clock (s) of the newest autopilot HEARTBEAT and of the one before it.
+    # Companion clock (s) of the newest autopilot HEARTBEAT, and of the last one that still showed
+    # the mode and arming from before their newest change (None: no change seen yet).
     heartbeat_s: float | None = None
-    previous_heartbeat_s: float | None = None
+    before_change_s: float | None = None
 
     @property
     def local_ned(self) -> tuple[float, float, float] | None:
@@ -104,8 +105,9 @@ class VehicleState:
                 changed.add("mode")
             if armed != self.armed:
                 changed.add("armed")
-            self.custom_mode, self.armed = mode, armed
-            self.previous_heartbeat_s, self.heartbeat_s = self.heartbeat_s, now
+            if changed:
+                self.before_change_s = self.heartbeat_s
+            self.custom_mode, self.armed, self.heartbeat_s = mode, armed, now
             return frozenset(changed)
         if mtype in TIMED:
             boot_ms = getattr(msg, "time_boot_ms", None)

@@ -77,6 +77,18 @@ def test_vehicle_state_keeps_attitude_rates_depth_rate_and_velocity_in_si_units(
     assert st.time_boot_ms == 1540
 
 
+def test_vehicle_state_keeps_the_last_heartbeat_that_showed_the_state_before_a_change():
+    s = Scripted()
+    s.heartbeat(MODES["GUIDED"], armed=True)
+    s.now = 1.0
+    s.heartbeat(MODES["GUIDED"], armed=True)
+    s.now = 2.0
+    s.heartbeat(MODES["GUIDED"], armed=False)
+    s.now = 3.0
+    s.heartbeat(MODES["GUIDED"], armed=False)  # no change: the change is still the one seen at 2 s
+    assert (s.state.heartbeat_s, s.state.before_change_s) == (3.0, 1.0)
+
+
 # -- scripted vehicle: refusals, a GCS taking over, link loss ------------------------------------------------
 
 def _guided(s: Scripted, route) -> GuidedExecutor:

@@ -50,8 +50,8 @@ DURING_LINK_LOSS = "while the autopilot link was down (what the autopilot said t
 #: How far back (s, companion clock) a STATUSTEXT counts as the reason for a mode or arming change:
 #: the autopilot says it, then acts; its next HEARTBEAT (1 Hz) shows the change.
 REASON_WINDOW_S = 3.0
-#: The window reaches back to the HEARTBEAT before the newest (the last to show the old state: the
-#: words came between the two, however late the companion read them), but never further than this.
+#: The window reaches back to the last HEARTBEAT that showed the old mode and arming (the words came
+#: after it, however late the companion read what followed), but never further than this.
 REASON_WINDOW_MAX_S = 10.0
 
 
@@ -207,12 +207,13 @@ class Executor:
 
     def autopilot_said(self) -> str:
         """``autopilot said '...'`` for the newest warning-or-worse STATUSTEXT (what a failsafe says
-        before it acts) of the last :data:`REASON_WINDOW_S`, or since the HEARTBEAT before the newest
-        if that is earlier (up to :data:`REASON_WINDOW_MAX_S`), else ""."""
+        before it acts) of the last :data:`REASON_WINDOW_S`, or since the last HEARTBEAT that showed
+        the mode and arming before their newest change if that is earlier (up to
+        :data:`REASON_WINDOW_MAX_S`), else ""."""
         since = self.now - REASON_WINDOW_S
-        previous = self.state.previous_heartbeat_s
-        if previous is not None:
-            since = min(since, max(previous, self.now - REASON_WINDOW_MAX_S))
+        before = self.state.before_change_s
+        if before is not None:
+            since = min(since, max(before, self.now - REASON_WINDOW_MAX_S))
         text = self.state.recent_alert(since)
         return f"autopilot said {text!r}" if text else ""
 
