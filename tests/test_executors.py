@@ -114,6 +114,14 @@ def _to_streaming(s: Scripted, ex: GuidedExecutor) -> None:
     assert ex.setpoints_sent >= 4
 
 
+def _streaming() -> tuple[Scripted, GuidedExecutor]:
+    """A scripted vehicle and a GUIDED executor streaming setpoints to it, armed."""
+    s = Scripted()
+    ex = _guided(s, _route())
+    _to_streaming(s, ex)
+    return s, ex
+
+
 def _route():
     from companion.executors.base import Route
 
@@ -165,9 +173,7 @@ def test_a_mode_change_shown_by_the_heartbeat_counts_when_its_ack_is_lost():
 
 
 def test_mode_change_by_a_gcs_stops_the_setpoints_at_once():
-    s = Scripted()
-    ex = _guided(s, _route())
-    _to_streaming(s, ex)
+    s, ex = _streaming()
     sent = ex.setpoints_sent
     assert s.heartbeat(MODES["ALT_HOLD"], armed=True) == []
     assert ex.outcome.reason == GCS_TOOK_CONTROL
@@ -175,9 +181,7 @@ def test_mode_change_by_a_gcs_stops_the_setpoints_at_once():
 
 
 def test_link_loss_pauses_setpoints_and_recovery_resumes_them():
-    s = Scripted()
-    ex = _guided(s, _route())
-    _to_streaming(s, ex)
+    s, ex = _streaming()
     s.alive = False
     s.advance(0.2)
     paused = ex.setpoints_sent
@@ -188,18 +192,14 @@ def test_link_loss_pauses_setpoints_and_recovery_resumes_them():
 
 
 def test_disarm_while_heard_fails_the_mission():
-    s = Scripted()
-    ex = _guided(s, _route())
-    _to_streaming(s, ex)
+    s, ex = _streaming()
     s.heartbeat(MODES["GUIDED"], armed=False)
     s.advance(0.2)
     assert ex.outcome.reason == "the vehicle disarmed during the mission"
 
 
 def test_a_failsafes_words_name_the_disarm_even_when_read_seconds_before_its_heartbeat():
-    s = Scripted()
-    ex = _guided(s, _route())
-    _to_streaming(s, ex)
+    s, ex = _streaming()
     s.heartbeat(MODES["GUIDED"], armed=True)
     s.now += 0.9
     s.text("GCS Failsafe")
@@ -210,9 +210,7 @@ def test_a_failsafes_words_name_the_disarm_even_when_read_seconds_before_its_hea
 
 
 def test_words_from_before_the_last_armed_heartbeats_do_not_name_a_disarm():
-    s = Scripted()
-    ex = _guided(s, _route())
-    _to_streaming(s, ex)
+    s, ex = _streaming()
     s.text("Leak detected")
     for _ in range(4):  # four more armed heartbeats, 1 s apart: the words were not about this disarm
         s.advance(1.0)
