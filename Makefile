@@ -29,8 +29,8 @@ PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check 
 # or `except NAMES` of the project's own, `extra GROUP` for an optional group.
 DEPS := $(BIN)/python -c 'import re, sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; mode, *names = sys.argv[1:]; deps = p["optional-dependencies"][names[0]] if mode == "extra" else [d for d in p["dependencies"] if (re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in names) == (mode == "only")]; print(*deps, sep="\n")'
 KERNEL_DEPS := numpy scipy numba
-# One part of the demo's warm-up (companion.commands.demo.WARM_UP_PARTS), compiled in its own process.
-WARM = PYTHONPATH=. $(BIN)/python -c 'from companion.commands.demo import warm_up; warm_up("$(1)")'
+# One part of the demo's warm-up (lab.commands.demo.WARM_UP_PARTS), compiled in its own process.
+WARM = PYTHONPATH=. $(BIN)/python -c 'from lab.commands.demo import warm_up; warm_up("$(1)")'
 # With --no-compile and an environment that sets PYTHONDONTWRITEBYTECODE=1, nothing would ever write
 # the bytecode of what our commands import: every companion and emulator start then compiled ~530
 # modules (numba, pymavlink's 2.2 MB dialect, ...) from source, 4.5 s of CPU and a 219 MB peak per

@@ -11,7 +11,7 @@ from setuptools import find_namespace_packages, setup
 SHIPPED = "companion.shipped_missions"
 
 setup(
-    packages=[*find_namespace_packages(include=["companion*", "sitl*"]), SHIPPED, f"{SHIPPED}.maps"],
+    packages=[*find_namespace_packages(include=["companion*", "sitl*", "lab*"]), SHIPPED, f"{SHIPPED}.maps"],
     package_dir={SHIPPED: "missions", f"{SHIPPED}.maps": "missions/maps"},
     package_data={SHIPPED: ["*.toml"], f"{SHIPPED}.maps": ["*.txt", "*.map"]},
 )

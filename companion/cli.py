@@ -1,4 +1,6 @@
-"""``companion`` command line: one sub-command per module in :mod:`companion.commands`.
+"""``companion`` command line: one sub-command per module in :mod:`companion.commands`, plus those
+other installed packages register in the ``companion.commands`` entry-point group (the lab's
+``bench`` and ``demo``).
 
 Each module there defines ``register(subparsers)`` which adds its sub-parser and sets
 ``func(args) -> int`` as the default. Errors under :class:`CompanionError` and bad arguments become
@@ -15,10 +17,14 @@ import importlib
 import os
 import pkgutil
 import sys
+from importlib.metadata import entry_points
 
 from companion import __version__
 from companion.argtypes import OneLineParser
 from companion.errors import CompanionError
+
+#: Entry-point group through which installed packages add ``companion`` sub-commands.
+COMMAND_GROUP = "companion.commands"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,11 +37,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     import companion.commands as commands
 
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+    registers = {}
+    for info in pkgutil.iter_modules(commands.__path__):
         module = importlib.import_module(f"companion.commands.{info.name}")
-        register = getattr(module, "register", None)
-        if register is not None:
-            register(sub)
+        if getattr(module, "register", None) is not None:
+            registers[info.name] = module.register
+    # Commands of other installed packages (the lab's bench and demo, which start the emulator): the
+    # vehicle package imports none of them, they register themselves in pyproject.toml.
+    for entry in entry_points(group=COMMAND_GROUP):
+        registers.setdefault(entry.name, entry)
+    for name in sorted(registers):
+        register = registers[name]
+        (register.load() if hasattr(register, "load") else register)(sub)
     return parser
 
 

@@ -8,5 +8,5 @@ autopilot and shares only file formats with the companion: the error root
 ``companion.planning.grid``), the log format (``companion.recording.foxglove``, ``.schemas``,
 ``.naming``) and the MAVLink transport (``companion.mavlink.link``, ``.signing``,
 ``.signing_args``). Frames and geodesy are its own (:mod:`sitl.geodesy`). Programs start it as
-a child process with :class:`sitl.launch.EmulatorProcess`.
+a child process with :class:`lab.launch.EmulatorProcess`.
 """

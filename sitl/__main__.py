@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=non_negative_float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--log-dir", type=Path, default=None, metavar="DIR", help="write the ground-truth log here")
     p.add_argument("--summary", type=Path, default=None, metavar="FILE",
-                   help="also write the final JSON summary to FILE (as sitl.launch reads it)")
+                   help="also write the final JSON summary to FILE (as lab.launch reads it)")
     p.add_argument("--wait-for-connection", action="store_true",
                    help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
                         "waits for its first connection), so a companion that starts late finds it unmoved")

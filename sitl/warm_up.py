@@ -1,7 +1,7 @@
 """``python -m sitl.warm_up``: compile (or load from numba's on-disk cache) the emulator's kernels
 now, with the argument types an emulator start uses, so its first start only loads them.
 
-``make demo`` runs its two parts (through :func:`companion.commands.demo.warm_up`) in processes of
+``make demo`` runs its two parts (through :func:`lab.commands.demo.warm_up`) in processes of
 their own while pip installs the rest of the project: the ~20 s of CPU a fresh install's first
 emulator start would spend compiling moves onto the core pip leaves idle. :func:`controllers` needs
 only numpy and numba, :func:`physics` scipy too (and our own sources on the path). The kernels are

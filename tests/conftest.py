@@ -193,14 +193,14 @@ def pytest_collection_modifyitems(config, items):
 
 def pytest_configure(config):
     """Markers, xdist groups, and the emulator's launch. Emulators the tests start through
-    :class:`sitl.launch.EmulatorProcess` are forked from the test process (which loads the emulator
+    :class:`lab.launch.EmulatorProcess` are forked from the test process (which loads the emulator
     once) rather than exec'd: each is still a real process on loopback UDP, without ~2 s of imports
     and kernel loading per start (some fifty starts in a run). Processes the tests exec
     (``companion demo``, the installed package) launch their emulators by exec, as a user's do;
     ``tests/test_forked.py`` checks that both launches fly the same flight."""
-    import sitl.launch
+    import lab.launch
 
-    sitl.launch.DEFAULT_LAUNCH = "fork"
+    lab.launch.DEFAULT_LAUNCH = "fork"
     if getattr(config, "workerinput", {}).get("uw_loadgroup"):
         config.option.loadgroup = True  # the worker then sends each test's xdist_group
     config.addinivalue_line("markers", "slow: long-running; skipped unless pytest --slow")

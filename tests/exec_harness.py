@@ -13,8 +13,8 @@ from typing import Callable
 import numpy as np
 from sitl_harness import REPO
 
-from companion.campaign import trial
-from companion.campaign.trial import VEHICLE, Wire
+from lab.campaign import trial
+from lab.campaign.trial import VEHICLE, Wire
 from companion.executors.base import Route
 from companion.mavlink.link import mavlink
 from companion.vehicle_state import VehicleState
@@ -38,7 +38,7 @@ def route_for(mission_path: str, *, auto_items: bool = False) -> tuple[Route, ob
 
 
 class Lockstep(trial.Lockstep):
-    """:class:`companion.campaign.trial.Lockstep` on a shipped mission's emulator (one control
+    """:class:`lab.campaign.trial.Lockstep` on a shipped mission's emulator (one control
     period per step); ``drop(direction, msg) -> bool`` loses frames ("up" = to the vehicle)."""
 
     def __init__(self, mission_path: str, *, drop: Callable[[str, object], bool] = lambda d, m: False,

@@ -12,12 +12,12 @@ os.environ.setdefault("MAVLINK20", "1")  # the GCS speaks MAVLink 2 (mission_typ
 from pymavlink import mavutil  # noqa: E402
 
 from companion.mavlink.ports import free_udp_port  # noqa: E402,F401 (tests import it from here)
-from sitl.launch import REPO, EmulatorProcess  # noqa: E402,F401
+from lab.launch import REPO, EmulatorProcess  # noqa: E402,F401
 
 
 class SitlProcess(EmulatorProcess):
     """The emulator as a child process on a free port. ``args`` are extra command-line flags;
-    ``stop()`` returns its summary (:class:`sitl.launch.EmulatorSummary`, read like the JSON dict)."""
+    ``stop()`` returns its summary (:class:`lab.launch.EmulatorSummary`, read like the JSON dict)."""
 
     def __init__(self, *args: str, speedup: float = 10.0, port: int | None = None) -> None:
         super().__init__(*args, port=port or free_udp_port(), speedup=str(speedup))
@@ -136,7 +136,7 @@ class LocalVehicle:
         self.emu = Emulator(emulator_config(build_parser().parse_args(["--listen", "127.0.0.1:0", *args])))
 
     def stop(self):
-        from sitl.launch import EmulatorSummary
+        from lab.launch import EmulatorSummary
 
         return EmulatorSummary.from_json(self.emu.summary())
 

@@ -9,8 +9,8 @@ import pytest
 from cli_harness import run_cli
 from sitl_harness import REPO
 
-from companion.bench.paper.jobs import ADRC_SPEEDUP, Settings, _trial_record, flight_jobs, run_campaign, run_jobs
-from companion.bench.paper.report import public
+from lab.bench.paper.jobs import ADRC_SPEEDUP, Settings, _trial_record, flight_jobs, run_campaign, run_jobs
+from lab.bench.paper.report import public
 
 pytestmark = pytest.mark.timeout(600)  # whole campaigns: minutes under load, not a unit test's 120 s
 

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from companion.bench.trials import fingerprint, specs
-from companion.campaign.trial import run_trial
+from lab.bench.trials import fingerprint, specs
+from lab.campaign.trial import run_trial
 from companion.cli import main
 
 

@@ -1,7 +1,7 @@
 """The same trial as real processes (emulator child on loopback UDP, the companion's run loop here)
 gives the same outcome as the lockstep trial.
 
-Tolerances, from what differs between the two ways (see companion/campaign/processes.py): the
+Tolerances, from what differs between the two ways (see lab/campaign/processes.py): the
 frames' wall-clock latency, which a speed-up multiplies into vehicle time, and the disarmed wait
 before the companion connects, which shifts the seeded sensor noise and current. AUTO closes its
 loops inside the emulator, so only the mission start moves: mission time within 3 % and energy
@@ -22,8 +22,8 @@ import pickle
 import pytest
 from mission_helpers import scene2_leg
 
-from companion.campaign.processes import VehicleClock, run_trial_processes
-from companion.campaign.trial import TrialSpec, run_trial
+from lab.campaign.processes import VehicleClock, run_trial_processes
+from lab.campaign.trial import TrialSpec, run_trial
 
 pytestmark = pytest.mark.timeout(300)  # emulator children at a bounded speed-up, on a loaded machine
 

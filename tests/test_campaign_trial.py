@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from sitl_harness import REPO
 
-from companion.campaign.trial import TrialSpec, polyline_distance, run_trial
+from lab.campaign.trial import TrialSpec, polyline_distance, run_trial
 
 SCENE = str(REPO / "missions/scene-2.toml")
 
@@ -56,7 +56,7 @@ def test_another_emulator_seed_gives_another_flight(flown):
 
 def test_a_given_path_is_flown_instead_of_planning(flown):
     spec, r = flown
-    from companion.campaign.trial import mission_for
+    from lab.campaign.trial import mission_for
     from companion.planning.registry import plan
 
     m = mission_for(SCENE, spec.vehicle)
@@ -67,7 +67,7 @@ def test_a_given_path_is_flown_instead_of_planning(flown):
 
 
 def test_the_planner_keeps_the_gap_from_the_flown_vehicles_hull():
-    from companion.campaign.trial import mission_for
+    from lab.campaign.trial import mission_for
     from companion.mission.spec import load_mission
 
     assert mission_for(SCENE, "paper-auv").vehicle_radius_m == pytest.approx(0.5 * np.hypot(0.65, 0.65))

@@ -18,7 +18,7 @@ from mission_helpers import scene2_leg
 from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
-from companion.testing.wait import first_match, request_until_answered, wait_until
+from lab.testing.wait import first_match, request_until_answered, wait_until
 
 M = mavutil.mavlink
 MISSION = str(REPO / "missions" / "scene-2.toml")

@@ -13,9 +13,9 @@ from sitl_harness import SitlProcess
 from companion.recording.reader import open_log
 from companion.recording.recorder import Recorder
 from companion.runtime import Companion, CompanionConfig
-from companion.testing.faults import FaultProxy, Faults
-from companion.testing.link_cut import scaled_clock
-from companion.testing.wait import wait_until
+from lab.testing.faults import FaultProxy, Faults
+from lab.testing.link_cut import scaled_clock
+from lab.testing.wait import wait_until
 from sitl.emulator import Emulator, EmulatorConfig
 
 SPEEDUP = 5.0

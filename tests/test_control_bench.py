@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.bench.control import iae, step_metrics
+from lab.bench.control import iae, step_metrics
 from companion.cli import main
 
 

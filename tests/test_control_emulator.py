@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from companion.bench.control import EmulatorLoop, emulator_plants
+from lab.bench.control import EmulatorLoop, emulator_plants
 from companion.control import AXES, make_controller
 from companion.control.controller import wrap_pi
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.control import emulator_plants
+from lab.bench.control import emulator_plants
 from companion.control import BLUEROV2_HEAVY
 from companion.control.deadband import deadband_inverse
 from companion.control.rc_override import IGNORE, AxisEfforts, effort_to_pwm, neutral_channels, override_channels

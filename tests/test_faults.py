@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from companion.testing.faults import FaultProxy, Faults
+from lab.testing.faults import FaultProxy, Faults
 
 
 def test_fault_decisions_follow_the_rates_and_the_seed():
@@ -92,7 +92,7 @@ def test_the_proxy_answers_the_client_through_the_down_direction():
 
 
 def test_mission_upload_and_read_back_succeed_at_20_percent_loss_each_way():
-    from companion.bench.reliability import upload_trials
+    from lab.bench.reliability import upload_trials
 
     r = upload_trials(4, loss=0.2, duplicate=0.02, reorder=0.02, delay_s=0.002, jitter_s=0.002, seed=3,
                       timeout_s=0.15, retries=10)

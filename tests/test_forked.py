@@ -1,4 +1,4 @@
-"""A command's main() in a forked child (sitl.forked), and the emulator launched that way
+"""A command's main() in a forked child (lab.forked), and the emulator launched that way
 flying the same flight as an exec'd one (the tests fork their emulators: tests/conftest.py)."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import sys
 
 import pytest
 
-from sitl import forked
+from lab import forked
 from companion.mavlink.ports import free_udp_port
-from sitl.launch import EmulatorProcess
+from lab.launch import EmulatorProcess
 
 pytestmark = pytest.mark.skipif(not forked.AVAILABLE, reason="this platform cannot fork")
 

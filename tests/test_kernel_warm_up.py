@@ -71,7 +71,7 @@ print(json.dumps({"planner": planner, "emulator": added(found, before)}))
 
 def test_the_demo_warm_up_leaves_nothing_for_the_demo_s_first_plan_and_emulator_to_compile():
     added = _run("""
-from companion.commands.demo import DEFAULT_MISSION, warm_up
+from lab.commands.demo import DEFAULT_MISSION, warm_up
 from companion.mission.spec import load_mission
 from companion.planning import kernels as P
 from companion.routes import RoutePlanner
@@ -92,7 +92,7 @@ print(json.dumps(added(found, before)))
 
 
 def test_an_unknown_warm_up_part_is_refused_with_the_parts_that_exist():
-    from companion.commands.demo import warm_up
+    from lab.commands.demo import warm_up
 
     with pytest.raises(ValueError, match=r"unknown warm-up part\(s\) physcis; choose from controllers, planner, physics"):
         warm_up("physcis")

@@ -1,11 +1,12 @@
 """The layers of the code base (README "Layout"), checked by walking every import with ``ast``.
 
-The rule: the emulator (``sitl``) is a stand-in autopilot. It shares only file formats with the
-companion: the error root, mission and map files, the log format (Foxglove messages and JSON
-Schemas), and the MAVLink transport (links with signing, and the signing key/state files). It
-has its own frames and geodesy (``sitl.geodesy``), cross-checked here against the companion's.
-Only the demo, the benchmarks, the test tools (companion.testing) and the campaign know both
-sides. Inside the companion, the pure core (planning, mavlink) imports nothing of ours but the
+Three packages. The vehicle package (``companion``) runs on the vehicle and never imports the
+emulator or the lab. The emulator (``sitl``) is a stand-in autopilot: it uses only the *shared
+layer* of the companion (``SHARED_LAYER``: the error root, mission and map files, the log format's
+Foxglove messages and JSON Schemas, the MAVLink transport with signing and its key/state files).
+It has its own frames and geodesy (``sitl.geodesy``), cross-checked here against the companion's.
+The lab (``lab``: the demo, the benchmarks, the campaign, the test tools, the emulator launcher)
+is the only package that knows both sides, and nothing imports it. Inside the companion, the pure core (planning, mavlink) imports nothing of ours but the
 error root.
 
 Inside the emulator's autopilot (``sitl.autopilot``), MAVLink is the interface layer's alone: the
@@ -27,16 +28,19 @@ from sitl import geodesy
 
 REPO = Path(__file__).resolve().parents[1]
 
-#: What sitl may import from the companion: the shared file formats.
-SITL_MAY_USE = ("companion.errors", "companion.mission.spec", "companion.planning.grid",
+#: The shared layer: what both programs (the companion and the emulator) use, and all the emulator
+#: may import of the companion: the error root, the file formats (mission and map files, the log
+#: format's Foxglove messages, JSON Schemas and file names) and the MAVLink transport (one link
+#: interface with parsing, counters, sequence numbers and signing; the signing key/state files).
+SHARED_LAYER = ("companion.errors", "companion.mission.spec", "companion.planning.grid",
                 "companion.recording.foxglove", "companion.recording.schemas", "companion.recording.naming",
-                # The MAVLink transport: one link interface (parsing, counters, sequence numbers,
-                # signing) for both programs, and the signing key/state files they share with a GCS.
                 "companion.mavlink.link", "companion.mavlink.signing", "companion.mavlink.signing_args")
-#: Companion modules that know both sides (they start or embed the emulator).
-BOTH_SIDES = ("companion.commands.demo", "companion.bench", "companion.testing", "companion.campaign")
+SITL_MAY_USE = SHARED_LAYER
+#: The lab: the one package that knows both sides (benchmarks, campaign, test tools, the emulator
+#: launcher, the demo). Nothing in the companion or the emulator imports it.
+LAB = ("lab",)
 #: Companion package -> the companion packages it may import (errors is always allowed; a
-#: package not listed may import any companion module but the command line and benchmarks).
+#: package not listed may import any companion module but the command line).
 COMPANION_MAY_USE = {
     "companion.planning": (),
     "companion.mavlink": (),
@@ -49,7 +53,7 @@ AUTOPILOT_INTERFACE = ("sitl.autopilot.interface", "sitl.autopilot.commands", "s
                        "sitl.autopilot.telemetry", "sitl.autopilot.streams", "sitl.autopilot.mission_protocol")
 #: The core's one door to pymavlink: enum numbers only (checked below).
 AUTOPILOT_ENUMS = "sitl.autopilot.mav_numbers"
-FRONT = ("companion.cli", "companion.__main__", "companion.commands", "companion.bench")
+FRONT = ("companion.cli", "companion.__main__", "companion.commands")
 
 
 def _within(name: str, prefixes) -> bool:
@@ -82,12 +86,16 @@ def _modules(package: str):
 def _violations(module: str, imported: str) -> str | None:
     if imported == "<relative import>":
         return "relative import (write the absolute module path)"
+    if _within(module, LAB):
+        return None
+    if _within(imported, LAB):
+        return "the lab (benchmarks, campaign, test tools, launcher, demo) is on top: neither program imports it"
     if module.startswith("sitl"):
         if imported.startswith("companion") and not _within(imported, SITL_MAY_USE):
-            return f"the emulator may use only {', '.join(SITL_MAY_USE)} of the companion"
+            return f"the emulator may use only the shared layer of the companion: {', '.join(SITL_MAY_USE)}"
         return None
     if imported.startswith("sitl"):
-        return None if _within(module, BOTH_SIDES) else "only the demo, the benchmarks and the campaign know sitl"
+        return "the vehicle package never imports the emulator (only the lab knows both)"
     if _within(imported, ("companion.errors",)):
         return None
     for package, allowed in COMPANION_MAY_USE.items():
@@ -96,7 +104,7 @@ def _violations(module: str, imported: str) -> str | None:
                 return None
             return f"{package} may import only {', '.join(('companion.errors',) + allowed)}"
     if not _within(module, FRONT) and _within(imported, FRONT):
-        return "the command line and benchmarks are the top layer: nothing below imports them"
+        return "the command line is the top layer of the companion: nothing below imports it"
     return None
 
 
@@ -146,9 +154,9 @@ def test_the_autopilot_rule_catches_mavlink_in_the_core(module, imported, crosse
 
 def test_every_import_keeps_to_the_layers():
     problems = []
-    for package in ("companion", "sitl"):
+    for package in ("companion", "sitl", "lab"):
         for module, path in _modules(package):
-            for line, imported in _imports(path):
+            for line, imported in _imports(path, roots=("companion", "sitl", "lab")):
                 why = _violations(module, imported)
                 if why:
                     problems.append(f"{path.relative_to(REPO)}:{line}: {module} imports {imported}: {why}")
@@ -163,6 +171,10 @@ def test_every_import_keeps_to_the_layers():
     ("companion.planning.astar", "companion.mavlink.link"),
     ("companion.mission.spec", "companion.commands.run"),
     ("companion.recording.reader", "companion.runtime"),
+    ("companion.runtime", "lab.testing.faults"),
+    ("companion.cli", "lab.commands.demo"),
+    ("sitl.server", "lab.launch"),
+    ("companion.commands.run", "sitl.launch"),
 ])
 def test_the_rule_catches_a_crossing(module, imported):
     assert _violations(module, imported)
@@ -171,8 +183,8 @@ def test_the_rule_catches_a_crossing(module, imported):
 @pytest.mark.parametrize("module, imported", [
     ("sitl.emulator", "companion.mission.spec.load_mission"),
     ("sitl.server", "companion.errors.LinkError"),
-    ("companion.commands.demo", "sitl.launch"),
-    ("companion.bench.sitl", "sitl.emulator.Emulator"),
+    ("lab.commands.demo", "lab.launch"),
+    ("lab.bench.sitl", "sitl.emulator.Emulator"),
     ("companion.recording.foxglove", "companion.planning.geo.cell_to_ned"),
 ])
 def test_the_rule_allows_the_shared_formats(module, imported):
@@ -202,10 +214,12 @@ def test_emulator_and_companion_cell_centres_agree():
         assert geodesy.cell_to_ned(6, 0, 7, size) == geo.cell_to_ned(6, 0, 7, size) == (0.5 * size, 0.5 * size)
 
 
-def test_the_companion_starts_the_emulator_only_through_sitl_launch():
-    """One launcher (sitl.launch.EmulatorProcess): no ``[..., "-m", "sitl", ...]`` command elsewhere."""
+def test_the_companion_starts_the_emulator_only_through_the_lab_launcher():
+    """One launcher (lab.launch.EmulatorProcess): no ``[..., "-m", "sitl", ...]`` command elsewhere."""
     found = []
-    for module, path in _modules("companion"):
+    for module, path in [*_modules("companion"), *_modules("lab")]:
+        if module == "lab.launch":
+            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.List):
                 words = [e.value if isinstance(e, ast.Constant) else None for e in node.elts]

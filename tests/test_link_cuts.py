@@ -1,11 +1,11 @@
 """Issue 10, link cuts between real programs on loopback: the emulator process, the companion in
 process, fault proxies blacking a link out for 5 s of vehicle time mid-mission, a witness on the
-emulator's own stream (companion.testing.link_cut). Emulator and companion clock run at 5x.
+emulator's own stream (lab.testing.link_cut). Emulator and companion clock run at 5x.
 GUIDED resuming after a cut: tests/test_companion_e2e.py (a stopped emulator) and tests/test_link_loss.py."""
 
 from __future__ import annotations
 
-from companion.testing.link_cut import run_cut
+from lab.testing.link_cut import run_cut
 
 
 def _joined(texts: list[str]) -> str:

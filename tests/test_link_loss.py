@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from exec_harness import Lockstep, Scripted, commands_in, distance_ne, route_for
 
-from companion.campaign.trial import Lockstep as BareLockstep
+from lab.campaign.trial import Lockstep as BareLockstep
 from companion.executors.auto import AutoExecutor
 from companion.executors.base import DURING_LINK_LOSS, ExecutorSettings, Route
 from companion.executors.guided import GuidedExecutor
@@ -228,7 +228,7 @@ def _heartbeat(mav_type: int):
 
 
 def test_the_emulators_gcs_contact_is_only_sysid_mygcs():
-    from companion.campaign.trial import Wire
+    from lab.campaign.trial import Wire
     from companion.mavlink.heartbeat import companion_heartbeat
     from sitl.emulator import Emulator, EmulatorConfig
     from sitl_harness import REPO
@@ -243,7 +243,7 @@ def test_the_emulators_gcs_contact_is_only_sysid_mygcs():
 
 
 def test_the_companions_heartbeats_do_not_hold_off_the_gcs_failsafe():
-    from companion.campaign.trial import Wire
+    from lab.campaign.trial import Wire
     from companion.mavlink.heartbeat import companion_heartbeat
     from sitl.emulator import Emulator, EmulatorConfig
     from sitl_harness import REPO

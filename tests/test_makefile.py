@@ -31,7 +31,7 @@ def test_an_interpreter_older_than_requires_python_is_refused_in_one_line_before
 def test_the_makefile_warms_every_part_of_the_demo_warm_up():
     """``make demo`` compiles the parts side by side, one process each: a part it left out would be
     compiled by the first demo instead."""
-    from companion.commands.demo import WARM_UP_PARTS
+    from lab.commands.demo import WARM_UP_PARTS
 
     makefile = (REPO / "Makefile").read_text()
     assert sorted(re.findall(r"\$\(call WARM,(\w+)\)", makefile)) == sorted(WARM_UP_PARTS)

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from companion.mavlink.link import memory_pair, new_parser
-from companion.testing.fuzz import fuzz
+from lab.testing.fuzz import fuzz
 from sitl.emulator import Emulator, EmulatorConfig
 
 from pymavlink.dialects.v20 import ardupilotmega as M

@@ -198,7 +198,7 @@ def test_a_shipped_mission_flown_in_auto_with_a_current_has_no_dangerous_pass():
     """The companion's plan and AUTO executor against the emulator in process, in lockstep (vehicle
     time only): what is checked is the plan, the autopilot and the physics, not the processes
     (``companion bench missions`` flies through them: the --slow test below)."""
-    from companion.campaign.trial import TrialSpec, run_trial
+    from lab.campaign.trial import TrialSpec, run_trial
     from companion.routes import RoutePlanner
 
     path = MISSIONS / "scene-3.toml"
@@ -218,7 +218,7 @@ def test_a_shipped_mission_flown_in_auto_with_a_current_has_no_dangerous_pass():
 @pytest.mark.parametrize("name", SHIPPED)
 @pytest.mark.parametrize("mode", ["auto", "guided"])
 def test_every_shipped_mission_flown_with_a_current_has_no_dangerous_pass(name, mode):
-    from companion.bench.missions import fly
+    from lab.bench.missions import fly
 
     for seed in (1, 2, 3):
         _flight_ok(fly(str(MISSIONS / f"{name}.toml"), mode, seed, (0.1, 0.0)))

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.recording import synthetic_frames
+from lab.bench.recording import synthetic_frames
 from companion.cli import main
 from companion.recording.reader import open_log
 from companion.recording.recorder import Recorder

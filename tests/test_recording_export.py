@@ -7,7 +7,7 @@ import csv
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.recording import synthetic_frames
+from lab.bench.recording import synthetic_frames
 from companion.recording.export import export_csv, export_tlog
 from companion.recording.reader import open_log
 from companion.recording.recorder import Recorder

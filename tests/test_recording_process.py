@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.recording import synthetic_frames
+from lab.bench.recording import synthetic_frames
 from companion.recording.process import ProcessRecorder
 from companion.errors import LogFileError
 from companion.recording.reader import open_log, vehicle_mission, vehicle_params

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.recording import synthetic_frames
+from lab.bench.recording import synthetic_frames
 from companion.errors import LogFileError
 from companion.recording.reader import open_log, repair, vehicle_mission, vehicle_params
 from companion.recording.recorder import Recorder
@@ -139,7 +139,7 @@ def test_explicit_params_and_mission_win(tmp_path):
 
 _RECORDING_CHILD = textwrap.dedent("""
     import sys, time
-    from companion.bench.recording import synthetic_messages
+    from lab.bench.recording import synthetic_messages
     from companion.recording.recorder import Recorder
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)

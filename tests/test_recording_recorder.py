@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.bench.recording import synthetic_frames
+from lab.bench.recording import synthetic_frames
 from companion.planning.grid import make_grid
 from companion.recording.recorder import Recorder
 from companion.recording.schemas import FOXGLOVE_SCHEMAS, message_schema

@@ -8,7 +8,7 @@ import pytest
 from exec_harness import Lockstep, distance_ne, route_for
 from mission_helpers import scene2_leg
 
-from companion.bench import reliability as rb
+from lab.bench import reliability as rb
 from companion.executors.auto import AutoExecutor
 from companion.executors.base import ExecutorSettings
 from companion.mavlink.link import mavlink as M

@@ -2,12 +2,12 @@
 power cut or the OOM killer would) leaves a log that reads back, with the link counters recorded
 while it ran; the same command started again attaches to the vehicle, which flew on in AUTO, and
 follows the mission to the end without uploading it again. Real processes on loopback
-(companion.testing.restart). A SIGKILL of the companion alone leaves a complete log: see
+(lab.testing.restart). A SIGKILL of the companion alone leaves a complete log: see
 tests/test_recording_process.py."""
 
 from __future__ import annotations
 
-from companion.testing.restart import kill_and_restart
+from lab.testing.restart import kill_and_restart
 
 
 def test_a_sigkilled_companions_log_reads_back_and_a_restart_attaches_without_reuploading(tmp_path):

@@ -14,7 +14,7 @@ from companion.mavlink.heartbeat import (HeartbeatMonitor, Periodic, check_own_s
 from companion.mavlink.link import Link, Peer, mavlink, new_parser, parse_endpoint
 from companion.mavlink.ports import free_udp_port
 from companion.mavlink.router import RoutingTable, Router, decide
-from companion.testing.wait import first_match, wait_until
+from lab.testing.wait import first_match, wait_until
 
 OWN = (1, 191)
 GCS_A = Peer("gcs", ("127.0.0.1", 5001))

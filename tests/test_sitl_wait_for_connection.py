@@ -53,7 +53,7 @@ def test_a_stop_request_ends_the_wait(server):
 def test_an_emulator_stopped_before_any_connection_keeps_no_empty_truth_log(tmp_path):
     # companion demo starts the emulator, then plans: a failed plan stops it while it still waits.
     from companion.mavlink.ports import free_udp_port
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     emulator = EmulatorProcess("--wait-for-connection", "--log-dir", str(tmp_path), port=free_udp_port(),
                                speedup="max")

@@ -1,8 +1,8 @@
 """The same trial as real processes: the emulator as a child (``python -m sitl`` on a loopback UDP
-port, :class:`sitl.launch.EmulatorProcess`) and the companion (:class:`companion.runtime.Companion`:
+port, :class:`lab.launch.EmulatorProcess`) and the companion (:class:`companion.runtime.Companion`:
 its links, router, vehicle state and executor) in this process, talking MAVLink over the socket.
 
-What differs from the lockstep trial (:mod:`companion.campaign.trial`), and why results agree only
+What differs from the lockstep trial (:mod:`lab.campaign.trial`), and why results agree only
 within a tolerance: frames take wall time to cross (at a speed-up of 10, 1 ms of latency is 10 ms
 of vehicle time, one control period), the companion acts when the scheduler lets it rather than on
 a control-period boundary, and the vehicle sits disarmed for a different time before the companion
@@ -28,7 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from companion.campaign.trial import TrialResult, TrialSpec, mission_for, plan_route, trial_result
+from lab.campaign.trial import TrialResult, TrialSpec, mission_for, plan_route, trial_result
 from companion.executors import EXECUTORS
 from companion.executors.base import Route
 from companion.mavlink.link import mavlink
@@ -104,11 +104,11 @@ def truth_samples(log_dir: Path) -> dict[str, np.ndarray]:
 def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
                         wall_limit_s: float | None = None) -> TrialResult:
     """Fly ``spec`` with the emulator as a child process at ``speedup`` and the companion here over
-    loopback UDP; the same record as :func:`companion.campaign.trial.run_trial`. ``wall_limit_s``
+    loopback UDP; the same record as :func:`lab.campaign.trial.run_trial`. ``wall_limit_s``
     (default: generous for the speed-up) bounds the whole run in wall-clock time."""
     from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     if spec.executor not in EXECUTORS:
         raise ValueError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")

@@ -15,7 +15,7 @@ from companion.errors import CompanionError, UsageError
 from companion.planning.result import compile_note
 
 if TYPE_CHECKING:
-    from sitl.launch import EmulatorSummary
+    from lab.launch import EmulatorSummary
 
 DEFAULT_MISSION = "scene-2"  # a shipped mission, found by name wherever the package is installed
 
@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from companion.mavlink.ports import free_udp_port
     from companion.mission.spec import load_mission
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     if args.mission_arg and args.mission and args.mission_arg != args.mission:
         raise UsageError(f"two missions given: {args.mission_arg} and --mission {args.mission}")

@@ -1,7 +1,7 @@
 """``companion bench reliability``: the companion and the emulator through the seeded fault proxy.
 
 Everything runs over loopback UDP with the emulator as its own process (``python -m sitl`` at a
-speed-up) and :class:`~companion.testing.faults.FaultProxy` threads in the links. Scenarios
+speed-up) and :class:`~lab.testing.faults.FaultProxy` threads in the links. Scenarios
 (``--only NAME``, repeatable; default all):
 
 * ``upload``: the companion's mission client uploads a 10-waypoint mission, downloads it again and
@@ -18,7 +18,7 @@ speed-up) and :class:`~companion.testing.faults.FaultProxy` threads in the links
   the last quarter of the soak against the first. Log: the MCAP reads back, holds every mission
   and every frame the companion's links counted.
 
-``--table link-cuts`` is helper linkloss's own table (:mod:`companion.bench.link_cuts`: the
+``--table link-cuts`` is helper linkloss's own table (:mod:`lab.bench.link_cuts`: the
 autopilot link cut for 5 s, a GCS link for 8 s, mid-mission, and a SIGKILLed companion restarted).
 
 One table row per scenario and rate: fault, rate, completed/attempted, datagrams the proxies
@@ -103,7 +103,7 @@ def _proxy_totals(*proxies) -> tuple[int, int]:
 
 
 def _faults(loss: float, args=None):
-    from companion.testing.faults import Faults
+    from lab.testing.faults import Faults
 
     dup = getattr(args, "duplicate", 0.0) if args is not None else 0.0
     reo = getattr(args, "reorder", 0.0) if args is not None else 0.0
@@ -161,7 +161,7 @@ def mission(n: int = 10):
 def _start_emulator(seed: int, speedup: float, *args: str):
     """The emulator as its own process (as in a real deployment) on a free loopback port."""
     from companion.mavlink.ports import free_udp_port
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     port = free_udp_port()
     return EmulatorProcess("--seed", str(seed), *args, port=port, speedup=speedup), port
@@ -195,7 +195,7 @@ def upload_trials(tries: int, *, loss: float, duplicate: float = 0.0, reorder: f
     from companion.errors import MissionUploadError
     from companion.mavlink.heartbeat import companion_heartbeat
     from companion.mission import protocol
-    from companion.testing.faults import FaultProxy, Faults
+    from lab.testing.faults import FaultProxy, Faults
 
     proc, port = _start_emulator(seed, speedup)
     faults = Faults(drop=loss, duplicate=duplicate, reorder=reorder, delay_s=delay_s, jitter_s=jitter_s)
@@ -289,7 +289,7 @@ def param_fetch_trial(*, loss: float, seed: int = 0, speedup: float = 5.0, fault
     from companion.mavlink.ports import free_udp_port
     from companion.mavlink.param_fetch import ParamFetch, param_name
     from companion.runtime import CompanionConfig
-    from companion.testing.faults import FaultProxy
+    from lab.testing.faults import FaultProxy
 
     f = faults or _faults(loss)
     proc, port = _start_emulator(seed, speedup)
@@ -377,7 +377,7 @@ def flight_trial(execute: str, *, loss: float, seed: int = 0, faults=None, missi
     "summary": emulator JSON, "goal_distance_m": float | None, "companion": the Companion}."""
     from companion.mission.spec import load_mission
     from companion.runtime import CompanionConfig
-    from companion.testing.faults import FaultProxy
+    from lab.testing.faults import FaultProxy
 
     path = mission or _mission_path()
     f = faults or _faults(loss)
@@ -491,7 +491,7 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
     from companion.mavlink.link import mavlink
     from companion.mavlink.ports import free_udp_port
     from companion.mission.spec import load_mission
-    from companion.testing.faults import FaultProxy
+    from lab.testing.faults import FaultProxy
 
     path = mission or _mission_path()
     spec = load_mission(path)
@@ -704,9 +704,9 @@ def format_row(r: Row) -> str:
             f"{r.crashes:>7} {r.memory:<40} {r.log:<10} {r.seconds:>7.1f}")
 
 
-# -- link cuts (helper linkloss: companion/bench/link_cuts.py) -----------------------------------------
+# -- link cuts (helper linkloss: lab/bench/link_cuts.py) -----------------------------------------
 def _link_cut_table(args: argparse.Namespace) -> int:
-    from companion.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
+    from lab.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
 
     print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())}; link cuts (vehicle seconds; the companion's "
           "clock runs at the emulator's speed-up x)")

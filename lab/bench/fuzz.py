@@ -1,5 +1,5 @@
 """``companion bench fuzz``: >= 10^6 malformed and edge-valued frames through both programs' MAVLink
-edges in process (see :mod:`companion.testing.fuzz`); prints frames, frames/s, what reached the
+edges in process (see :mod:`lab.testing.fuzz`); prints frames, frames/s, what reached the
 handlers, what was refused and the crash count (must be 0; exit 1 otherwise)."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from companion.testing.fuzz import fuzz
+    from lab.testing.fuzz import fuzz
 
     mission = args.mission or str(Path(__file__).resolve().parents[2] / "missions" / "simple-20.toml")
     load = os.getloadavg()

@@ -6,7 +6,7 @@ Topology (127.0.0.1 UDP only)::
     GCS (pymavlink, system 255) --[gcs proxy]--> companion (in process, a thread) --[autopilot proxy]--> emulator
                                                                                    emulator --out--> witness
 
-Both proxies are :class:`~companion.testing.faults.FaultProxy`; a cut is ``drop=1`` both ways for
+Both proxies are :class:`~lab.testing.faults.FaultProxy`; a cut is ``drop=1`` both ways for
 ``cut_s``. The witness listens to the emulator's ``--out`` stream, which no cut touches, so the
 autopilot's own words and mode/arming changes during a cut (a failsafe acting) are known and
 reported even though the companion could not hear them.
@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from companion.testing.faults import FaultProxy, Faults
-from companion.testing.wait import wait_until
+from lab.testing.faults import FaultProxy, Faults
+from lab.testing.wait import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MISSION = str(REPO / "missions" / "scene-2.toml")
@@ -188,7 +188,7 @@ def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.
     mission end (bounded by ``wall_timeout_s``). ``params`` go to the emulator (``--params``)."""
     from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     if link not in ("autopilot", "gcs"):
         raise ValueError(f"link must be 'autopilot' or 'gcs', got {link!r}")

@@ -1,4 +1,4 @@
-"""``companion bench NAME``: run a benchmark from :mod:`companion.bench` and print its figures.
+"""``companion bench NAME``: run a benchmark from :mod:`lab.bench` and print its figures.
 
 The benchmark modules import their heavy dependencies at the top, so they are imported only when
 one of them is run: ``companion --help`` and every other command stay fast to start.
@@ -15,7 +15,7 @@ from companion.errors import UsageError
 
 
 def _names() -> list[str]:
-    import companion.bench as bench
+    import lab.bench as bench
 
     return sorted(info.name for info in pkgutil.iter_modules(bench.__path__) if not info.name.startswith("_"))
 
@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     if args.bench is None:
         raise UsageError(f"bench needs a benchmark NAME: {', '.join(_names())}")
-    module = importlib.import_module(f"companion.bench.{args.bench}")
+    module = importlib.import_module(f"lab.bench.{args.bench}")
     parser = OneLineParser(prog="companion bench")
     module.register(parser.add_subparsers(dest="bench", metavar="NAME", required=True))
     inner = parser.parse_args([args.bench, *args.bench_args])

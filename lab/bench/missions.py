@@ -59,7 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def fly(mission: str, mode: str, seed: int, current_ne: tuple[float, float], *, auto_speedup: float = AUTO_SPEEDUP,
         timeout_s: float = 300.0) -> dict:
     """One flight; returns the row (planner figures from the companion, counts from the emulator)."""
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
     from companion.mavlink.ports import free_udp_port
     from companion.runtime import Companion, CompanionConfig
 

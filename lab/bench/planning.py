@@ -563,7 +563,7 @@ def berlin_run() -> dict[str, Any]:
     if not (map_file.is_file() and scen.is_file()):
         return {"skipped": f"{map_file} is absent"}
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
-    proc = subprocess.run([sys.executable, "-c", "from companion.bench.planning import berlin_measure; berlin_measure()"],
+    proc = subprocess.run([sys.executable, "-c", "from lab.bench.planning import berlin_measure; berlin_measure()"],
                           capture_output=True, text=True, env=env, timeout=600)
     if proc.returncode != 0:
         return {"skipped": f"the Berlin_1_256 run failed: {proc.stderr.strip().splitlines()[-1:]}"}

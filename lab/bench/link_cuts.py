@@ -1,6 +1,6 @@
 """The link-cut rows of ``companion bench reliability``: a link blacked out mid-mission.
 
-Each row is one :func:`companion.testing.link_cut.run_cut` (real emulator process, the companion in
+Each row is one :func:`lab.testing.link_cut.run_cut` (real emulator process, the companion in
 process, fault proxies, a witness on the emulator's own stream): the autopilot link cut for 5 s
 of vehicle time with each executor (and GUIDED with ``--on-link-loss hold``), and a ground
 station's link cut for 8 s with the emulator's GCS failsafe set to warn, disarm or ALT_HOLD. Shown:
@@ -48,7 +48,7 @@ class CutRow:
 
 
 def run_scenario(label: str, kw: dict, *, seed: int = 1) -> CutRow:
-    from companion.testing.link_cut import run_cut
+    from lab.testing.link_cut import run_cut
 
     kw = {"speedup": 5.0, "cut_s": 5.0, **kw}
     t0 = time.monotonic()
@@ -87,7 +87,7 @@ def print_restart_row(*, seed: int = 1) -> int:
     Returns 1 when it crashed or broke (no emulator summary, the log unreadable, an exception)."""
     import tempfile
 
-    from companion.testing.restart import kill_and_restart
+    from lab.testing.restart import kill_and_restart
 
     with tempfile.TemporaryDirectory(prefix="restart-") as work:
         try:

@@ -1,6 +1,6 @@
 """Write a campaign's results up: ``report.md`` (our figures beside the paper's, one verdict per
 claim), ``results.json`` and PNG figures. Everything here reads the results dict of
-:func:`companion.bench.paper.jobs.run_campaign`; nothing is computed twice or typed in by hand
+:func:`lab.bench.paper.jobs.run_campaign`; nothing is computed twice or typed in by hand
 except the paper's own figures, which come from ``../shared/paper/tables.json``."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS, TIMED_RUNS
+from lab.bench.paper.jobs import ADRC_SPEEDUP, FLIGHT_PLANNERS, SHARED, TABLE_PLANNERS, TIMED_RUNS
 
 PAPER_KEY = {"aco": "aco", "iaco": "ref40", "apf-ac": "apf_ac"}
 TABLE = {"simple-20": "table2_simple_20x20", "complex-30": "table3_complex_30x30"}
@@ -74,7 +74,7 @@ def planning_section(res: dict[str, Any], paper: dict[str, Any] | None) -> list[
     out = ["## Planning: Tables 2 and 3", "",
            f"{res['settings']['runs']} runs per planner and map (seeds {res['settings']['seed']}.."
            f"{res['settings']['seed'] + res['settings']['runs'] - 1}), 40 ants x 100 iterations, paper Table 1"
-           " parameters, the same grid, step limit and seeds for every planner (companion/bench/planning.py)."
+           " parameters, the same grid, step limit and seeds for every planner (lab/bench/planning.py)."
            " `apf-ac` is the paper's algorithm; `apf-ac-geodesic (ours)` knows the exact cost-to-go and is not"
            " the paper's. Mean ± std; lengths in cells; our run times are Python+numba on this machine, the"
            " paper's MATLAB on an i5-3230M.", ""]
@@ -326,7 +326,7 @@ def figures(res: dict[str, Any], out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from companion.bench.planning import build_cases
+    from lab.bench.planning import build_cases
     from companion.planning.plot import _save, draw_map, plot_convergence, plot_paths
 
     names: list[str] = []
@@ -343,8 +343,8 @@ def figures(res: dict[str, Any], out: Path) -> list[str]:
                          title=f"{case}: mean best length of {res['settings']['runs']} runs")
         names.append(f)
     scenes = sorted({t["spec"]["mission"] for t in res["flights"]})
-    from companion.bench.paper.jobs import FLIGHT_VEHICLE, MISSIONS
-    from companion.campaign.trial import mission_for
+    from lab.bench.paper.jobs import FLIGHT_VEHICLE, MISSIONS
+    from lab.campaign.trial import mission_for
 
     if scenes:
         fig, axes = plt.subplots(1, len(scenes), figsize=(4.6 * len(scenes), 4.8), squeeze=False)

@@ -20,8 +20,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from companion.testing.link_cut import DEFAULT_MISSION, REPO
-from companion.testing.wait import wait_until
+from lab.testing.link_cut import DEFAULT_MISSION, REPO
+from lab.testing.wait import wait_until
 
 COUNTERS = "/companion/link_counters"
 
@@ -108,7 +108,7 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
     holds link counters, read the log back, restart the same command and let it end."""
     from companion.mavlink.ports import free_udp_port
     from companion.recording.reader import open_log
-    from sitl.launch import EmulatorProcess
+    from lab.launch import EmulatorProcess
 
     work = Path(work_dir)
     first, second = work / "killed", work / "restarted"

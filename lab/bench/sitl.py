@@ -8,7 +8,7 @@
    the child's maximum resident set size.
 2. In process, armed in ALT_HOLD (every controller running), telemetry built and encoded but not
    sent: the cost of a flying vehicle.
-3. An in-process lockstep trial (:func:`companion.campaign.trial.run_trial`: scene-2, the paper's
+3. An in-process lockstep trial (:func:`lab.campaign.trial.run_trial`: scene-2, the paper's
    AUV in AUTO at 0.8 m/s, the companion's executor, every frame through MAVLink encode/decode):
    vehicle seconds per CPU second, best of ``--trials`` runs (the least disturbed by other load).
 Targets (issue 12, on the slower 2-core machine): the socket emulator >= 100x real time, a trial
@@ -28,7 +28,7 @@ import time
 
 from companion.argtypes import positive_float
 from companion.errors import CompanionError
-from sitl.launch import EmulatorProcess
+from lab.launch import EmulatorProcess
 
 TARGET_RTF = 100.0
 TARGET_TRIAL_RTF = 150.0
@@ -119,7 +119,7 @@ def measure_armed_in_process(duration_s: float = 120.0, vehicle: str = "bluerov2
 
 def measure_trial(runs: int = 3) -> dict:
     """Best of ``runs`` in-process lockstep trials (see the module docstring)."""
-    from companion.campaign.trial import TrialSpec, run_trial
+    from lab.campaign.trial import TrialSpec, run_trial
     from companion.mission.shipped import resolve_mission
 
     spec = TrialSpec(mission=str(resolve_mission(TRIAL_MISSION)), planner="astar", speed_m_s=0.8, current_ne_m_s=(0.1, 0.0), seed=1)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import IO, Any, Callable
 
 from companion.errors import CompanionError
-from sitl import forked
+from lab import forked
 
 REPO = Path(__file__).resolve().parents[1]
 _PR_SET_PDEATHSIG = 1
@@ -122,7 +122,7 @@ class EmulatorProcess:
         cwd: working directory of the child (default: ours, so paths the user gave mean what they meant).
         launch: ``"exec"`` (a fresh interpreter, as a user starts it) or ``"fork"`` (a child forked
             from this process after it has loaded the emulator once: ~2 s of CPU less per start, see
-            :mod:`sitl.forked`; start-up and memory figures then mean nothing; exec where the
+            :mod:`lab.forked`; start-up and memory figures then mean nothing; exec where the
             platform cannot fork). Default :data:`DEFAULT_LAUNCH`.
     """
 

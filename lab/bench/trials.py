@@ -17,7 +17,7 @@ import json
 import os
 
 from companion.argtypes import positive_float
-from companion.campaign.trial import TrialResult, TrialSpec, run_trial
+from lab.campaign.trial import TrialResult, TrialSpec, run_trial
 
 SCENES = ("scene-1", "scene-2", "scene-3")
 #: (executor, cruise speed m/s, mean current north, east m/s)

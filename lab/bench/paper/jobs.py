@@ -4,7 +4,7 @@ Every job is a plain picklable tuple handled by :func:`run_job` (a top-level fun
 local process pool or any other executor of picklable calls can run it); every job seeds its
 own generators, so results depend only on the jobs, never on how many workers ran them or in
 which order. :func:`run_campaign` builds the jobs, runs them (``workers`` = 1: in this process)
-and returns one JSON-able dict; :mod:`companion.bench.paper.report` writes it up.
+and returns one JSON-able dict; :mod:`lab.bench.paper.report` writes it up.
 
 Units: lengths in cells (planning) or metres (flight), time in seconds (vehicle time for
 flights, wall time for planning), energy in Wh, power in W, memory in MB.
@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from companion.campaign.trial import TrialResult, TrialSpec, run_trial
+from lab.campaign.trial import TrialResult, TrialSpec, run_trial
 
 REPO = Path(__file__).resolve().parents[3]
 MISSIONS = REPO / "missions"
@@ -57,7 +57,7 @@ class Settings:
     movingai: bool = True
     seed: int = 0
     current_ne_m_s: tuple[float, float] = CURRENT_NE
-    processes: bool = False  # flights as real processes over loopback UDP (companion.campaign.processes)
+    processes: bool = False  # flights as real processes over loopback UDP (lab.campaign.processes)
     speedup: float = 10.0  # their speed-up (AUTO; ADRC at most ADRC_SPEEDUP)
 
     @classmethod
@@ -70,7 +70,7 @@ class Settings:
 def planning_job(case_name: str, planner: str, runs: int, first_seed: int) -> dict[str, Any]:
     """One planner on one paper map over ``runs`` seeds: the table row, the mean convergence
     curve, the first seed's result (for the path figure)."""
-    from companion.bench.planning import PLANNERS, build_cases, run_seeds, summarise
+    from lab.bench.planning import PLANNERS, build_cases, run_seeds, summarise
 
     case = build_cases([case_name])[0]
     results = run_seeds(case, planner, PLANNERS[planner], runs, None, first_seed=first_seed)
@@ -85,7 +85,7 @@ def planning_job(case_name: str, planner: str, runs: int, first_seed: int) -> di
 def best_path_job(scene: str, planner: str, best_of: int, first_seed: int) -> dict[str, Any]:
     """A planner's shortest path of ``best_of`` seeds on a scene's safe grid (the one the companion
     plans on), with the mission's planner parameters."""
-    from companion.campaign.trial import mission_for
+    from lab.campaign.trial import mission_for
     from companion.planning.registry import plan
 
     m = mission_for(MISSIONS / f"{scene}.toml", FLIGHT_VEHICLE)
@@ -132,7 +132,7 @@ def scaling_grid(side: int, seed: int):
 
 
 def _scaling_planner(planner: str, stats: dict) -> Callable:
-    from companion.bench.planning import PLANNERS
+    from lab.bench.planning import PLANNERS
     from companion.planning.apf_ac import ApfAcParams, plan_apf_ac
 
     if planner.startswith("apf-ac"):
@@ -162,7 +162,7 @@ def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
     """Run time (wall s, fastest of :data:`TIMED_RUNS` runs) and peak traced memory (MB, another
     identical run under tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map; for
     APF-AC also what its pheromone store held at most (MB allocated, cells with stored edges)."""
-    from companion.bench.planning import movingai_row
+    from lab.bench.planning import movingai_row
     from companion.planning.astar import plan_astar
     from companion.planning.grid import load_map
 
@@ -208,7 +208,7 @@ def run_job(job: tuple) -> Any:
     if kind == "trial":
         return run_trial(args[0])
     if kind == "trial-processes":
-        from companion.campaign.processes import run_trial_processes
+        from lab.campaign.processes import run_trial_processes
 
         spec, speedup = args
         return run_trial_processes(spec, speedup=speedup)

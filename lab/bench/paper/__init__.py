@@ -18,15 +18,15 @@ from companion.errors import CompanionError
 
 
 def _progress(total: int):
-    from companion.bench.planning import Progress
+    from lab.bench.planning import Progress
 
     bar = Progress(total)
     return bar.step
 
 
 def run(args: argparse.Namespace) -> int:
-    from companion.bench.paper.jobs import Settings, run_campaign
-    from companion.bench.paper.report import write
+    from lab.bench.paper.jobs import Settings, run_campaign
+    from lab.bench.paper.report import write
 
     for name in ("runs", "workers", "flight_seeds"):
         value = getattr(args, name)

@@ -1,3 +1,0 @@
-"""Trials of the paper campaign: a planner's route flown by the companion's executor against the
-in-process emulator in lockstep (:mod:`companion.campaign.trial`). Knows both sides (companion and
-sitl) by design; ``companion bench paper`` (:mod:`companion.bench.paper`) runs the jobs."""

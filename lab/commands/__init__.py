@@ -1,0 +1,1 @@
+"""``companion`` sub-commands that start or embed the emulator (registered by entry point)."""
