@@ -230,7 +230,8 @@ def test_bench_planning_writes_table_and_json(tmp_path, capsys):
     assert row["gap_pct"]["mean"] >= 0.0
     assert data["maps"]["simple-20"]["planners"]["astar"]["gap_pct"]["mean"] == 0.0
     assert set(data["maps"]["simple-20"]["claims"]) == {"lost ants", "iteration", "path length", "time"}
-    assert "no STEP 7 matrix S" in data["ablation"]["rows"]
+    assert "STEP 7 off (S never read)" in data["ablation"]["rows"]
+    assert data["sets"] == {}  # --maps alone: no generated set
     text = (out / "planning.md").read_text()
     for row in ("| apf-ac |", "| aco |", "| iaco |", "| apf-ac-geodesic (ours) |", "| field descent", "| astar |"):
         assert row in text
@@ -267,3 +268,28 @@ def test_bench_planning_takes_a_mission_file_by_path_and_json_prints_one_object(
     data = json.loads(capsys.readouterr().out)  # stdout is one JSON object and nothing else
     assert list(data["maps"]) == ["tiny"] and data["maps"]["tiny"]["planners"]["astar"]["success_rate"] == 1.0
     assert data["maps"]["tiny"]["planners"]["apf-ac"]["runs"] == 1 and "ablation" not in data
+
+
+def test_bench_planning_reports_a_generated_set_with_paired_tests(tmp_path, capsys):
+    import json
+
+    from companion.cli import main
+
+    assert main(["bench", "planning", "--set", "test", "--set-maps", "3", "--set-runs", "2", "--ablation-runs", "1",
+                 "--ablation-maps", "2", "--maps", "simple-20", "--runs", "1", "--skip-extra", "--json",
+                 "--out", str(tmp_path)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    test = data["sets"]["test"]
+    assert len(test["maps"]) == 3 and all("-s50" in m for m in test["maps"])  # test seeds 5000..
+    for planner in ("aco", "iaco", "apf-ac"):
+        row = test["planners"][planner]
+        assert row["lost_ants"]["mean"] is not None and row["lost_ants"]["std"] is not None
+        assert len(test["per_map"][planner]["gap_pct"]) == 3
+    for other in ("aco", "iaco"):
+        p = test["paired_p"][other]["lost_ants"]
+        assert p is None or 0.0 <= p <= 1.0
+    assert {g["goal"] for g in test["goals"]} >= {"mean gap to A* <= 5 %", "time <= 2 x ACO (same ants, iterations)"}
+    assert set(data["set_ablation"]["planners"]) >= {"default", "STEP 7 off (S never read)",
+                                                     "L_jg straight tail through walls"}
+    text = (tmp_path / "planning.md").read_text()
+    assert "## Generated test set" in text and "## simple-20" in text

@@ -1,5 +1,8 @@
 """The paper's APF-AC, equation by equation and STEP by STEP, on tiny maps with hand-computed values;
-its fairness against ACO; the compiled kernels against their references."""
+its fairness against ACO; the compiled kernels against their references.
+
+Each reading is pinned so that a planner with it broken fails here: S never read, STEP 6 applied
+after the last ant, the beta decay removed, L_jg the straight line or an exact cost-to-go."""
 
 from __future__ import annotations
 
@@ -7,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse.csgraph as csgraph
 
 from companion.mission.spec import load_mission
 from companion.planning import astar, colony, kernels
@@ -16,12 +20,12 @@ from companion.planning.apf_ac import (
     ApfAcParams,
     angle_term,
     apf_distance,
-    distance_term,
     global_update,
+    goal_distance_field,
     initial_pheromone,
+    iteration_beta,
     learn_distances,
     plan_apf_ac,
-    printed_decay,
 )
 from companion.planning.apf_ac_geodesic import geodesic_descent
 from companion.planning.astar import plan_astar
@@ -33,17 +37,49 @@ from companion.planning.registry import plan
 from conftest import MISSIONS
 
 R2 = math.sqrt(2.0)
+INF = math.inf
 E, SE, S, W = 2, 3, 4, 6  # move indices (clockwise from north)
+#: a 5x5 map with a pocket open to the west; the goal (2, 4) sits behind the pocket's back wall
+TRAP = [".....", ".###.", "...#.", ".###.", "....."]
+TRAP_GOAL = (2, 4)
+#: L_jg on TRAP by hand: the descents from row 0, row 4 and column 4 run along free cells to the goal
+#: in straight steps (the walls forbid every diagonal towards it); the five cells in and west of the
+#: pocket descend into its bottom (2, 2), a local minimum: unknown
+TRAP_L = np.array([[6, 5, 4, 3, 2], [INF, INF, INF, INF, 1], [INF, INF, INF, INF, 0], [INF, INF, INF, INF, 1],
+                   [6, 5, 4, 3, 2]])
+#: the exact cost-to-go from (2, 0), round the pocket (by hand): what L_jg must not know
+TRAP_EXACT_2_0 = 8.0
 
 
 def _open(rows, cols):
     return make_grid(np.zeros((rows, cols), dtype=bool))
 
 
+def _trap():
+    return make_grid(np.array([[ch == "#" for ch in row] for row in TRAP]))
+
+
 @pytest.fixture(scope="module")
 def complex30():
     m = load_mission(MISSIONS / "complex-30.toml")
     return m.load_grid(), m.start, m.goal
+
+
+def _walk(graph, tau, l_field, uniforms, *, angle=None, local=True, learn=2, s_dist=None, psi=2.0, punish=1.0,
+          beta=8.0, detour_scale=10.0, fn=None):
+    """One iteration of the compiled APF-AC walk (``fn``: its Python source instead); returns the
+    ant buffers and the batch accumulators (reward, punishment)."""
+    ants, steps = uniforms.shape[1], uniforms.shape[0]
+    n1 = graph.done + 1
+    buf = kernels.AntBuffers(np.full((ants, steps), STOP, dtype=np.int8), np.full((ants, steps), graph.done),
+                             np.zeros(ants, dtype=np.int64), np.zeros(ants, dtype=bool), np.zeros(ants),
+                             np.zeros(n1, dtype=np.int64), np.full(n1, np.inf) if s_dist is None else s_dist)
+    reward, pun, deposit = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
+    problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, np.where(graph.legal, 1.0, 0.0) if angle is None else angle,
+                               np.asarray(l_field, dtype=float), graph.start, graph.goal, graph.done)
+    rule = kernels.ApfAcRule(1.0, beta, 1, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0)
+    (fn or kernels.apf_ac_ants)(problem, rule, kernels.dense_pheromone(tau, reward, pun, deposit), buf, uniforms, 0)
+    return buf, reward, pun
 
 
 def test_step3_initial_pheromone_is_highest_on_the_start_goal_line():
@@ -56,22 +92,52 @@ def test_step3_initial_pheromone_is_highest_on_the_start_goal_line():
     assert tau[0, E] == pytest.approx(1.0 + 2 * R2 / (1 + math.sqrt(5)))
 
 
+def _ranked(costs, ok, ranking, scale=1.0):
+    """Eq. 12's distance term alone (angle 1, tau 1, alpha = beta = 1), from the walk's own ranking."""
+    w = np.zeros(8)
+    kernels._rank_weights(np.array(costs, dtype=float), np.ones(8), np.ones(8), np.array(ok), ranking, scale,
+                          1.0, 1.0, w)
+    return w
+
+
 def test_eq12_distance_term_as_printed_and_against_the_best_candidate():
-    costs = np.array([2.0, 3.0, 5.0, 0, 0, 0, 0, 9.0])
-    allowed = np.array([True, True, True, False, False, False, False, False])
+    costs = [2.0, 3.0, 5.0, 0, 0, 0, 0, 9.0]
+    ok = [True, True, True, False, False, False, False, False]
     # printed: 1 - c / (2 + 3 + 5)
-    assert distance_term(costs, allowed, "printed", 1.0)[:3] == pytest.approx([0.8, 0.7, 0.5])
-    # best: 1 / (1 + (c - 2) / 1)
-    assert distance_term(costs, allowed, "best", 1.0)[:3] == pytest.approx([1.0, 0.5, 0.25])
-    assert distance_term(costs, allowed, "best", 1.0)[7] == 0.0  # tabu / illegal: no weight
-    one = np.zeros(8, dtype=bool)
-    one[1] = True
-    assert distance_term(costs, one, "printed", 1.0)[1] == 1.0  # 1 - 3/3 would block the only move
+    assert _ranked(costs, ok, 0)[:3] == pytest.approx([0.8, 0.7, 0.5])
+    # best: 1 / (1 + (c - 2) / 1); tabu / illegal: 0
+    assert _ranked(costs, ok, 1) == pytest.approx([1.0, 0.5, 0.25, 0, 0, 0, 0, 0])
+    one = [False, True] + [False] * 6
+    assert _ranked(costs, one, 0)[1] == 1.0  # 1 - 3/3 would block the only move
 
 
-def test_eq12_decay_as_printed_scales_every_candidate_alike():
-    assert printed_decay(1, 100) == pytest.approx(math.exp(99.0))
-    assert printed_decay(100, 100) == pytest.approx(1.0)
+def test_eq12_ranks_an_unknown_l_jg_like_the_worst_known_candidate():
+    ok = [True, True, True] + [False] * 5
+    # inf (a deadlocked descent) counts as 5, the worst known: best 1/(1 + 3), printed 1 - 5/12
+    assert _ranked([2.0, INF, 5.0, 0, 0, 0, 0, 0], ok, 1)[:3] == pytest.approx([1.0, 0.25, 0.25])
+    assert _ranked([2.0, INF, 5.0, 0, 0, 0, 0, 0], ok, 0)[:3] == pytest.approx([10 / 12, 7 / 12, 7 / 12])
+    assert _ranked([INF] * 3 + [0] * 5, ok, 1)[:3] == pytest.approx([1.0, 1.0, 1.0])  # none known: alike
+
+
+def test_eq12_decay_lowers_beta_through_the_iterations():
+    p = ApfAcParams(beta=8.0, xi=1.5, beta_floor=0.25, iterations=100)
+    # logistic knee at 0.19 x 1.5 = 28.5 % of the iterations, width 5 %: s = 1 / (1 + exp((N_c/N - 0.285) / 0.05))
+    assert iteration_beta(p, 1) == pytest.approx(8.0 * (0.25 + 0.75 / (1 + math.exp(-5.5))))
+    assert iteration_beta(p, 29) == pytest.approx(8.0 * (0.25 + 0.75 / (1 + math.exp(0.1))))
+    assert iteration_beta(p, 100) == pytest.approx(2.0, abs=1e-5)  # 8 x floor
+    assert iteration_beta(ApfAcParams(decay="printed"), 100) == 8.0  # exp(N_cmax/N_c - 1) cancels in eq. 1
+
+
+def test_the_planner_walks_with_the_decayed_beta():
+    grid = _trap()
+
+    def run(**kw):
+        return plan_apf_ac(grid, (4, 0), TRAP_GOAL, ApfAcParams(ants=30, iterations=3, **kw), np.random.default_rng(5))
+
+    printed, constant, decayed = run(decay="printed"), run(beta_floor=1.0), run(beta_floor=0.0)
+    # constant beta either way: the same walks; beta falling to 0 after the knee: other walks
+    assert printed.ant_steps == constant.ant_steps and printed.lost_ants == constant.lost_ants
+    assert decayed.ant_steps != constant.ant_steps
 
 
 def test_step4_angle_term_follows_the_resultant_force():
@@ -94,6 +160,19 @@ def test_eq13_16_field_descent_length_is_lj_g():
     assert lg[2, 2] == 0.0
 
 
+def test_l_jg_is_unknown_where_the_descent_deadlocks_never_a_line_through_the_wall():
+    field = goal_distance_field(_trap(), TRAP_GOAL, ApfAcParams())
+    assert np.array_equal(field, TRAP_L)
+
+
+def test_l_jg_straight_tail_ablation_cuts_through_the_pocket_wall():
+    field = goal_distance_field(_trap(), TRAP_GOAL, ApfAcParams(trap_tail="straight"))
+    # (2, 0): two steps down into the pocket to (2, 2), then the straight 2 cells through its back wall
+    assert field[2, 0] == 4.0 and field[1, 0] == 5.0  # (1,0) -> (2,0) -> (2,1) -> (2,2), + 2
+    assert field[2, 0] < TRAP_EXACT_2_0  # what makes trap cells look close
+    assert np.array_equal(field[0], TRAP_L[0])
+
+
 def test_eq1_first_move_frequencies_match_the_hand_computed_probabilities():
     grid = _open(3, 3)
     params = ApfAcParams(kappa=1.0, angle_floor=1.0, detour_scale=1.0)
@@ -106,60 +185,67 @@ def test_eq1_first_move_frequencies_match_the_hand_computed_probabilities():
     graph = build_graph(grid, (0, 0), (2, 2))
     tau = initial_pheromone(grid, (0, 0), (2, 2), params, graph)
     u = np.random.default_rng(1).random((12, 20000)) * (1 - 1e-12)
-    moves = np.full((20000, 12), STOP, dtype=np.int8)
-    l_field = np.append(apf_distance(grid, (2, 2), potential_field(grid, (2, 2), params.apf).potential).ravel(),
-                        np.inf)
+    l_field = np.append(goal_distance_field(grid, (2, 2), params).ravel(), np.inf)
     # 20000 ants, no local update (psi = punish = 0) and no STEP 7: every ant sees the same eq. 1
-    kernels.apf_ac_iteration(graph.neighbour, MOVE_COST, tau, angle_term(grid, (2, 2), params, graph), l_field, np.full(10, np.inf), 0, 8, 9, u,
-                             1.0, 8.0, 1, 1.0, True, False, 0.0, 0.0, 0.001, 20.0, moves,
-                             np.zeros(10, dtype=np.int64), np.zeros((10, 8)), np.zeros((10, 8)), 1.0,
-                             np.zeros((10, 8)))
-    share_se = float(np.mean(moves[:, 0] == SE))
+    buf, _, _ = _walk(graph, tau, l_field, u, angle=angle_term(grid, (2, 2), params, graph), learn=0, psi=0.0,
+                      punish=0.0, detour_scale=1.0)
+    share_se = float(np.mean(buf.moves[:, 0] == SE))
     assert share_se == pytest.approx(p_se, abs=0.01)
     assert share_se < 0.999  # the other two moves do get ants
 
 
 def _corridor():
-    """1 x 3 corridor, start in the middle: east is the goal, west a dead end."""
-    grid = _open(1, 3)
-    graph = build_graph(grid, (0, 1), (0, 2))
-    return grid, graph
+    """1 x 3 corridor, start in the middle: east (0, 2) is the goal, west (0, 0) a dead end."""
+    return build_graph(_open(1, 3), (0, 1), (0, 2))
 
 
-def _one_iteration(graph, tau, uniforms, local, learn=True, psi=2.0, punish=1.0):
-    ants = uniforms.shape[1]
-    moves = np.full((ants, uniforms.shape[0]), STOP, dtype=np.int8)
-    s_dist = np.full(graph.done + 1, np.inf)
-    reward, pun = np.zeros_like(tau), np.zeros_like(tau)
-    out = kernels.apf_ac_iteration(graph.neighbour, MOVE_COST, tau,
-                                   np.where(graph.legal, 1.0, 0.0), np.array([2.0, 1.0, 0.0, np.inf]), s_dist,
-                                   graph.start, graph.goal, graph.done, uniforms, 1.0, 8.0, 1, 10.0, local, learn,
-                                   psi, punish, 0.001, 20.0, moves, np.zeros(graph.done + 1, dtype=np.int64),
-                                   reward, pun, 1.0, np.zeros_like(tau))
-    return out, moves, s_dist, reward, pun
+#: corridor L_jg: west 2 (made up), start 1, goal 0. Eq. 12 with beta 8, detour scale 10, tau 1:
+#: w_E = 1, w_W = (1 / (1 + (3 - 1) / 10))^8 = 0.2326; move order N..NW puts E (2) before W (6), so a
+#: draw u picks W when u (w_E + w_W) >= w_E, i.e. u >= 0.811
+CORRIDOR_L = [2.0, 1.0, 0.0, INF]
 
 
-def test_step6_local_update_ant_by_ant_rewards_and_punishes_before_the_next_ant():
-    _, graph = _corridor()
+def test_step6_the_next_ant_walks_on_the_pheromone_the_last_lost_ant_left():
+    graph = _corridor()
     tau = np.ones((graph.done + 1, 8))
-    # ant 0 draws u ~ 1 -> the last allowed move (west, the dead end); ant 1 draws 0 -> east, the goal
-    u = np.array([[1 - 1e-12, 0.0]] * 4)
-    (steps, arrived, lengths, _), moves, s_dist, _, _ = _one_iteration(graph, tau, u, local=True)
-    assert list(arrived) == [False, True] and list(lengths) == [1.0, 1.0]
-    assert moves[0, 0] == W and moves[1, 0] == E
-    assert tau[1, W] == pytest.approx(0.001)  # eq. 10: 1 - 1/l_m = 0, clipped at tau_min
-    assert tau[1, E] == pytest.approx(1.0 + 2.0 / 1.0)  # eq. 9: +Psi/L_k
-    assert s_dist[1] == 1.0 and math.isinf(s_dist[0])  # STEP 7: only arrived ants record distances
+    # ant 0 draws u ~ 1: west, lost after l_m = 1 -> tau(W) = 1 - 1/1, clipped to 0.001. Ant 1 draws
+    # 0.9: on the untouched table that is west too (0.9 >= 0.811); after ant 0's punishment w_W =
+    # 0.001 x 0.2326 and west needs u >= 0.99977, so ant 1 goes east and arrives
+    u = np.array([[1 - 1e-12, 0.9]] * 4)
+    buf, _, _ = _walk(graph, tau, CORRIDOR_L, u)
+    assert list(buf.moves[:, 0]) == [W, E] and list(buf.arrived) == [False, True]
+    assert tau[1, W] == pytest.approx(0.001)  # eq. 10
+    assert tau[1, E] == pytest.approx(1.0 + 2.0 / 1.0)  # eq. 9: + Psi / L_k
+    assert buf.s_dist[1] == 1.0 and math.isinf(buf.s_dist[0])  # STEP 7: only arrived ants write S
 
 
 def test_step6_batch_mode_leaves_tau_for_eq11():
-    _, graph = _corridor()
+    graph = _corridor()
     tau = np.ones((graph.done + 1, 8))
-    u = np.array([[1 - 1e-12, 0.0]] * 4)
-    _, _, s_dist, reward, pun = _one_iteration(graph, tau, u, local=False)
+    u = np.array([[1 - 1e-12, 0.9]] * 4)
+    buf, reward, pun = _walk(graph, tau, CORRIDOR_L, u, local=False)
     assert np.all(tau == 1.0)
-    assert reward[1, E] == pytest.approx(2.0) and pun[1, W] == pytest.approx(1.0)
-    assert math.isinf(s_dist[1])  # the batch learns after the iteration (learn_distances)
+    assert list(buf.moves[:, 0]) == [W, W]  # the same draws, no punishment in between
+    assert pun[1, W] == pytest.approx(2.0) and reward.sum() == 0.0  # two lost ants, 1/1 each
+    assert math.isinf(buf.s_dist[1])  # the batch learns after the iteration (learn_distances)
+
+
+@pytest.mark.parametrize("learn,field_w,s_w,move", [
+    (2, 2.0, 50.0, E),  # "replace": a long walked distance overrides the field's 2
+    (1, 2.0, 50.0, W),  # "min": the field's 2 stays
+    (2, 20.0, 0.5, W),  # a short walked distance makes the dead end attractive
+    (1, 20.0, 0.5, W),
+    (0, 20.0, 0.5, E),  # "off": S is never read
+    (2, INF, 0.5, W),   # an unknown L_jg is learnt from S
+])
+def test_step7_eq12_reads_the_walked_distances(learn, field_w, s_w, move):
+    graph = _corridor()
+    s = np.full(graph.done + 1, np.inf)
+    s[0] = s_w
+    # one ant drawing 0.9; west wins when w_W >= w_E / 9: c_W <= 1 + 10 (9^(1/8) - 1) = 3.16
+    buf, _, _ = _walk(graph, np.ones((graph.done + 1, 8)), [field_w, 1.0, 0.0, INF], np.full((4, 1), 0.9),
+                      learn=learn, s_dist=s)
+    assert buf.moves[0, 0] == move
 
 
 def test_step7_matrix_s_keeps_each_cells_shortest_remaining_length():
@@ -169,6 +255,8 @@ def test_step7_matrix_s_keeps_each_cells_shortest_remaining_length():
     s = np.full(graph.done + 1, np.inf)
     learn_distances(s, walks)
     assert list(s[:4]) == [3.0, 2.0, 1.0, math.inf]
+    learn_distances(s, walks_from_moves(build_graph(grid, (0, 2), (0, 3)), np.array([[E]], dtype=np.int8)))
+    assert list(s[:4]) == [3.0, 2.0, 1.0, math.inf]  # a second walk of the same length changes nothing
 
 
 def test_eq3_4_11_and_step8_global_update_by_hand():
@@ -176,35 +264,83 @@ def test_eq3_4_11_and_step8_global_update_by_hand():
     graph = build_graph(grid, (0, 0), (0, 2))
     # ant A: east, east (length 2); ant B: south-east, north-east (length 2 sqrt 2)
     walks = walks_from_moves(graph, np.array([[E, E], [SE, 1]], dtype=np.int8))
-    params = ApfAcParams(rho=0.2, q=1.0, psi=2.0, punish=1.0, elite="iteration", tau_min=0.001)
+    params = ApfAcParams(rho=0.2, q=1.0, psi=2.0, punish=0.5, elite="iteration", tau_min=0.001)
     tau = np.ones((graph.done + 1, 8))
     record = ColonyRecord(graph, "apf-ac")
     record.add(1, walks)
     global_update(tau, graph, walks, record, params, None)
-    # A's edges: 0.8 + Q/2 + Psi/2 (best ant); B's edges: 0.8 + Q/(2 sqrt2) - 1/(2 sqrt2) (worst ant)
+    # A (best): 0.8 + Q/2 + Psi/2; B (worst): 0.8 + Q/(2 sqrt2) - punish/(2 sqrt2); untouched: 0.8
     assert tau[0, E] == pytest.approx(0.8 + 0.5 + 1.0)
     assert tau[1, E] == pytest.approx(0.8 + 0.5 + 1.0)
-    assert tau[0, SE] == pytest.approx(0.8)
-    assert tau[0, S] == pytest.approx(0.8)  # untouched edge: evaporation only
+    assert tau[0, SE] == pytest.approx(0.8 + 0.5 / (2 * R2))
+    assert tau[4, 1] == pytest.approx(0.8 + 0.5 / (2 * R2))
+    assert tau[0, S] == pytest.approx(0.8)
 
 
-def test_default_apf_ac_gets_what_aco_gets(complex30, monkeypatch):
-    grid, start, goal = complex30
+#: every exact shortest-path routine the planner could reach for (scipy's csgraph, ours)
+SHORTEST_PATHS = [(csgraph, n) for n in ("shortest_path", "dijkstra", "bellman_ford", "johnson", "floyd_warshall",
+                                         "yen", "breadth_first_tree", "depth_first_tree")] + \
+                 [(astar, n) for n in ("distance_to_goal", "dijkstra", "plan_astar")]
 
-    def forbidden(*args, **kwargs):
-        raise AssertionError("the default apf-ac must not use the exact distance field")
 
-    monkeypatch.setattr(astar, "distance_to_goal", forbidden)
+def test_apf_ac_inputs_hold_no_exact_cost_to_go(monkeypatch):
+    """No shortest-path routine runs while APF-AC plans, and the L_jg it walks on is the field's: on
+    the trap map it does not know the way round the pocket that the exact cost-to-go knows."""
+    for mod, name in SHORTEST_PATHS:
+        def forbidden(*args, _name=name, **kwargs):
+            raise AssertionError(f"apf-ac called {_name}: an exact cost-to-go")
+        monkeypatch.setattr(mod, name, forbidden)
+    bfs = csgraph.breadth_first_order
+
+    def order_only(*args, **kwargs):  # the reachability check: an order, no predecessors (no distances)
+        assert kwargs.get("return_predecessors") is False, "BFS predecessors give distances"
+        return bfs(*args, **kwargs)
+
+    monkeypatch.setattr(csgraph, "breadth_first_order", order_only)
+    seen = []
+    walk = kernels.apf_ac_ants
+
+    def recording(problem, *args):
+        seen.append(np.array(problem.l_field))
+        return walk(problem, *args)
+
+    monkeypatch.setattr(kernels, "apf_ac_ants", recording)
     from companion.planning import apf_ac as module
 
-    for mod in (module, colony, kernels):  # nor a copy imported by name before the spy was set
-        assert not hasattr(mod, "distance_to_goal")
+    for mod in (module, colony, kernels):  # no copy imported by name before the spies were set
+        assert not any(hasattr(mod, n) for _, n in SHORTEST_PATHS)
+    r = plan_apf_ac(_trap(), (2, 0), TRAP_GOAL, ApfAcParams(ants=10, iterations=2), np.random.default_rng(0))
+    assert r.success and seen
+    field = seen[0][:25].reshape(5, 5)
+    assert np.array_equal(field, TRAP_L)
+    assert field[2, 0] != TRAP_EXACT_2_0
+
+
+def test_default_apf_ac_gets_what_aco_gets(complex30):
+    grid, start, goal = complex30
     ours = plan(grid, start, goal, "apf-ac", seed=1, iterations=3)
     aco = plan(grid, start, goal, "aco", seed=1, iterations=3)
     assert ours.step_limit == aco.step_limit == colony.default_max_steps(grid)
     a, b = ApfAcParams(), AcoParams()
     assert (a.ants, a.iterations, a.alpha, a.beta, a.max_steps) == (b.ants, b.iterations, b.alpha, b.beta, b.max_steps)
     validate_path(grid, ours.path, start, goal)  # the same inflated grid object for both
+
+
+@pytest.mark.parametrize("other", [{"learn_distances": "off"}, {"learn_distances": "min"},
+                                   {"local_update": "iteration"}])
+def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
+    from companion.planning.mapgen import generate_map
+
+    m = generate_map(1002)  # a tuning-set trap map, 37 x 54
+    assert m.kind == "trap"
+
+    def run(**kw):
+        # constant beta: with 5 iterations the decay would leave the heuristic almost nothing
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0, **kw),
+                           np.random.default_rng(0))
+
+    a, b = run(), run(**other)
+    assert (a.lost_ants, a.ant_steps) != (b.lost_ants, b.ant_steps)
 
 
 def test_literal_apf_ac_gets_through_the_concave_trap_where_apf_deadlocks(complex30):
@@ -248,29 +384,23 @@ def test_compiled_walk_matches_the_numpy_reference(complex30, planner):
 
 
 @pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
-def test_compiled_apf_ac_iteration_matches_its_python_source():
+def test_compiled_apf_ac_walk_matches_its_python_source():
     # dead-end pockets open towards the start: some ants get lost in them
     rows = ["0000000000000", "0111011101110", "0101010101010", "0101010101010", "0000000000000"]
     grid = make_grid(np.array([[ch == "1" for ch in r] for r in rows]))
     start, goal = (4, 0), (0, 12)
     graph = build_graph(grid, start, goal)
     params = ApfAcParams()
-    l_field = np.append(apf_distance(grid, goal, potential_field(grid, goal, params.apf).potential).ravel(), np.inf)
+    l_field = np.append(goal_distance_field(grid, goal, params).ravel(), np.inf)
     angle = angle_term(grid, goal, params, graph)
     u = np.random.default_rng(4).random((60, 30))
     outs = []
-    no_slot = np.zeros(0, dtype=np.int64)
     for fn in (kernels.apf_ac_ants, kernels.apf_ac_ants.py_func):
         tau = initial_pheromone(grid, start, goal, params, graph)
-        s = np.full(graph.done + 1, np.inf)
-        moves = np.full((30, 60), STOP, dtype=np.int8)
-        res = (np.zeros(30, dtype=np.int64), np.zeros(30, dtype=bool), np.zeros(30))
-        fn(graph.neighbour, MOVE_COST, tau, no_slot, no_slot, no_slot, tau[0], 0.0, angle, l_field, s, graph.start,
-           graph.goal, graph.done, u, 1.0, 8.0, 1, 10.0, True, True, 5.0, 1.0, 0.001, 20.0, moves,
-           np.zeros(graph.done + 1, dtype=np.int64), np.zeros_like(tau), np.zeros_like(tau), 1.0,
-           np.zeros_like(tau), 0, *res, np.full((30, 60), graph.done, dtype=np.int64))
-        outs.append((res, moves, tau, s))
-    (r1, m1, t1, s1), (r2, m2, t2, s2) = outs
-    assert np.array_equal(m1, m2) and np.array_equal(r1[0], r2[0]) and np.array_equal(r1[1], r2[1])
-    assert np.allclose(t1, t2) and np.array_equal(s1, s2)
-    assert r1[1].any() and not r1[1].all()  # some ants arrive, some are lost: both branches ran
+        buf, _, _ = _walk(graph, tau, l_field, u, angle=angle, psi=5.0, fn=fn)
+        outs.append((buf, tau))
+    (b1, t1), (b2, t2) = outs
+    assert np.array_equal(b1.moves, b2.moves) and np.array_equal(b1.steps, b2.steps)
+    assert np.array_equal(b1.arrived, b2.arrived)
+    assert np.allclose(t1, t2) and np.array_equal(b1.s_dist, b2.s_dist)
+    assert b1.arrived.any() and not b1.arrived.all()  # some ants arrive, some are lost: both branches ran

@@ -77,3 +77,29 @@ print(json.dumps([[r.compile_s, r.runtime_s, r.runtime_text()] for r in runs]))
     assert "compiling the planner's kernels: first run only" in first_text
     assert second_compile == 0.0 and "compiling" not in second_text
     assert any(tmp_path.rglob("*.nbi"))  # and it compiled into the cache it was given
+
+
+def test_loading_the_compiled_kernels_is_reported_apart_from_the_run_time():
+    # A fresh interpreter on the warm cache: the first ant plan loads the kernels (load_s), the
+    # second finds them loaded; runtime_s is the algorithm's alone both times.
+    pytest.importorskip("numba")
+    script = """
+import json
+from companion.planning.grid import make_grid
+from companion.planning.registry import plan
+import numpy as np
+g = make_grid(np.zeros((6, 6), dtype=bool))
+plan(g, (0, 0), (5, 5), "aco", seed=1, ants=2, iterations=2)  # fills the cache if it was cold
+print("warm")
+"""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    warm = subprocess.run([sys.executable, "-c", script], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert warm.returncode == 0, warm.stderr[-2000:]
+    script = script.replace('plan(g, (0, 0), (5, 5), "aco", seed=1, ants=2, iterations=2)  # fills the cache if it was cold\nprint("warm")',
+                            'runs = [plan(g, (0, 0), (5, 5), "apf-ac", seed=1, ants=2, iterations=2) for _ in range(2)]\n'
+                            'print(json.dumps([[r.load_s, r.compile_s, r.to_json()["load_s"], r.runtime_text()] for r in runs]))')
+    out = subprocess.run([sys.executable, "-c", script], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    (load1, compile1, json1, text1), (load2, compile2, json2, text2) = json.loads(out.stdout)
+    assert load1 > 0.0 and json1 == load1 and compile1 == 0.0
+    assert load2 == 0.0 and compile2 == 0.0 and "loading" not in text2

@@ -16,17 +16,16 @@ cooperating agents", IEEE Trans. SMC-B 26(1), 1996.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from companion.errors import PlanningError
 from companion.planning.colony import (
     ColonyRecord,
     build_graph,
     check_common,
+    check_numbers,
     step_limit,
     edge_amounts,
     inverse_goal_distance,
@@ -64,10 +63,7 @@ class AcoParams:
 
     def __post_init__(self) -> None:
         check_common(self.ants, self.iterations, self.alpha, self.beta, self.rho, self.max_steps, "aco")
-        for name in ("q", "tau0"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise PlanningError(f"aco {name} must be a positive number, got {v!r}")
+        check_numbers(self, "aco", positive=("q", "tau0"))
 
 
 def plan_aco(grid: GridMap, start: Cell, goal: Cell, params: AcoParams, rng: np.random.Generator) -> PlanResult:

@@ -20,9 +20,14 @@ silent or contradicts itself, every choice is a parameter):
   ``angle_floor``; it multiplies eq. 12's distance term inside eta.
 * eq. 12, L_jg "the distance from the node j to the target point g obtained using the artificial
   potential field method": the length of the improved-field descent from j
-  (:func:`apf_distance`, the rule of :func:`companion.planning.apf.plan_apf`); *choice*: a descent
-  that deadlocks in a local minimum m continues with the Euclidean d(m, G) (``trap_penalty`` adds
-  ``trap_penalty * (rows + cols)`` there; 0 by default: the paper has no such term).
+  (:func:`apf_distance`, the rule of :func:`companion.planning.apf.plan_apf`). *choice*
+  (``trap_tail``): the text does not say what L_jg is where the descent deadlocks in a local
+  minimum m != G (section 2.2: "it is prone to deadlock in global planning"). ``"unknown"``
+  (default): the field gives no distance there, L_jg is unknown until STEP 7's S knows it; eq. 12
+  then ranks an unknown candidate like the worst known one of the step (all alike when none is
+  known). Every known L_jg is then the length of a walkable descent path, never through an
+  obstacle. ``"straight"`` (ablation): the descent continues with the straight d(m, G), which cuts
+  through the walls of the trap and makes trap cells look close.
 * eq. 12's ranking ``1 - (l_ij + L_jg) / sum_{s in allowed_k} (l_is + L_sg)``: ``ranking="printed"``
   uses it as printed over the allowed (non-tabu) candidates. With 8 candidates tens of cells from
   the goal it is ~7/8 for every move, so even beta = 8 barely separates them;
@@ -48,8 +53,11 @@ silent or contradicts itself, every choice is a parameter):
 * STEP 7 "Create a distance matrix S to reserve the actual distance between the path node and the
   target point that each ant passes through, and realize the role of dynamically adjusting the
   heuristic information ... according to formula (12)": S[j] = the shortest remaining walked length
-  from j to the goal of any arrived ant so far; eq. 12 uses ``L_jg = min(S[j], field L_jg)``
-  (``learn_distances``). Updated with the local update (per ant or per iteration).
+  from j to the goal of any arrived ant so far. *choice* (``learn_distances``) of how S adjusts
+  eq. 12: ``"replace"`` (default): the walked distance replaces the field's L_jg wherever S knows
+  it ("the actual distance"); ``"min"``: ``L_jg = min(S[j], field)`` (the shorter of two walkable
+  lengths); ``"off"``: S is kept but never read (ablation). Updated with the local update (per
+  ant or per iteration).
 * eq. 3/4/11 + STEP 8 "the global pheromone volatility coefficient is determined according to
   formula (3). The pheromone of the path of the best ant is updated according to formula (9), and
   the path of the worst ant is updated according to formula (10)": ``tau <- (1 - rho) tau + sum_k
@@ -58,21 +66,9 @@ silent or contradicts itself, every choice is a parameter):
   (``"so-far"``, default: measured to converge earlier) or the iteration's best (``"iteration"``).
   *choice*: ``tau_min <= tau <= tau_max`` after every update (the text never says how tau stays
   positive); ``tau_min = 0.001`` so punished dead-end edges really fade.
-* Defaults of the parameters the paper does not give (rho 0.3, Psi 5, punishment 1, kappa 0.3,
-  angle floor 1, ranking ``"best"`` with detour scale 10, beta floor 0.25, xi 1.5 within Table 1)
-  come from a random search on complex-30 and simple-20 (see "Measured").
-
-Measured (``companion bench planning --runs 30``, seeds 0-29, means; load 6-10 on 2 cores): the
-paper's ordering ACO > IACO > APF-AC holds for **lost ants** (simple-20: 114 / 8 / 0; complex-30:
-649 / 304 / 255) and for the convergence iteration on simple-20 (15.7 / 2.5 / 2.1), but **not** for
-the convergence iteration on complex-30 (45.3 / 34.8 / 44.4) nor for path length (simple-20: all
-29.80 = A*; complex-30: 53.12 / 51.40 / 54.48) nor for run time (our APF-AC's ant-by-ant walk is
-slower than our ACO's). Why: on complex-30 the field descents from the cells south-west of the first
-concave trap end in it, so eq. 12 with the field's L_jg pulls ants into and the long way around the
-traps; eq. 10 and STEP 7 unlearn it only slowly. ``goal_distance="euclidean"`` gives shorter paths
-(52.6), ``trap_penalty`` fewer lost ants but longer paths; neither is the paper's reading. The
-parameters the paper does not give were searched (about 170 random settings): fewer lost ants and
-earlier convergence than IACO came with longer paths, the shortest paths with more lost ants.
+* Defaults of the parameters the paper does not give were tuned on the generated tuning maps
+  only (:mod:`companion.planning.mapgen`, ``TRAIN_SEEDS``); the search, its seeds and the figures
+  on the disjoint test maps are in docs/planning.md.
 """
 
 from __future__ import annotations
@@ -94,6 +90,7 @@ from companion.planning.colony import (
     Walks,
     build_graph,
     check_common,
+    check_numbers,
     check_walk_memory,
     step_limit,
     edge_amounts,
@@ -103,6 +100,10 @@ from companion.planning.grid import MOVE_COST, MOVES, Cell, GridMap
 from companion.planning.pheromone import (PHEROMONE_STORES, DensePheromone, SparsePheromone, apply_update,
                                           initial_capacity)
 from companion.planning.result import PlanResult
+
+TRAP_TAILS = ("unknown", "straight")
+#: STEP 7 readings, by the code the kernel takes (index = code)
+LEARN_MODES = ("off", "min", "replace")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -122,11 +123,13 @@ class ApfAcParams:
         tau_min, tau_max: pheromone bounds.
         angle_floor: eps of the angle term (STEP 4); large = weak force guidance.
         goal_distance: L_jg from ``"potential"`` (field descent length) or ``"euclidean"`` (STEP 2).
-        trap_penalty: extra L_jg, in units of rows + cols, for a descent that deadlocks (0 = none).
+        trap_tail: L_jg where the descent deadlocks: ``"unknown"`` (until S knows it) or
+            ``"straight"`` (d(m, G) from the local minimum m, through obstacles).
         ranking: eq. 12's distance term ``"printed"`` or ``"best"`` (against the best candidate).
         detour_scale: cells of extra c_ij that halve the ``"best"`` ranking.
         local_update: STEP 6 ``"ant"`` (ant by ant, as the paper says) or ``"iteration"`` (batch).
-        learn_distances: STEP 7's matrix S updates L_jg.
+        learn_distances: STEP 7, how S enters eq. 12: ``"replace"`` the field's L_jg where S knows
+            a walked distance, ``"min"`` of the two, or ``"off"``.
         elite: STEP 8's best ant, ``"iteration"`` or ``"so-far"``.
         apf: gains of the improved potential field (eq. 13-16).
         max_steps: moves per ant before it counts as lost; None = 4 x (rows + cols), as for ACO.
@@ -151,11 +154,11 @@ class ApfAcParams:
     tau_max: float = 20.0
     angle_floor: float = 1.0
     goal_distance: Literal["potential", "euclidean"] = "potential"
-    trap_penalty: float = 0.0
+    trap_tail: Literal["unknown", "straight"] = "unknown"
     ranking: Literal["best", "printed"] = "best"
     detour_scale: float = 10.0
     local_update: Literal["ant", "iteration"] = "ant"
-    learn_distances: bool = True
+    learn_distances: Literal["replace", "min", "off"] = "replace"
     elite: Literal["iteration", "so-far"] = "so-far"
     apf: ApfParams = field(default_factory=lambda: ApfParams(variant="improved"))
     max_steps: int | None = None
@@ -163,19 +166,14 @@ class ApfAcParams:
 
     def __post_init__(self) -> None:
         check_common(self.ants, self.iterations, self.alpha, self.beta, self.rho, self.max_steps, "apf-ac")
-        for name in ("xi", "q", "tau0", "tau_min", "tau_max", "detour_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise PlanningError(f"apf-ac {name} must be a positive number, got {v!r}")
-        for name in ("psi", "punish", "kappa", "angle_floor", "trap_penalty"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise PlanningError(f"apf-ac {name} must be a non-negative number, got {v!r}")
+        check_numbers(self, "apf-ac", positive=("xi", "q", "tau0", "tau_min", "tau_max", "detour_scale"),
+                      non_negative=("psi", "punish", "kappa", "angle_floor"))
         if not 0 <= self.beta_floor <= 1:
             raise PlanningError(f"apf-ac beta_floor must be in [0, 1], got {self.beta_floor!r}")
         for name, allowed in (("decay", ("exponent", "printed")), ("goal_distance", ("potential", "euclidean")),
                               ("ranking", ("best", "printed")), ("local_update", ("ant", "iteration")),
-                              ("elite", ("iteration", "so-far")), ("pheromone", PHEROMONE_STORES)):
+                              ("elite", ("iteration", "so-far")), ("pheromone", PHEROMONE_STORES),
+                              ("trap_tail", TRAP_TAILS), ("learn_distances", LEARN_MODES)):
             if getattr(self, name) not in allowed:
                 raise PlanningError(f"apf-ac {name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         if not self.tau_min < self.tau_max:
@@ -190,19 +188,22 @@ def heuristic_decay(iteration: int, iterations: int, xi: float, floor: float) ->
     return floor + (1.0 - floor) * s
 
 
-def printed_decay(iteration: int, iterations: int) -> float:
-    """Eq. 12's factor as printed, ``exp(N_cmax / N_c - 1)`` (1-based N_c); it cancels in eq. 1."""
-    return math.exp(iterations / iteration - 1.0)
+def iteration_beta(params: ApfAcParams, iteration: int) -> float:
+    """Eq. 1's beta in 1-based ``iteration``: decayed (``decay="exponent"``) or constant (``"printed"``:
+    ``exp(N_cmax / N_c - 1)`` multiplies every candidate of a step alike and cancels in eq. 1)."""
+    if params.decay == "printed":
+        return float(params.beta)
+    return float(params.beta) * heuristic_decay(iteration, params.iterations, params.xi, params.beta_floor)
 
 
-def apf_distance(grid: GridMap, goal: Cell, potential: np.ndarray, trap_penalty: float = 0.0) -> np.ndarray:
+def apf_distance(grid: GridMap, goal: Cell, potential: np.ndarray, trap_tail: str = "unknown") -> np.ndarray:
     """L_jg: length (cells) of the potential-field descent from every cell to the goal.
 
     Each cell's descent step goes to the legal neighbour of lowest potential when that is lower
     (the rule of :func:`companion.planning.apf.plan_apf`, without the visited set since the
     potential strictly falls). Chains are summed by pointer doubling. A descent that ends in a
-    local minimum m != goal (the APF deadlock) gets ``len + d(m, G) + trap_penalty``; blocked
-    cells get ``inf``.
+    local minimum m != goal (the APF deadlock) gets ``inf`` (unknown, ``trap_tail="unknown"``) or
+    ``len + d(m, G)`` (``"straight"``, a line through whatever lies between); blocked cells ``inf``.
     """
     rows, cols = grid.shape
     n = rows * cols
@@ -224,7 +225,8 @@ def apf_distance(grid: GridMap, goal: Cell, potential: np.ndarray, trap_penalty:
     g = int(goal[0]) * cols + int(goal[1])
     er, ec = np.divmod(nxt, cols)
     trapped = nxt != g
-    extra = np.where(trapped, np.hypot(er - goal[0], ec - goal[1]) + trap_penalty, 0.0)
+    tail = np.hypot(er - goal[0], ec - goal[1]) if trap_tail == "straight" else np.inf
+    extra = np.where(trapped, tail, 0.0)
     out = (acc + extra).reshape(rows, cols)
     out[grid.inflated] = np.inf
     return out
@@ -238,7 +240,7 @@ def goal_distance_field(grid: GridMap, goal: Cell, params: ApfAcParams) -> np.nd
         out[grid.inflated] = np.inf
         return out
     pf = potential_field(grid, goal, params.apf)
-    return apf_distance(grid, goal, pf.potential, params.trap_penalty * (grid.rows + grid.cols))
+    return apf_distance(grid, goal, pf.potential, params.trap_tail)
 
 
 def angle_term(grid: GridMap, goal: Cell, params: ApfAcParams, graph: ColonyGraph) -> np.ndarray:
@@ -257,23 +259,6 @@ def angle_term(grid: GridMap, goal: Cell, params: ApfAcParams, graph: ColonyGrap
     a = ((1.0 + cos) / 2.0 + eps) / (1.0 + eps)
     a[~graph.legal] = 0.0
     return a
-
-
-def distance_term(costs: np.ndarray, allowed: np.ndarray, ranking: str, detour_scale: float) -> np.ndarray:
-    """Eq. 12's distance factor for one step: ``costs`` = l_ij + L_jg of the 8 candidates.
-
-    ``"printed"``: ``1 - c_j / sum_{s allowed} c_s``; ``"best"``: ``1 / (1 + (c_j - min c) / scale)``;
-    0 where not allowed; a single allowed candidate gets 1 (the printed form would give 0).
-    """
-    c = np.where(allowed, costs, 0.0)
-    out = np.zeros(8)
-    if allowed.sum() == 1:
-        out[allowed] = 1.0
-    elif ranking == "printed":
-        out[allowed] = 1.0 - c[allowed] / c[allowed].sum()
-    else:
-        out[allowed] = 1.0 / (1.0 + (c[allowed] - c[allowed].min()) / detour_scale)
-    return out
 
 
 def initial_cell_pheromone(grid: GridMap, start: Cell, goal: Cell, params) -> np.ndarray:
@@ -363,41 +348,33 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
                                 initial_capacity(max_steps, n1))
     else:
         store = DensePheromone(initial_pheromone(grid, start, goal, params, graph), not local)
-    s_dist = np.full(n1, np.inf)
-    stamp = np.zeros(n1, dtype=np.int64)
     ranking = 0 if params.ranking == "printed" else 1
+    learn = LEARN_MODES.index(params.learn_distances)
     record = ColonyRecord(graph, "apf-ac", max_steps)
-    moves = np.empty((params.ants, max_steps), dtype=np.int8)
-    cells = np.empty((params.ants, max_steps), dtype=np.int64)
-    steps = np.zeros(params.ants, dtype=np.int64)
-    arrived = np.zeros(params.ants, dtype=bool)
-    lengths = np.zeros(params.ants)
+    problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, angle, l_field, graph.start, graph.goal, graph.done)
+    buf = kernels.AntBuffers(np.empty((params.ants, max_steps), dtype=np.int8),
+                             np.empty((params.ants, max_steps), dtype=np.int64), np.zeros(params.ants, dtype=np.int64),
+                             np.zeros(params.ants, dtype=bool), np.zeros(params.ants), np.zeros(n1, dtype=np.int64),
+                             np.full(n1, np.inf))
     for it in range(1, params.iterations + 1):
-        if params.decay == "exponent":
-            beta_eff = params.beta * heuristic_decay(it, params.iterations, params.xi, params.beta_floor)
-        else:
-            beta_eff = params.beta  # exp(N_cmax/N_c - 1) scales every candidate alike: cancels in eq. 1
+        rule = kernels.ApfAcRule(float(params.alpha), iteration_beta(params, it), ranking, float(params.detour_scale),
+                                 local, learn, float(params.psi), float(params.punish), float(params.tau_min),
+                                 float(params.tau_max), float(params.q))
         uniforms = rng.random((max_steps, params.ants))
-        moves.fill(STOP)
-        cells.fill(graph.done)
+        buf.moves.fill(STOP)
+        buf.cells.fill(graph.done)
         store.clear(not local)
         ant = 0
         while ant < params.ants:
-            ant = kernels.apf_ac_ants(
-                graph.neighbour, MOVE_COST, store.table, store.slot, store.owner, store.used, store.background,
-                store.fill, angle, l_field, s_dist, graph.start, graph.goal, graph.done, uniforms,
-                float(params.alpha), float(beta_eff), ranking, float(params.detour_scale), local,
-                bool(params.learn_distances), float(params.psi), float(params.punish), float(params.tau_min),
-                float(params.tau_max), moves, stamp, store.reward, store.punish, float(params.q), store.deposit,
-                ant, steps, arrived, lengths, cells)
+            ant = kernels.apf_ac_ants(problem, rule, store.arrays(), buf, uniforms, ant)
             if ant < params.ants:
                 store.grow()
-        used = int(steps.max(initial=0))
-        walks = Walks(moves=moves[:, :used].copy(), cells=cells[:, :used].copy(), steps=steps.copy(),
-                      arrived=arrived.copy(), lengths=lengths.copy())
+        used = int(buf.steps.max(initial=0))
+        walks = Walks(moves=buf.moves[:, :used].copy(), cells=buf.cells[:, :used].copy(), steps=buf.steps.copy(),
+                      arrived=buf.arrived.copy(), lengths=buf.lengths.copy())
         record.add(it, walks)
-        if not local and params.learn_distances:
-            learn_distances(s_dist, walks)
+        if not local and learn:
+            learn_distances(buf.s_dist, walks)
         store.update(params, local, elite_edges(walks, record, params))
     if store_stats is not None:
         store_stats.update(store.stats())

@@ -37,6 +37,7 @@ from companion.planning.colony import (
     add_on_edges,
     build_graph,
     check_common,
+    check_numbers,
     step_limit,
     edge_amounts,
     walk_ants,
@@ -86,14 +87,8 @@ class ApfAcGeodesicParams:
 
     def __post_init__(self) -> None:
         check_common(self.ants, self.iterations, self.alpha, self.beta, self.rho, self.max_steps, "apf-ac-geodesic")
-        for name in ("xi", "q", "tau0", "tau_min", "tau_max", "detour_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise PlanningError(f"apf-ac-geodesic {name} must be a positive number, got {v!r}")
-        for name in ("psi", "punish", "kappa", "angle_floor"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise PlanningError(f"apf-ac-geodesic {name} must be a non-negative number, got {v!r}")
+        check_numbers(self, "apf-ac-geodesic", positive=("xi", "q", "tau0", "tau_min", "tau_max", "detour_scale"),
+                      non_negative=("psi", "punish", "kappa", "angle_floor"))
         if not 0 <= self.beta_floor <= 1:
             raise PlanningError(f"apf-ac-geodesic beta_floor must be in [0, 1], got {self.beta_floor!r}")
         if not self.tau_min < self.tau_max:

@@ -345,10 +345,27 @@ def check_common(ants: int, iterations: int, alpha: float, beta: float, rho: flo
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
         raise PlanningError(f"{what} max_steps must be a positive integer, got {max_steps!r}")
     for name, v in (("alpha", alpha), ("beta", beta)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+        if not _number(v) or v < 0:
             raise PlanningError(f"{what} {name} must be a non-negative number, got {v!r}")
-    if not (isinstance(rho, (int, float)) and 0 < rho < 1):
+    if not (_number(rho) and 0 < rho < 1):
         raise PlanningError(f"{what} rho must be in (0, 1), got {rho!r}")
+
+
+def _number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_numbers(params: object, what: str, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = ()) -> None:
+    """Raise :class:`PlanningError` naming the first field of ``params`` in ``positive`` that is not a
+    finite number > 0, or in ``non_negative`` that is not a finite number >= 0 (``what``: the planner)."""
+    for name in positive:
+        v = getattr(params, name)
+        if not _number(v) or v <= 0:
+            raise PlanningError(f"{what} {name} must be a positive number, got {v!r}")
+    for name in non_negative:
+        v = getattr(params, name)
+        if not _number(v) or v < 0:
+            raise PlanningError(f"{what} {name} must be a non-negative number, got {v!r}")
 
 
 def require_reachable(grid: GridMap, start: Cell, goal: Cell) -> None:

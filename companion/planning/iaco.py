@@ -44,6 +44,7 @@ from companion.planning.colony import (
     add_on_edges,
     build_graph,
     check_common,
+    check_numbers,
     step_limit,
     edge_amounts,
     inverse_goal_distance,
@@ -91,14 +92,8 @@ class IacoParams:
 
     def __post_init__(self) -> None:
         check_common(self.ants, self.iterations, self.alpha, self.beta, self.rho, self.max_steps, "iaco")
-        for name in ("q", "tau0", "band_width", "tau_min", "tau_max"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise PlanningError(f"iaco {name} must be a positive number, got {v!r}")
-        for name in ("sigma", "kappa", "gamma", "turn_floor"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise PlanningError(f"iaco {name} must be a non-negative number, got {v!r}")
+        check_numbers(self, "iaco", positive=("q", "tau0", "band_width", "tau_min", "tau_max"),
+                      non_negative=("sigma", "kappa", "gamma", "turn_floor"))
         for name in ("q0_start", "q0_end"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):

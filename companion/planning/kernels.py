@@ -17,6 +17,7 @@ results, slow): the planners then use the numpy walk where there is one.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -134,11 +135,19 @@ def _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, ranking, detour_scal
     allowed s; 1 = measured against the best allowed candidate, ``1 / (1 + (c_j - min c) / scale)``.
     With one allowed candidate the printed form is 0/0-like (1 - 1); it gets 1 (probability 1).
     """
+    # an unknown L_jg (inf: a descent that deadlocked, not yet walked by an ant) counts as the worst
+    # known candidate; when no candidate is known they all rank alike
+    cmax = 0.0
+    for k in range(8):
+        if cand_ok[k] and cand_cost[k] < math.inf and cand_cost[k] > cmax:
+            cmax = cand_cost[k]
     n_ok = 0
     csum = 0.0
     cmin = math.inf
     for k in range(8):
         if cand_ok[k]:
+            if cand_cost[k] == math.inf:
+                cand_cost[k] = cmax
             n_ok += 1
             csum += cand_cost[k]
             if cand_cost[k] < cmin:
@@ -163,25 +172,6 @@ def _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, ranking, detour_scal
 
 
 @njit(cache=True)
-def apf_ac_iteration(neighbour, move_cost, tau, angle, l_field, s_dist, start, goal, done,
-                     uniforms, alpha, beta, ranking, detour_scale, local, learn,
-                     psi, punish, tau_min, tau_max,
-                     moves, stamp, reward_acc, punish_acc, q, deposit):  # pragma: no cover - compiled
-    """One APF-AC iteration on a dense pheromone table ``tau[cells + 1, 8]`` (see :func:`apf_ac_ants`).
-    Returns (steps, arrived, lengths, cells); ``moves`` [ants, T] is filled."""
-    T, ants = uniforms.shape
-    steps = np.zeros(ants, dtype=np.int64)
-    arrived = np.zeros(ants, dtype=np.bool_)
-    lengths = np.zeros(ants)
-    cells = np.full((ants, T), done, dtype=np.int64)
-    no_slot = np.zeros(0, dtype=np.int64)
-    apf_ac_ants(neighbour, move_cost, tau, no_slot, no_slot, no_slot, tau[0], 0.0, angle, l_field, s_dist, start,
-                goal, done, uniforms, alpha, beta, ranking, detour_scale, local, learn, psi, punish, tau_min, tau_max,
-                moves, stamp, reward_acc, punish_acc, q, deposit, 0, steps, arrived, lengths, cells)
-    return steps, arrived, lengths, cells
-
-
-@njit(cache=True)
 def _row(c, slot, owner, used, table, neighbour, background, fill, done):  # pragma: no cover - compiled
     """Row of cell ``c`` in a sparse store (a new row with the background values if it had none)."""
     r = slot[c]
@@ -196,34 +186,57 @@ def _row(c, slot, owner, used, table, neighbour, background, fill, done):  # pra
     return r
 
 
+#: APF-AC's static inputs of one plan (see :func:`apf_ac_ants`): the colony graph's ``neighbour``
+#: table, ``move_cost`` [8] (cells), the STEP 4 ``angle`` term [cells + 1, 8], the field's L_jg
+#: ``l_field`` [cells + 1] (cells; inf = unknown), flat ``start``, ``goal`` and the ``done`` sentinel.
+ApfAcMap = namedtuple("ApfAcMap", "neighbour move_cost angle l_field start goal done")
+#: One iteration's eq. 1/9/10/12 constants: ``ranking`` 0 printed / 1 best, ``local`` STEP 6 ant by
+#: ant, ``learn`` STEP 7 0 off / 1 min / 2 replace.
+ApfAcRule = namedtuple("ApfAcRule", "alpha beta ranking detour_scale local learn psi punish tau_min tau_max q")
+#: A pheromone store's arrays (:mod:`companion.planning.pheromone`): dense when ``slot`` is empty.
+PheromoneArrays = namedtuple("PheromoneArrays", "table slot owner used background fill reward punish deposit")
+#: What the ants write: ``moves``/``cells`` [ants, T], ``steps``/``arrived``/``lengths`` [ants], the
+#: visit ``stamp`` [cells + 1] (scratch) and STEP 7's matrix ``s_dist`` [cells + 1] (cells).
+AntBuffers = namedtuple("AntBuffers", "moves cells steps arrived lengths stamp s_dist")
+
+
+def dense_pheromone(table: np.ndarray, reward: np.ndarray, punish: np.ndarray, deposit: np.ndarray) -> PheromoneArrays:
+    """The arrays of a dense table ``table[cells + 1, 8]`` (accumulators of the same shape)."""
+    no_slot = np.zeros(0, dtype=np.int64)
+    return PheromoneArrays(table, no_slot, no_slot, no_slot, table[0], 0.0, reward, punish, deposit)
+
+
 @njit(cache=True)
-def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill, angle, l_field, s_dist, start,
-                goal, done, uniforms, alpha, beta, ranking, detour_scale, local, learn, psi, punish, tau_min,
-                tau_max, moves, stamp, reward_acc, punish_acc, q, deposit, first_ant, steps, arrived, lengths,
-                cells):  # pragma: no cover - compiled
+def apf_ac_ants(m, rule, ph, buf, uniforms, first_ant):  # pragma: no cover - compiled
     """APF-AC's ants ``first_ant ..`` of one iteration walk one after another (STEP 5), each followed by
     STEP 6/7. Returns the next ant to run: ``ants`` when all ran, less when a sparse store is full.
+    ``m``: :data:`ApfAcMap`, ``rule``: :data:`ApfAcRule`, ``ph``: :data:`PheromoneArrays`, ``buf``:
+    :data:`AntBuffers`; ``uniforms`` [T, ants] the pre-drawn draws.
 
-    Pheromone: dense when ``slot`` is empty (``table[cell, k]``), else sparse: cell c's edges are
+    Pheromone: dense when ``ph.slot`` is empty (``table[cell, k]``), else sparse: cell c's edges are
     ``table[slot[c]]`` when ``slot[c] >= 0``, else the background (``background[j]`` for the edge into
     cell j, ``fill`` for illegal moves); a cell gets a row (``owner[row] = c``, ``used[0]`` rows in
-    use) when an ant's update touches it. The accumulators (``reward_acc``, ``punish_acc``,
-    ``deposit``) are indexed like ``table``. Before each ant a sparse store must have room for one
-    walk; else this returns that ant's index and the caller grows the store and calls again.
+    use) when an ant's update touches it. The accumulators (``reward``, ``punish``, ``deposit``) are
+    indexed like ``table``. Before each ant a sparse store must have room for one walk; else this
+    returns that ant's index and the caller grows the store and calls again.
 
     STEP 5: per step, candidates j are the legal, not yet visited neighbours (tabu list);
-    ``c_j = l_ij + L_jg`` with ``L_jg = S[j]`` where an ant has recorded an actual distance
-    (STEP 7), else the potential-field distance ``l_field[j]``; weights from :func:`_rank_weights`.
+    ``c_j = l_ij + L_jg`` with L_jg from ``l_field[j]``, or STEP 7's ``s_dist[j]`` (an arrived ant's
+    walked distance) where it is known (``learn`` 2) or shorter (``learn`` 1); weights from
+    :func:`_rank_weights`.
     STEP 6 (``local``): right after the ant, its edges get ``+psi / L_k`` (arrived, eq. 9) or
     ``-punish / l_m`` (lost, eq. 10) in the pheromone (clipped to [tau_min, tau_max]) so the next ant
-    sees it; otherwise the amounts are summed into ``reward_acc``/``punish_acc`` for eq. 11.
-    STEP 7 (``learn``): an arrived ant writes, for each cell it passed, its remaining walked length
+    sees it; otherwise the amounts are summed into ``reward``/``punish`` for eq. 11.
+    STEP 7 (``learn`` > 0): an arrived ant writes, for each cell it passed, its remaining walked length
     to the goal into ``s_dist`` (kept when smaller), right after it arrived when ``local``, else
     after the iteration (done by the caller from the returned walks).
     ``deposit`` receives eq. 4's ``q / L_k`` of every arrived ant (added by the caller in eq. 11).
-    Fills ``steps``, ``arrived``, ``lengths`` per ant, ``moves`` and ``cells`` [ants, T].
     """
     T, ants = uniforms.shape
+    neighbour, move_cost, done = m.neighbour, m.move_cost, m.done
+    table, slot = ph.table, ph.slot
+    moves, cells, s_dist, stamp = buf.moves, buf.cells, buf.s_dist, buf.stamp
+    learn = rule.learn
     sparse = slot.shape[0] > 0
     w = np.empty(8)
     cand_cost = np.empty(8)
@@ -232,16 +245,16 @@ def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill
     cand_ok = np.zeros(8, dtype=np.bool_)
     base = stamp.max() + 1
     for a in range(first_ant, ants):
-        if sparse and used[0] + min(T, slot.shape[0] - used[0]) > table.shape[0]:
+        if sparse and ph.used[0] + min(T, slot.shape[0] - ph.used[0]) > table.shape[0]:
             return a
         mark = base + a
-        stamp[start] = mark
+        stamp[m.start] = mark
         stamp[done] = mark
-        cur = start
+        cur = m.start
         n = 0
         length = 0.0
         for t in range(T):
-            if cur == goal:
+            if cur == m.goal:
                 break
             r = slot[cur] if sparse else cur
             for k in range(8):
@@ -249,11 +262,15 @@ def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill
                 ok = nb != done and stamp[nb] != mark
                 cand_ok[k] = ok
                 if ok:
-                    lj = s_dist[nb] if learn and s_dist[nb] < l_field[nb] else l_field[nb]
+                    lj = m.l_field[nb]
+                    sd = s_dist[nb]
+                    if (learn == 2 and sd < math.inf) or (learn == 1 and sd < lj):
+                        lj = sd
                     cand_cost[k] = move_cost[k] + lj
-                    cand_angle[k] = angle[cur, k]
-                    cand_tau[k] = table[r, k] if r >= 0 else background[nb]
-            total = _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, ranking, detour_scale, alpha, beta, w)
+                    cand_angle[k] = m.angle[cur, k]
+                    cand_tau[k] = table[r, k] if r >= 0 else ph.background[nb]
+            total = _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, rule.ranking, rule.detour_scale,
+                                  rule.alpha, rule.beta, w)
             if total <= 0.0:
                 break
             k = _sample(w, uniforms[t, a] * SHRINK * total)
@@ -265,27 +282,27 @@ def apf_ac_ants(neighbour, move_cost, table, slot, owner, used, background, fill
             cur = neighbour[cur, k]
             stamp[cur] = mark
             n += 1
-        steps[a] = n
-        lengths[a] = length
-        got = cur == goal
-        arrived[a] = got
+        buf.steps[a] = n
+        buf.lengths[a] = length
+        got = cur == m.goal
+        buf.arrived[a] = got
         if n == 0:
             continue
-        amount = psi / length if got else -punish / length
+        amount = rule.psi / length if got else -rule.punish / length
         for t in range(n):
             c = cells[a, t]
             k = moves[a, t]
-            r = _row(c, slot, owner, used, table, neighbour, background, fill, done) if sparse else c
+            r = _row(c, slot, ph.owner, ph.used, table, neighbour, ph.background, ph.fill, done) if sparse else c
             if got:
-                deposit[r, k] += q / length
-            if local:
+                ph.deposit[r, k] += rule.q / length
+            if rule.local:
                 v = table[r, k] + amount
-                table[r, k] = min(max(v, tau_min), tau_max)
+                table[r, k] = min(max(v, rule.tau_min), rule.tau_max)
             elif got:
-                reward_acc[r, k] += amount
+                ph.reward[r, k] += amount
             else:
-                punish_acc[r, k] -= amount
-        if got and learn and local:
+                ph.punish[r, k] -= amount
+        if got and learn > 0 and rule.local:
             rest = 0.0
             for t in range(n - 1, -1, -1):
                 rest += move_cost[moves[a, t]]
@@ -308,13 +325,15 @@ def warm_up() -> None:
     for used in (4, 2):  # whole walk tables, and the first columns (ACO's deposit: non-contiguous views)
         edge_sum(np.zeros((2, 4), dtype=np.int64)[:, :used], np.zeros((2, 4), dtype=np.int8)[:, :used],
                  np.zeros(2, dtype=np.int64), np.ones(2), np.zeros((5, 8)))
-    apf_ac_iteration(nb, np.ones(8), wt.copy(), wt, np.zeros(5), np.full(5, np.inf), 0, 1, 4, u,
-                     1.0, 8.0, 1, 3.0, True, True, 1.0, 1.0, 0.05, 20.0,
-                     np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
-                     np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)))
-    slot = np.full(5, -1, dtype=np.int64)
-    apf_ac_ants(nb, np.ones(8), np.zeros((5, 8)), slot, np.zeros(5, dtype=np.int64), np.zeros(1, dtype=np.int64),
-                np.ones(5), 1.0, wt, np.zeros(5), np.full(5, np.inf), 0, 1, 4, u, 1.0, 8.0, 1, 3.0, True, True, 1.0,
-                1.0, 0.05, 20.0, np.full((2, 4), STOP, dtype=np.int8), np.zeros(5, dtype=np.int64),
-                np.zeros((5, 8)), np.zeros((5, 8)), 1.0, np.zeros((5, 8)), np.int64(0), np.zeros(2, dtype=np.int64),
-                np.zeros(2, dtype=np.bool_), np.zeros(2), np.full((2, 4), 4, dtype=np.int64))
+    for sparse in (False, True):
+        table = np.ones((5, 8))
+        acc = np.zeros((5, 8))
+        ph = dense_pheromone(table, acc, acc, acc)
+        if sparse:
+            ph = PheromoneArrays(table, np.full(5, -1, dtype=np.int64), np.zeros(5, dtype=np.int64),
+                                 np.zeros(1, dtype=np.int64), np.ones(5), 1.0, acc, acc, acc)
+        apf_ac_ants(ApfAcMap(nb, np.ones(8), wt, np.zeros(5), 0, 1, 4),
+                    ApfAcRule(1.0, 8.0, 1, 3.0, True, 2, 1.0, 1.0, 0.05, 20.0, 1.0), ph,
+                    AntBuffers(np.full((2, 4), STOP, dtype=np.int8), np.full((2, 4), 4, dtype=np.int64),
+                               np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_), np.zeros(2),
+                               np.zeros(5, dtype=np.int64), np.full(5, np.inf)), u, 0)

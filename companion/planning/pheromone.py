@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from companion.planning.kernels import PheromoneArrays, dense_pheromone
+
 PHEROMONE_STORES = ("dense", "sparse")
 
 
@@ -65,6 +67,10 @@ class DensePheromone:
 
     def rows(self, cells: np.ndarray) -> np.ndarray:
         return cells
+
+    def arrays(self) -> "PheromoneArrays":
+        """The arrays the compiled walk reads and writes (:data:`companion.planning.kernels.PheromoneArrays`)."""
+        return dense_pheromone(self.table, self.reward, self.punish, self.deposit)
 
     def grow(self) -> None:  # pragma: no cover - a dense table is never full
         raise AssertionError("a dense pheromone table cannot be full")
@@ -141,6 +147,11 @@ class SparsePheromone:
 
     def rows(self, cells: np.ndarray) -> np.ndarray:
         return self.slot[cells]
+
+    def arrays(self) -> "PheromoneArrays":
+        """The arrays the compiled walk reads and writes (they change when the store grows)."""
+        return PheromoneArrays(self.table, self.slot, self.owner, self.used, self.background, self.fill,
+                               self.reward, self.punish, self.deposit)
 
     def ensure(self, cells: np.ndarray) -> None:
         """Rows (with their background values) for every cell of ``cells`` that has none."""

@@ -174,13 +174,41 @@ def plan(grid: GridMap, start: Cell, goal: Cell, algorithm: str, *, seed: int | 
         return func(grid, start, goal)
     if algorithm == "apf":
         return func(grid, start, goal, built)
+    load_s, ready_compile_s = kernels_ready()
     with _compile_timer() as compiled:
         result = func(grid, start, goal, built, np.random.default_rng(seed))
-    compile_s = compiled.duration if compiled is not None and compiled.done else 0.0
-    if compile_s <= 0.0:
+    run_compile_s = compiled.duration if compiled is not None and compiled.done else 0.0
+    if load_s <= 0.0 and ready_compile_s + run_compile_s <= 0.0:
         return result
-    # A first run on a cold kernel cache: the compile is not the algorithm's run time.
-    return dataclasses.replace(result, runtime_s=max(0.0, result.runtime_s - compile_s), compile_s=compile_s)
+    # The kernels' loading and compiling are not the algorithm's run time.
+    return dataclasses.replace(result, runtime_s=max(0.0, result.runtime_s - run_compile_s),
+                               compile_s=ready_compile_s + run_compile_s, load_s=load_s)
+
+
+_KERNELS_READY = False
+
+
+def kernels_ready() -> tuple[float, float]:
+    """Get the compiled ant kernels ready once per process: ``(load_s, compile_s)``, seconds spent
+    loading them from numba's on-disk cache and compiling them (a cold cache); ``(0, 0)`` once done
+    or without numba. Called before an ant planner's clock starts, so its ``runtime_s`` is the
+    algorithm's alone."""
+    global _KERNELS_READY
+    if _KERNELS_READY:
+        return 0.0, 0.0
+    import time
+
+    from companion.planning import kernels
+
+    _KERNELS_READY = True
+    if not kernels.AVAILABLE:
+        return 0.0, 0.0
+    t0 = time.perf_counter()
+    with _compile_timer() as compiled:
+        kernels.warm_up()
+    total = time.perf_counter() - t0
+    compile_s = compiled.duration if compiled is not None and compiled.done else 0.0
+    return max(0.0, total - compile_s), compile_s
 
 
 def _compile_timer() -> contextlib.AbstractContextManager:

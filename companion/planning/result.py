@@ -27,6 +27,8 @@ class PlanResult:
             ``compile_s``.
         compile_s: seconds of the call numba spent compiling the planner's kernels: a first run on a
             cold kernel cache (a fresh install); 0 once they are compiled or cached.
+        load_s: seconds of the call spent loading the compiled kernels from numba's on-disk cache
+            (the first ant planner run of a process); not in ``runtime_s``.
         success: True when ``path`` reaches the goal.
         lost_ants: ant planners: ants that died in a dead end over the whole run.
         convergence_iteration: 1-based iteration where the best length last improved (ant planners).
@@ -58,6 +60,7 @@ class PlanResult:
     min_hull_gap_m: float | None = None
     close_passes: tuple[dict[str, Any], ...] = ()
     compile_s: float = 0.0
+    load_s: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON-able dict; infinite lengths become ``None`` (JSON has no infinity)."""
@@ -68,6 +71,7 @@ class PlanResult:
             "length": _json_float(self.length),
             "runtime_s": float(self.runtime_s),
             "compile_s": float(self.compile_s),
+            "load_s": float(self.load_s),
             "lost_ants": int(self.lost_ants),
             "convergence_iteration": self.convergence_iteration,
             "best_length_per_iteration": [_json_float(x) for x in self.best_length_per_iteration],
@@ -81,8 +85,9 @@ class PlanResult:
         }
 
     def runtime_text(self) -> str:
-        """``"0.312 s"``, plus the first run's kernel compile when there was one."""
-        return f"{self.runtime_s:.3f} s{compile_note(self.compile_s)}"
+        """``"0.312 s"``, plus the first run's kernel compile and loading when there were any."""
+        load = f" (+{self.load_s:.2f} s loading the compiled kernels: first run only)" if self.load_s >= 0.005 else ""
+        return f"{self.runtime_s:.3f} s{compile_note(self.compile_s)}{load}"
 
 
 def compile_note(compile_s: float | None) -> str:

@@ -73,21 +73,13 @@ CLAIM_METRICS = (("lost ants", "lost_ants", "lost_ants"), ("iteration", "converg
                  ("path length", "length", "path_length"), ("time", "runtime_s", "time_step_consuming"))
 #: why the literal APF-AC falls short where it does (from the ablation and the per-map rows)
 SHORTFALL = (
-    "Why: eq. 12's L_jg is the improved field's descent length. On complex-30 the descents from the"
-    " cells south-west of the first concave trap end in that trap, and L_jg rates them by descent length"
-    " plus the straight distance from the trap to the goal, so the heuristic pulls ants into the traps"
-    " and along the long way round them; eq. 10's punishment and STEP 7's matrix S unlearn it only"
-    " slowly (compare the ablation rows 'L_jg Euclidean' and 'trap penalty': the first gives shorter"
-    " paths, the second fewer lost ants but longer paths; neither is the paper's reading). The ant-by-ant"
-    " STEP 6 and the per-step eq. 12 ranking also cost run time that our ACO's static weight table does"
-    " not pay, so APF-AC is slower than our ACO here; the paper's times are MATLAB's. On simple-20 every"
-    " planner ends on the A* length, so the length ordering cannot be strict there. Tuning stayed inside"
-    " Table 1 (alpha 1, beta 8, xi 1.2-1.5, 40 ants, 100 iterations) and gave no ant information the"
-    " others lack; the parameters the paper does not give (rho, Psi, punishment, kappa, angle floor,"
-    " ranking scale, tau bounds, elite) were randomly searched, about 170 settings (seeds 0-2 on both"
-    " maps, then seeds 0-7 on complex-30): settings"
-    " with fewer lost ants and earlier convergence than IACO had longer paths, and the shortest paths"
-    " came with more lost ants and later convergence."
+    "Why: on simple-20 every planner ends on the A* length, so the length ordering cannot be strict there."
+    " On complex-30 eq. 12's L_jg is the improved field's descent length; where the descent deadlocks it"
+    " is unknown until STEP 7's matrix S holds a walked distance, so the early ants wander round the"
+    " concave traps guided by the pheromone and the angle term alone. The ant-by-ant STEP 6 and the"
+    " per-step eq. 12 ranking also cost run time that our ACO's static weight table does not pay; the"
+    " paper's times are MATLAB's. Parameters were tuned on the generated tuning set only"
+    " (docs/planning.md), never on these maps."
 )
 
 #: APF-AC ingredients switched off one at a time (the ablation table)
@@ -96,15 +88,16 @@ ABLATION: dict[str, dict[str, Any]] = {
     "no STEP 3 initial pheromone (kappa 0)": {"kappa": 0.0},
     "no STEP 4 angle term (a = 1)": {"angle_floor": 1e9},
     "no eq. 9/10 reward/punishment": {"psi": 0.0, "punish": 0.0},
-    "no STEP 7 matrix S": {"learn_distances": False},
+    "STEP 7 off (S never read)": {"learn_distances": "off"},
+    "STEP 7 min(S, field)": {"learn_distances": "min"},
     "no decay (eq. 12 as printed)": {"decay": "printed"},
     "STEP 6 batch per iteration": {"local_update": "iteration"},
     f"eq. 12 ranking {OTHER_RANKING}": {"ranking": OTHER_RANKING},
     "L_jg Euclidean (STEP 2 only)": {"goal_distance": "euclidean"},
-    "trap penalty 1 (not in the paper)": {"trap_penalty": 1.0},
+    "L_jg straight tail through walls": {"trap_tail": "straight"},
 }
-
-
+#: the planners of the generated-set table (ACO and IACO are the paper's baselines)
+SET_PLANNERS = ("aco", "iaco", "apf-ac")
 @dataclass(frozen=True)
 class Case:
     name: str
@@ -292,7 +285,10 @@ def claims(rows: dict[str, Any]) -> dict[str, Any]:
         return out
     for label, key, _ in CLAIM_METRICS:
         m = {n: rows[n][key]["mean"] for n in ("aco", "iaco", "apf-ac")}
-        ordered = None if None in m.values() else bool(m["aco"] > m["iaco"] > m["apf-ac"])
+        if m["apf-ac"] is None and rows["apf-ac"]["success_rate"] == 0.0 and key != "lost_ants":
+            ordered: bool | None = False  # APF-AC failed outright: the ordering does not hold
+        else:
+            ordered = None if None in m.values() else bool(m["aco"] > m["iaco"] > m["apf-ac"])
         out[label] = {"vs_aco_pct": _rel(m["apf-ac"], m["aco"]), "vs_iaco_pct": _rel(m["apf-ac"], m["iaco"]),
                       "aco_gt_iaco_gt_apfac": ordered}
     return out
@@ -340,7 +336,7 @@ def markdown(report: dict[str, Any], paper: dict[str, Any] | None) -> str:
         "",
         f"Load at start: {report.get('load', '?')} (`uptime`, 2 cores shared). Runs per ant planner and map: "
         f"{report['runs']} (seeds 0..{report['runs'] - 1}; MovingAI maps: the first {report['movingai_runs']});"
-        " 40 ants x 100 iterations, alpha 1, beta 8, xi 1.3 (paper Table 1), step limit 4 x (rows + cols) for every"
+        f" 40 ants x 100 iterations, alpha 1, beta 8, xi {ApfAcParams().xi:g} (paper Table 1), step limit 4 x (rows + cols) for every"
         " ant planner. Lengths in cells (diagonal = sqrt 2), no corner cutting. Convergence iteration and length"
         " are over successful runs; lost ants are totals per run.",
         "",
@@ -353,6 +349,10 @@ def markdown(report: dict[str, Any], paper: dict[str, Any] | None) -> str:
         " (not ours; absolute values are not comparable cell for cell) with MATLAB 2020a on an i5-3230M.",
         "",
     ]
+    for data in report.get("sets", {}).values():
+        lines += _set_markdown(data)
+    if report.get("set_ablation"):
+        lines += _set_ablation_markdown(report["set_ablation"])
     for case, data in report["maps"].items():
         ref = f", scenario optimum {data['reference_optimum']:.4f}" if data.get("reference_optimum") else ""
         lines += [f"## {case} ({data['shape'][0]}x{data['shape'][1]}, {data['runs']} runs, start "
@@ -581,13 +581,153 @@ def run_ablation(cases: list[Case], runs: int, progress: Progress) -> dict[str, 
     return {"runs": runs, "maps": [c.name for c in cases], "rows": rows}
 
 
+def set_cases(name: str, count: int | None) -> list[Case]:
+    """The first ``count`` generated maps of set ``name`` (:func:`companion.planning.mapgen.map_set`)."""
+    from companion.planning.mapgen import map_set
+
+    return [Case(m.name, m.grid, m.start, m.goal, m.optimum) for m in map_set(name, count)]
+
+
+def run_figures(r: PlanResult, case: Case) -> dict[str, float | None]:
+    """One run's figures for the set tables (None where a failed run has none)."""
+    ok = r.success
+    return {"lost_ants": float(r.lost_ants),
+            "convergence_iteration": float(r.convergence_iteration) if ok and r.convergence_iteration else None,
+            "gap_pct": max((r.length / case.optimum - 1.0) * 100.0, 0.0) if ok else None,
+            "length": float(r.length) if ok else None, "runtime_s": float(r.runtime_s), "success": float(ok)}
+
+
+def _mean(values: list[float | None]) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def paired_p(a: list[float | None], b: list[float | None]) -> float | None:
+    """Two-sided Wilcoxon signed-rank p-value of per-map means ``a`` against ``b`` (maps where both
+    have a value); 1.0 when every difference is zero, None with fewer than 2 pairs."""
+    from scipy.stats import wilcoxon
+
+    pairs = [(x, y) for x, y in zip(a, b) if x is not None and y is not None]
+    if len(pairs) < 2:
+        return None
+    d = np.array([x - y for x, y in pairs])
+    if not np.any(d != 0):
+        return 1.0
+    return float(wilcoxon(d).pvalue)
+
+
+def run_set(name: str, cases: list[Case], planners: dict[str, Planner], runs: int,
+            progress: Progress | None) -> dict[str, Any]:
+    """Every planner on every map of a generated set over seeds ``0 .. runs-1``: means and standard
+    deviations over all runs, per-map means, paired tests of APF-AC against each other planner, goals."""
+    runs_of: dict[str, list[list[dict[str, float | None]]]] = {p: [] for p in planners}
+    for case in cases:
+        for pname, func in planners.items():
+            runs_of[pname].append([run_figures(r, case) for r in run_seeds(case, pname, func, runs, progress)])
+    keys = ("lost_ants", "convergence_iteration", "gap_pct", "length", "runtime_s", "success")
+    rows: dict[str, Any] = {}
+    per_map: dict[str, dict[str, list[float | None]]] = {}
+    for pname, maps in runs_of.items():
+        flat = [f for m in maps for f in m]
+        rows[pname] = {k: _stats([f[k] for f in flat if f[k] is not None]) for k in keys}
+        per_map[pname] = {k: [_mean([f[k] for f in m]) for m in maps] for k in keys}
+    out: dict[str, Any] = {"set": name, "maps": [c.name for c in cases], "runs": runs, "planners": rows,
+                           "per_map": per_map}
+    if "apf-ac" in planners:
+        out["paired_p"] = {other: {k: paired_p(per_map["apf-ac"][k], per_map[other][k]) for k in keys}
+                           for other in planners if other != "apf-ac"}
+        out["goals"] = set_goals(per_map, out["paired_p"])
+    return out
+
+
+def set_goals(per_map: dict[str, dict[str, list[float | None]]], p: dict[str, dict[str, float | None]]) -> list[dict]:
+    """Issue 20's goals for the faithful APF-AC on a set: figure, reference, met, paired p-value."""
+    goals: list[dict[str, Any]] = []
+    a = per_map["apf-ac"]
+    if "aco" in per_map:
+        for label, key in (("lost ants <= ACO", "lost_ants"), ("convergence iteration <= ACO", "convergence_iteration"),
+                           ("gap to A* (path length) <= ACO", "gap_pct")):
+            ours, ref = _mean(a[key]), _mean(per_map["aco"][key])
+            goals.append({"goal": label, "apf_ac": ours, "reference": ref,
+                          "met": ours is not None and ref is not None and ours <= ref, "p": p["aco"][key]})
+        ratio = _mean(a["runtime_s"]) / max(_mean(per_map["aco"]["runtime_s"]) or 0.0, 1e-12)
+        goals.append({"goal": "time <= 2 x ACO (same ants, iterations)", "apf_ac": ratio, "reference": 2.0,
+                      "met": ratio <= 2.0, "p": p["aco"]["runtime_s"]})
+    if "iaco" in per_map:
+        rel = [(x / y - 1.0) * 100.0 for x, y in zip(a["length"], per_map["iaco"]["length"])
+               if x is not None and y is not None]
+        ours = float(np.mean(rel)) if rel else None
+        goals.append({"goal": "length within 1 % of IACO (mean % over IACO)", "apf_ac": ours, "reference": 1.0,
+                      "met": ours is not None and ours <= 1.0, "p": p["iaco"]["length"]})
+    gap = _mean(a["gap_pct"])
+    goals.append({"goal": "mean gap to A* <= 5 %", "apf_ac": gap, "reference": 5.0,
+                  "met": gap is not None and gap <= 5.0, "p": None})
+    return goals
+
+
+def run_set_ablation(cases: list[Case], runs: int, progress: Progress | None) -> dict[str, Any]:
+    """APF-AC with one reading changed at a time on ``cases`` (the first maps of the set)."""
+    planners = {variant: (lambda g, s, e, rng, p=replace(ApfAcParams(), **kw): plan_apf_ac(g, s, e, p, rng))
+                for variant, kw in ABLATION.items()}
+    res = run_set("ablation", cases, planners, runs, progress)
+    base = res["per_map"]["default"]
+    res["paired_p_vs_default"] = {v: {k: paired_p(res["per_map"][v][k], base[k]) for k in ("lost_ants", "gap_pct")}
+                                  for v in planners if v != "default"}
+    return res
+
+
+def _set_markdown(data: dict[str, Any]) -> list[str]:
+    name = data["set"]
+    lines = [f"## Generated {name} set ({len(data['maps'])} maps, seeds 0..{data['runs'] - 1} each)", "",
+             "Mean ± std over every (map, seed) run; convergence and gap over successful runs. p: two-sided"
+             " Wilcoxon signed-rank test of APF-AC's per-map means against that planner's (paired by map).", "",
+             "| planner | lost ants | convergence it. | gap to A* % | success | time s | p lost | p it. | p gap | p time |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for pname, row in data["planners"].items():
+        pp = data.get("paired_p", {}).get(pname, {})
+        ps = " | ".join(_p(pp.get(k)) for k in ("lost_ants", "convergence_iteration", "gap_pct", "runtime_s"))
+        lines.append(f"| {pname} | {_fmt(row['lost_ants'], 0)} | {_fmt(row['convergence_iteration'])} | "
+                     f"{_fmt(row['gap_pct'], 2)} | {_fmt_pct(row['success'])} | {_fmt(row['runtime_s'], 3)} | {ps} |")
+    lines.append("")
+    if data.get("goals"):
+        lines += ["| goal (faithful APF-AC) | APF-AC | reference | met | p |", "|---|---|---|---|---|"]
+        for g in data["goals"]:
+            lines.append(f"| {g['goal']} | {_num(g['apf_ac'])} | {_num(g['reference'])} | "
+                         f"{'met' if g['met'] else '**unmet**'} | {_p(g['p'])} |")
+        lines.append("")
+    return lines
+
+
+def _p(x: float | None) -> str:
+    return "-" if x is None else (f"{x:.2g}" if x >= 1e-4 else "<1e-4")
+
+
+def _fmt_pct(s: dict[str, float | None]) -> str:
+    return "-" if s["mean"] is None else f"{s['mean'] * 100:.0f} %"
+
+
+def _set_ablation_markdown(abl: dict[str, Any]) -> list[str]:
+    lines = [f"## Ablation on the {abl.get('of', 'test')} set: APF-AC with one reading changed "
+             f"({len(abl['maps'])} maps x {abl['runs']} seeds)", "",
+             "p: Wilcoxon signed-rank against the default, per-map means.", "",
+             "| variant | lost ants | convergence it. | gap to A* % | success | time s | p lost | p gap |",
+             "|---|---|---|---|---|---|---|---|"]
+    for v, row in abl["planners"].items():
+        pp = abl["paired_p_vs_default"].get(v, {})
+        lines.append(f"| {v} | {_fmt(row['lost_ants'], 0)} | {_fmt(row['convergence_iteration'])} | "
+                     f"{_fmt(row['gap_pct'], 2)} | {_fmt_pct(row['success'])} | {_fmt(row['runtime_s'], 3)} | "
+                     f"{_p(pp.get('lost_ants'))} | {_p(pp.get('gap_pct'))} |")
+    lines.append("")
+    return lines
+
+
 def _public(report: dict[str, Any]) -> dict[str, Any]:
     return {k: ({n: {kk: vv for kk, vv in d.items() if not kk.startswith("_")} for n, d in v.items()}
                 if k == "maps" else v) for k, v in report.items()}
 
 
 def run(args: argparse.Namespace) -> int:
-    for name in ("runs", "movingai_runs", "speed_seeds"):
+    for name in ("runs", "movingai_runs", "speed_seeds", "set_runs", "set_maps", "ablation_maps"):
         if getattr(args, name) < 1:
             raise CompanionError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
     if args.ablation_runs < 0:
@@ -603,13 +743,22 @@ def run(args: argparse.Namespace) -> int:
     kernels.warm_up()  # compile (or load) the kernels before anything is timed
     plan_for = {c.name: list(PLANNERS) for c in cases}
     runs_for = {c.name: args.runs if c.reference is None else min(args.runs, args.movingai_runs) for c in cases}
-    abl_cases = [c for c in cases if c.name in PAPER_TABLE] if args.ablation_runs else []
+    set_name = args.set if args.set is not None else (None if args.maps else "test")
+    set_list = set_cases(set_name, args.set_maps) if set_name not in (None, "none") else []
+    abl_set = set_list[:args.ablation_maps] if args.ablation_runs else []
+    abl_cases = [c for c in cases if c.name in PAPER_TABLE] if args.ablation_runs and not set_list else []
     progress = Progress(sum(len(plan_for[c.name]) * runs_for[c.name] for c in cases)
-                        + len(ABLATION) * len(abl_cases) * args.ablation_runs)
+                        + len(set_list) * len(SET_PLANNERS) * args.set_runs
+                        + len(ABLATION) * (len(abl_cases) + len(abl_set)) * args.ablation_runs)
     report: dict[str, Any] = {"runs": args.runs, "movingai_runs": min(args.runs, args.movingai_runs),
-                              "load": _load(), "maps": {}, "extra": {}}
+                              "load": _load(), "maps": {}, "sets": {}, "extra": {}}
     from companion.planning.plot import plot_convergence, plot_paths
 
+    if set_list:
+        report["sets"][set_name] = run_set(set_name, set_list, {p: PLANNERS[p] for p in SET_PLANNERS},
+                                           args.set_runs, progress)
+        if abl_set:
+            report["set_ablation"] = dict(run_set_ablation(abl_set, args.ablation_runs, progress), of=set_name)
     for case in cases:
         data = run_case(case, runs_for[case.name], plan_for[case.name], progress)
         report["maps"][case.name] = data
@@ -644,14 +793,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--runs", type=int, default=30, help="seeds per ant planner and map (default 30)")
     parser.add_argument("--movingai-runs", type=int, default=10,
                         help="at most this many seeds on each MovingAI map (default 10)")
-    parser.add_argument("--ablation-runs", type=int, default=10,
-                        help="seeds per APF-AC ablation variant on simple-20/complex-30 (default 10; 0 = none)")
+    parser.add_argument("--ablation-runs", type=int, default=3,
+                        help="seeds per APF-AC ablation variant and map: on the set's first --ablation-maps maps, "
+                        "else on simple-20/complex-30 (default 3; 0 = none)")
     parser.add_argument("--speed-seeds", type=int, default=3,
                         help="seeds for the python-motion-planning speed comparison (default 3)")
     parser.add_argument("--out", default="out/bench-planning", help="output folder (default out/bench-planning)")
     parser.add_argument("--maps", nargs="+", metavar="NAME",
                         help="only these maps (simple-20, complex-30, grid20-classic, MovingAI map names, "
                         "or mission files)")
+    parser.add_argument("--set", choices=("train", "test", "none"),
+                        help="generated map set to run (companion.planning.mapgen; default: test, none with --maps)")
+    parser.add_argument("--set-maps", type=int, default=50, help="maps of the set (default 50)")
+    parser.add_argument("--set-runs", type=int, default=10, help="seeds per planner and set map (default 10)")
+    parser.add_argument("--ablation-maps", type=int, default=20,
+                        help="first maps of the set for the APF-AC ablation (default 20)")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object instead of the tables")
     parser.add_argument("--skip-extra", action="store_true",
                         help="skip the python-motion-planning comparison and the Berlin_1_256 run")
