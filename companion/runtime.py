@@ -12,7 +12,9 @@ autopilot link watchdog, stream requests, the log's parameter download
         guided: GUIDED, arm, SET_POSITION_TARGET_LOCAL_NED look-ahead stream until at the goal
         adrc:   MANUAL, arm, ADRC on yaw/depth/roll/pitch + LOS surge/sway as RC_CHANNELS_OVERRIDE
 
-The GCS always wins: a mode change by a ground station stops the executor at once;
+The GCS always wins: a mode the executor did not ask for, as the autopilot's HEARTBEAT reports it,
+stops the executor (a ground station's mode request only makes the companion ask for that
+HEARTBEAT at once; the request itself may be aimed elsewhere, refused or forged);
 MAV_CMD_USER_2 (to component 191) aborts and holds position (POSHOLD, else GUIDED hold).
 
 Frames: the mission's local NED frame (metres from the map's south-west corner at the surface) is
@@ -38,7 +40,7 @@ from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
 from companion.executors.base import (BASE_STREAMS_HZ, GCS_TOOK_CONTROL, LINK_LOSS_ACTIONS, Executor,
                                      ExecutorSettings)
 from companion.executors.hold import HoldExecutor
-from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
+from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
 from companion.mavlink.link import Link, Peer, mavlink
 from companion.mavlink.param_fetch import ParamFetch, param_name
@@ -53,6 +55,8 @@ EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
+#: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
+MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
 #: Record the link counters this often (companion clock, s): a killed companion's log still has them.
 COUNTERS_PERIOD_S = 1.0
@@ -226,6 +230,7 @@ class Companion:
         self._streams_hz: dict[int, float] = dict(STREAMS_HZ)
         self._streams_sent_s: float | None = None
         self._hb_refused = False
+        self._mode_probe_s = -math.inf
         self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
         self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
@@ -292,13 +297,23 @@ class Companion:
             return
         if is_gcs_heartbeat(msg) and hasattr(ex, "on_gcs_heartbeat"):
             ex.on_gcs_heartbeat(msg.get_srcSystem(), now)
-        is_mode_cmd = mtype in ("COMMAND_LONG", "COMMAND_INT") and msg.command == mavlink.MAV_CMD_DO_SET_MODE
-        if mtype == "SET_MODE" or is_mode_cmd:
-            # Stop before the autopilot even switched: nothing more of ours may reach it.
-            self.log(f"ground station {msg.get_srcSystem()} changed the mode: stopping, the GCS has control",
-                     level="warning")
-            ex.stop(GCS_TOOK_CONTROL)
-            self._finish_executor()
+        if mtype == "SET_MODE" or (mtype in ("COMMAND_LONG", "COMMAND_INT")
+                                   and msg.command == mavlink.MAV_CMD_DO_SET_MODE):
+            self._mode_requested(msg, now)
+
+    def _mode_requested(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        """A ground station asked our autopilot for a mode: ask the autopilot for its HEARTBEAT now.
+
+        The request itself stops nothing (it may be aimed at another system, come from anyone, or be
+        refused): the mode the autopilot reports decides (the executor stops when its HEARTBEAT shows
+        a mode it did not ask for). Asking at once spares waiting up to a second for the 1 Hz one.
+        """
+        st = self.state
+        if st.sysid is None or target_of(msg)[0] != st.sysid or now - self._mode_probe_s < MODE_PROBE_MIN_S:
+            return
+        self._mode_probe_s = now
+        self.send(mavlink.MAVLink_command_long_message(st.sysid, st.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                       mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
 
     def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us
@@ -308,12 +323,9 @@ class Companion:
             if not is_autopilot_heartbeat(msg):
                 return
             if st.sysid is None:
+                # Heard on the autopilot link: this is the vehicle, whatever a GCS-side frame said
+                # about its system id (the heartbeat check in tick() keeps us from masking a GCS).
                 sysid = msg.get_srcSystem()
-                try:
-                    check_own_sysid(sysid, self.router.gcs_sysids)
-                except LinkError as exc:
-                    self.log(f"not adopting autopilot system id {sysid}: {exc}", level="error")
-                    return
                 st.sysid, st.compid = sysid, msg.get_srcComponent()
                 self.router.set_sysid(sysid)
             if msg.get_srcSystem() != st.sysid:
@@ -596,6 +608,10 @@ class Companion:
                     self.log(f"not sending HEARTBEAT: system id {self.router.sysid} is used by a ground station",
                              level="error")
             else:
+                if self._hb_refused:
+                    self._hb_refused = False
+                    self.log(f"sending HEARTBEAT again: no ground station heartbeats as system {self.router.sysid}",
+                             level="warning")
                 self.router.send_own(companion_heartbeat(), to="both")
         if self.monitor.check(now) == "lost":
             ex = self.executor

@@ -312,6 +312,27 @@ def test_gcs_mode_change_stops_the_companion_at_once(execute, speedup, counter):
         proc.stop()
 
 
+def test_a_mode_request_for_another_system_does_not_stop_the_mission(emulator):
+    """SET_MODE and DO_SET_MODE aimed at system 77 (which does not exist) leave the mission flying:
+    the autopilot's HEARTBEAT, not someone's request, says who has control."""
+    listen = free_udp_port()
+    run = Running(_config(emulator.port, mission=MISSION, execute="guided", gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    gcs = Gcs(listen, 255)
+    try:
+        assert run.wait_for(lambda: run.companion.setpoints_sent > 20, 30)
+        gcs.recv("HEARTBEAT", 5)
+        gcs.send(gcs.conn.mav.set_mode_send, 77, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES["ALT_HOLD"])
+        gcs.send(gcs.conn.mav.command_long_send, 77, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                 MODES["ALT_HOLD"], 0, 0, 0, 0, 0)
+        before = run.companion.setpoints_sent
+        time.sleep(1.0)  # 20 s of vehicle time: about 20 autopilot heartbeats
+        assert run.companion.reports == [], run.companion.reports[0].reason
+        assert run.companion.setpoints_sent > before
+    finally:
+        run.stop()
+        gcs.close()
+
+
 @pytest.fixture
 def slow_emulator():
     """ADRC runs on the vehicle's 50 Hz telemetry: 5x keeps the companion's wall-clock load sane."""

@@ -233,15 +233,22 @@ def test_own_heartbeat_uses_vehicle_sysid_and_component_191(rig):
     assert hb.get_srcSystem() == 1 and hb.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
 
 
-def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
+def _companion_thread(master_port: int, listen: int):
+    """A companion (master udpout to ``master_port``, one ``udpin`` GCS port) running in a thread,
+    and its log lines."""
     from companion.runtime import Companion, CompanionConfig
 
-    listen = free_udp_port()
     lines: list[str] = []
-    c = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{free_udp_port()}", gcs=(), sysid=1,
+    c = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{master_port}", gcs=(), sysid=1,
                                   gcs_listen=(f"udpin:127.0.0.1:{listen}",)), log=lines.append)
     t = threading.Thread(target=c.run, daemon=True)
     t.start()
+    return c, t, lines
+
+
+def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
+    listen = free_udp_port()
+    c, t, lines = _companion_thread(free_udp_port(), listen)
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=1, source_component=190)
     try:
         gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -256,3 +263,60 @@ def test_companion_stops_heartbeating_when_a_gcs_uses_its_system_id():
         c.stop()
         t.join(5)
         gcs.close()
+
+
+def _frame(msg, sysid: int, compid: int) -> bytes:
+    return bytes(msg.pack(mavlink.MAVLink(None, sysid, compid)))
+
+
+def test_a_udpout_link_takes_datagrams_from_its_peer_only():
+    """A forged frame from another address (127.0.0.2) to a ``udpout`` socket is never read."""
+    import socket
+
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    forger.bind(("127.0.0.2", 0))
+    link = Link("master", f"udpout:127.0.0.1:{peer.getsockname()[1]}")
+    try:
+        link.send(_frame(companion_heartbeat(), 1, 191))  # binds the socket (pymavlink leaves it unbound)
+        data, ours = peer.recvfrom(1024)
+        assert ours[0] == "127.0.0.1"
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                               81, 19, 3, 3)
+        forger.sendto(_frame(hb, 1, 1), ("127.0.0.1", ours[1]))
+        peer.sendto(_frame(mavlink.MAVLink_attitude_message(1, 0, 0, 0, 0, 0, 0), 1, 1), ours)
+        got: list = []
+        wait_until(lambda: got.extend(link.read()) or any(m.get_type() == "ATTITUDE" for _, m, _, _ in got), 2)
+        time.sleep(0.05)
+        got.extend(link.read())
+        assert [m.get_type() for _, m, _, _ in got] == ["ATTITUDE"]
+    finally:
+        link.close()
+        peer.close()
+        forger.close()
+
+
+def test_a_spoofed_radio_status_neither_silences_the_companion_nor_stops_it_adopting_the_autopilot():
+    """RADIO_STATUS passes unsigned; one under the vehicle's system id from the GCS side, sent
+    before the autopilot's first heartbeat (a restart), must not make system 1 a ground station."""
+    ap_port, listen = free_udp_port(), free_udp_port()
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ap_port}", source_system=1, source_component=1)
+    c, t, lines = _companion_thread(ap_port, listen)
+    spoof = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=1, source_component=68)
+    try:
+        assert wait_for(autopilot, "HEARTBEAT", 3.0, lambda m: m.get_srcComponent() == 191) is not None
+        spoof.mav.radio_status_send(200, 200, 100, 10, 10, 0, 0)
+        assert wait_until(lambda: c.router.gcs_peers(), 2.0)
+        time.sleep(0.1)
+        autopilot.mav.heartbeat_send(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 81, 19, 3)
+        assert wait_until(lambda: c.state.sysid == 1, 2.0), lines
+        while autopilot.recv_match(blocking=False):  # what was sent before the spoof
+            pass
+        assert wait_for(autopilot, "HEARTBEAT", 2.5, lambda m: m.get_srcComponent() == 191) is not None, lines
+        assert not any("not sending HEARTBEAT" in line for line in lines)
+    finally:
+        c.stop()
+        t.join(5)
+        spoof.close()
+        autopilot.close()

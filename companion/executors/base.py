@@ -353,12 +353,16 @@ class FlightExecutor(Executor):
         self.route: Route | None = None
         self.started_boot_ms: int | None = None
         self._link_up = True
+        self._link_seen = False  # the first heartbeat is a connection, not a link coming back
         self.link_back_s: float | None = None  # when the link last came back (companion clock)
         self.link_losses = 0
 
     # -- the autopilot link, as the run loop's watchdog sees it --------------------------------------
     def _watch_link(self, now: float) -> None:
         up = self.link_alive()
+        if not self._link_seen:
+            self._link_seen = self._link_up = up
+            return
         if up != self._link_up:
             self._link_up = up
             if up:

@@ -361,8 +361,25 @@ class Link(BaseLink):
         self._udp_server = ep.kind == "udpin"
         self._udp = ep.kind in ("udpin", "udpout")
         self.datagrams = self._udp
+        self.peer_address: tuple | None = None  # udpout: the one address it talks to and hears
+        if ep.kind == "udpout":
+            self._connect_udpout()
         if not self._udp_server:
             self._peers[None] = Peer(name)
+
+    def _connect_udpout(self) -> None:
+        """Connect the ``udpout`` socket to its peer: the kernel then binds it to the local address
+        the route to the peer leaves from (not 0.0.0.0) and delivers only the peer's datagrams, so a
+        host elsewhere cannot pose as the autopilot or a ground station (pymavlink leaves it unbound)."""
+        host, port = self.conn.destination_addr
+        try:
+            addr = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
+            self.conn.port.connect(addr)
+        except (OSError, IndexError) as exc:
+            self.close()
+            raise LinkError(f"cannot open {self.name} link {self.endpoint}: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None
+        self.conn.destination_addr = self.peer_address = (addr[0], addr[1])
 
     def fileno(self) -> int | None:
         """File descriptor to wait on with select (None when not open yet, e.g. a lost serial port)."""
@@ -410,7 +427,7 @@ class Link(BaseLink):
             self.conn.port.sendto(data, peer.addr)
         elif self._udp:
             try:
-                self.conn.port.sendto(data, self.conn.destination_addr)
+                self.conn.port.send(data)  # connected to its one peer
             except OSError as exc:
                 if exc.errno in _SOFT_SEND_ERRNOS:
                     return False

@@ -33,6 +33,10 @@ from companion.mavlink.signing import log_safe
 #: Default ground station system id whose commands the companion obeys (ArduPilot SYSID_MYGCS).
 DEFAULT_GCS_SYSID = 255
 COMMAND_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+#: A ground station's system id stays "in use" this long after its last GCS HEARTBEAT (s; the
+#: autopilot's GCS failsafe timeout, FS_GCS_TIMEOUT, is 5 s).
+GCS_SEEN_S = 5.0
+MAX_GCS_SYSTEMS = 255
 
 
 class CountersSink(Protocol):
@@ -164,7 +168,9 @@ class Router:
         self.compid = compid
         self._mav = mavlink.MAVLink(None, sysid, compid)
         self._lock = threading.Lock()
-        self.gcs_sysids: set[int] = set()
+        #: Systems heard on the autopilot link: the vehicle side, whatever a GCS-side frame claims.
+        self.vehicle_sysids: set[int] = set()
+        self._gcs_heard_s: dict[int, float] = {}  # sysid -> router clock of its last GCS HEARTBEAT
         self.on_message: Callable[[Peer, object, bool, Decision], None] | None = None
         self.on_frame: FrameHook | None = None
         self.forwarded = 0
@@ -184,6 +190,16 @@ class Router:
             self._mav.srcSystem = sysid
             for link in self.links:
                 link.set_source(sysid, self.compid)
+
+    @property
+    def gcs_sysids(self) -> frozenset[int]:
+        """Systems that are ground stations now: a HEARTBEAT of type GCS heard on a ground-station
+        link within the last :data:`GCS_SEEN_S`. Which side a system is on comes from the link it
+        was heard on: any other frame from the GCS side (a RADIO_STATUS, which passes unsigned; an
+        onboard component such as mavlink2rest under the vehicle's id) makes no system a GCS, and
+        the autopilot is adopted from the master link whatever the GCS side said."""
+        now = self.clock()
+        return frozenset(s for s, t in self._gcs_heard_s.items() if now - t <= GCS_SEEN_S)
 
     @property
     def own(self) -> tuple[int, int]:
@@ -253,9 +269,14 @@ class Router:
     # -- one frame ---------------------------------------------------------------------------
     def route_frame(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float) -> Decision:
         from_master = peer.link == self.master.name
-        self.table.learn(msg.get_srcSystem(), msg.get_srcComponent(), peer)
-        if not from_master:
-            self.gcs_sysids.add(msg.get_srcSystem())
+        src = msg.get_srcSystem()
+        self.table.learn(src, msg.get_srcComponent(), peer)
+        if from_master:
+            self.vehicle_sysids.add(src)
+        elif msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT and msg.type == mavlink.MAV_TYPE_GCS:
+            heard = self._gcs_heard_s
+            if src in heard or len(heard) < MAX_GCS_SYSTEMS:
+                heard[src] = self.clock()
         if self.on_frame is not None:
             self._record(peer, msg, raw, t, "in")
         candidates = self.gcs_peers() if from_master else self.master.peers
