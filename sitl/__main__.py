@@ -84,6 +84,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--current", type=current_ne, default=(0.0, 0.0), metavar="N,E", help="mean current, m/s north,east")
     p.add_argument("--current-std", type=non_negative_float, default=None, metavar="M_S",
                    help="Gauss-Markov current standard deviation, m/s (default: the physics default, 0.02)")
+    p.add_argument("--disturb", action="append", default=[], metavar="KEY=VALUE",
+                   help="a disturbance from boot (repeatable; keys as a mission's [disturbances]: current_ne_m_s=N,E, "
+                        "current_std_m_s, current_time_constant_s, payload_kg, cop_offset_m=X,Y,Z, tether=true|false); "
+                        "wins over --current and the mission file")
+    p.add_argument("--disturb-at", action="append", default=[], metavar="T:KEY=VALUE",
+                   help="change a disturbance at T s of vehicle time (repeatable), e.g. 30:payload_kg=0.5")
     p.add_argument("--no-position", action="store_true", help="no DVL/USBL: no position estimate")
     p.add_argument("--params", type=Path, default=None, metavar="FILE", help="load/save parameters (.parm NAME VALUE)")
     p.add_argument("--mission", type=Path, default=None, metavar="FILE", help="mission TOML: world, start, home")
@@ -120,12 +126,36 @@ def _open_recorder(log_dir: Path):
     return TruthLogger.open(log_dir)
 
 
+def disturbances_from_args(assignments: list[str], timed: list[str]):
+    """``--disturb`` and ``--disturb-at`` as (Disturbances or None, steps); bad ones are a
+    SimulationError naming the flag."""
+    from sitl.disturbances import from_mapping, parse_assignment
+    from sitl.errors import SimulationError
+
+    table: dict = {}
+    for text in assignments:
+        table.update(parse_assignment(text, "--disturb"))
+    steps = []
+    for text in timed:
+        at, sep, rest = text.partition(":")
+        try:
+            at_s = float(at)
+        except ValueError:
+            raise SimulationError(f"--disturb-at expects T:KEY=VALUE (T in s), got {text!r}") from None
+        if not sep:
+            raise SimulationError(f"--disturb-at expects T:KEY=VALUE (T in s), got {text!r}")
+        steps.append({"at_s": at_s, **parse_assignment(rest, "--disturb-at")})
+    start, timed_steps = from_mapping({**table, "step": steps}, "--disturb")
+    return (start if table else None), timed_steps
+
+
 def emulator_config(args: argparse.Namespace):
     """The :class:`sitl.emulator.EmulatorConfig` the parsed command line asks for (the tests build
     an in-process emulator from the same flags)."""
     from sitl.emulator import EmulatorConfig
 
-    return EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
+    disturbances, steps = disturbances_from_args(args.disturb, args.disturb_at)
+    return EmulatorConfig(disturbances=disturbances, disturbance_steps=steps, vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
                           current_std_m_s=args.current_std, no_position=args.no_position,
                           params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
                           danger_clearance_m=args.danger_clearance, physics_hz=args.physics_hz,

@@ -10,7 +10,7 @@ without a mission); the autopilot's is the EKF origin = home at boot.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -21,6 +21,7 @@ from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
 from sitl.autopilot.interface import MavlinkInterface
 from sitl.autopilot.params import Params, read_param_file, write_param_file
 from sitl.autopilot.position_filter import PositionFilter
+from sitl.disturbances import Disturbances, DisturbanceStep, from_mapping, merge
 from sitl.environment import EnvironmentParams, World
 from sitl.errors import SimulationError
 from sitl.geodesy import GeoOrigin, cell_to_ned, ned_to_geodetic
@@ -62,6 +63,10 @@ class EmulatorConfig:
     danger_clearance_m: float | None = None  # None: the mission's [vehicle] danger_clearance_m, else 0.5 m
     unix_time_at_boot_s: float = 0.0
     param_overrides: dict[str, float] = field(default_factory=dict)
+    #: set from boot (on top of the mission file's ``[disturbances]``; its fields win where set)
+    disturbances: Disturbances | None = None
+    #: changes at given vehicle times (after the mission file's steps of the same time)
+    disturbance_steps: tuple[DisturbanceStep, ...] = ()
 
 
 MAX_PHYSICS_HZ = 10000.0
@@ -82,7 +87,6 @@ class Emulator:
         env_kwargs: dict[str, Any] = {"current_mean_ned_m_s": (config.current_ne_m_s[0], config.current_ne_m_s[1], 0.0)}
         if config.current_std_m_s is not None:
             env_kwargs["current_std_m_s"] = config.current_std_m_s
-        env = EnvironmentParams(**env_kwargs)
         world = None
         start_n = start_e = 0.0
         heading = DEFAULT_HEADING_DEG
@@ -104,6 +108,19 @@ class Emulator:
             map_origin = GeoOrigin(lat_deg=spec.origin.lat_deg, lon_deg=spec.origin.lon_deg, alt_m=spec.origin.alt_m)
             lat, lon, _ = ned_to_geodetic(start_n, start_e, 0.0, map_origin)
             home = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_m=0.0)
+        start_d, steps = Disturbances(), ()
+        if self.mission_spec is not None and self.mission_spec.disturbances:
+            start_d, steps = from_mapping(self.mission_spec.disturbances, f"{config.mission_file}: [disturbances]")
+        if config.disturbances is not None:
+            start_d = merge(start_d, config.disturbances)
+        self._disturbance_steps = sorted(steps + tuple(config.disturbance_steps), key=lambda s: s.at_s)
+        if start_d.current_std_m_s is not None:
+            env_kwargs["current_std_m_s"] = start_d.current_std_m_s
+        if start_d.current_time_constant_s is not None:
+            env_kwargs["current_time_constant_s"] = start_d.current_time_constant_s
+        if start_d.current_ne_m_s is not None:
+            env_kwargs["current_mean_ned_m_s"] = (*start_d.current_ne_m_s, 0.0)
+        env = EnvironmentParams(**env_kwargs)
         if config.heading_deg is not None:
             heading = config.heading_deg
         self.start_ne = (start_n, start_e)
@@ -112,6 +129,7 @@ class Emulator:
                               east_m=start_e, depth_m=0.0, yaw_rad=math.radians(heading),
                               dt_s=1.0 / config.physics_hz,
                               danger_clearance_m=DEFAULT_DANGER_CLEARANCE_M if danger is None else danger)
+        self.sim.apply(replace(start_d, current_ne_m_s=None, current_std_m_s=None, current_time_constant_s=None))
         self.warnings: list[str] = []
         """What the user should hear about at startup (unknown names in the --params file)."""
         overrides = {"FRAME_CONFIG": FRAME_CONFIG.get(vehicle.frame, 1),
@@ -184,10 +202,17 @@ class Emulator:
         """One decoded incoming message -> messages to send."""
         return self.link.handle(msg, self.sim.time_s)
 
+    def disturb(self, change: Disturbances) -> None:
+        """Change the disturbances now (:mod:`sitl.disturbances`; None fields stay as they are)."""
+        self.sim.apply(change)
+
     def step(self) -> list[mavlink.MAVLink_message]:
-        """Advance one control period: autopilot on the current sensors, physics sub-steps with the
-        PWMs held, then due telemetry. Returns messages to send."""
+        """Advance one control period: due disturbance steps, autopilot on the current sensors,
+        physics sub-steps with the PWMs held, then due telemetry. Returns messages to send."""
         sim = self.sim
+        pending = self._disturbance_steps
+        while pending and pending[0].at_s <= sim.time_s + 1e-9:
+            sim.apply(pending.pop(0).change)
         pwm = self.ap.update(sim.time_s, self.control_dt, self.estimate(), self.battery_reading())
         sim.advance_steps(pwm, self._period_steps)
         out = self.link.tick(sim.time_s)

@@ -89,7 +89,17 @@ S_BAT_MAH = 47
 S_BAT_WH = 48
 S_BAT_PCT = 49
 S_CURVE_V = 50   # the voltage the thrust curve C was evaluated at
-S_SIZE = 51      # then the thrusters' thrust (m values, N) and steady-state targets (m values, N)
+# disturbances (sitl.disturbances; set through Simulation's public setters, read every step)
+S_DIST_ON = 51   # 1.0 when any of the payload, centre-of-pressure or tether terms is set
+S_PAYLOAD_N = 52  # extra weight (N, + = down in NED), acting at the centre of gravity
+S_COP = 53       # centre of pressure of the hull's drag (m, body, from the body origin), 3
+S_TETHER_ON = 56  # 1.0: the tether is attached
+S_TETHER_ANCHOR = 57  # its surface end (north, east m; down 0), 2
+S_TETHER_K = 59  # 0.5 rho Cd diameter (N s^2/m^3): drag per metre per (m/s)^2
+S_TETHER_LEN = 60  # wetted length (m); the straight line from anchor to vehicle when longer
+S_TETHER_ATTACH = 61  # attachment point (m, body), 3
+S_DIST_WRENCH = 64  # the last step's disturbance wrench (X, Y, Z N; K, M, N N m; body), 6
+S_SIZE = 70      # then the thrusters' thrust (m values, N) and steady-state targets (m values, N)
 
 # -- counters I (int64)
 I_STEPS = 0
@@ -305,6 +315,93 @@ def slow_update(P, S, I, N):  # pragma: no cover - compiled
             S[S_CURRENT + i] += -mu * (S[S_CURRENT + i] - P[P_CUR_MEAN + i]) * interval
 
 
+#: Gauss-Legendre nodes and weights on [0, 1] (3 points: exact for the tether's quadratic drag
+#: profile up to degree 5 along its length).
+_GL_S = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
+_GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+
+
+@njit(cache=True)
+def disturbance_wrench(P, S, R, n_, e_, d_, u, v, w, ur, vr, wr, p, q, r, out):  # pragma: no cover - compiled
+    """The disturbances' body wrench (X, Y, Z N; K, M, N N m) into ``out[0:6]``; ``R`` the
+    body-to-NED rotation (row-major 9), (u, v, w) the body velocity, (ur, vr, wr) relative to the
+    water, (p, q, r) the body rates.
+
+    * payload: its weight ``S[S_PAYLOAD_N]`` down in NED at the centre of gravity (the origin);
+    * centre of pressure: the moment r_cop x F_d of the hull's linear drag
+      F_d = -(d_lin + d_quad |nu_r|) nu_r taken at ``S[S_COP]`` instead of the origin (the force is
+      the model's own; only its lever is new);
+    * tether: a straight, neutrally buoyant line from the surface anchor to the attachment point,
+      of wetted length L (>= the straight distance), moving with s times the vehicle's velocity at
+      s along it (0 at the anchor); the water's velocity relative to it, normal to the line, drags
+      k |w_n| w_n per metre; the vehicle carries the lever-rule share L int_0^1 s f(s) ds
+      (a line held at both ends), applied at the attachment point.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
+    wp = S[S_PAYLOAD_N]
+    fx = wp * r20
+    fy = wp * r21
+    fz = wp * r22
+    dl = P_DLIN
+    dq = P_DQUAD
+    dx = -(P[dl] + P[dq] * abs(ur)) * ur
+    dy = -(P[dl + 1] + P[dq + 1] * abs(vr)) * vr
+    dz = -(P[dl + 2] + P[dq + 2] * abs(wr)) * wr
+    cx, cy, cz = S[S_COP], S[S_COP + 1], S[S_COP + 2]
+    mx = cy * dz - cz * dy
+    my = cz * dx - cx * dz
+    mz = cx * dy - cy * dx
+    if S[S_TETHER_ON] != 0.0:
+        ax, ay, az = S[S_TETHER_ATTACH], S[S_TETHER_ATTACH + 1], S[S_TETHER_ATTACH + 2]
+        tn = n_ + r00 * ax + r01 * ay + r02 * az - S[S_TETHER_ANCHOR]
+        te = e_ + r10 * ax + r11 * ay + r12 * az - S[S_TETHER_ANCHOR + 1]
+        td = d_ + r20 * ax + r21 * ay + r22 * az
+        slant = math.sqrt(tn * tn + te * te + td * td)
+        if slant > 1e-6:
+            tn /= slant
+            te /= slant
+            td /= slant
+            length = S[S_TETHER_LEN] if S[S_TETHER_LEN] > slant else slant
+            # the attachment point's NED velocity (rotation's share included)
+            bu = u + q * az - r * ay
+            bv = v + r * ax - p * az
+            bw = w + p * ay - q * ax
+            vn = r00 * bu + r01 * bv + r02 * bw
+            ve = r10 * bu + r11 * bv + r12 * bw
+            vd = r20 * bu + r21 * bv + r22 * bw
+            cn, ce, cd = S[S_CURRENT], S[S_CURRENT + 1], S[S_CURRENT + 2]
+            k = S[S_TETHER_K]
+            gn = 0.0
+            ge = 0.0
+            gd = 0.0
+            for i in range(3):
+                s_ = _GL_S[i]
+                wn = cn - s_ * vn
+                we = ce - s_ * ve
+                wd = cd - s_ * vd
+                along = wn * tn + we * te + wd * td
+                wn -= along * tn
+                we -= along * te
+                wd -= along * td
+                c = _GL_W[i] * s_ * k * math.sqrt(wn * wn + we * we + wd * wd)
+                gn += c * wn
+                ge += c * we
+                gd += c * wd
+            gn *= length
+            ge *= length
+            gd *= length
+            bx = r00 * gn + r10 * ge + r20 * gd
+            by = r01 * gn + r11 * ge + r21 * gd
+            bz = r02 * gn + r12 * ge + r22 * gd
+            fx += bx
+            fy += by
+            fz += bz
+            mx += ay * bz - az * by
+            my += az * bx - ax * bz
+            mz += ax * by - ay * bx
+    out[0], out[1], out[2], out[3], out[4], out[5] = fx, fy, fz, mx, my, mz
+
+
 @njit(cache=True)
 def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
     """Up to ``n`` fixed steps with motor PWMs ``pwm`` (us, one per thruster) held; returns the
@@ -329,6 +426,8 @@ def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
     al = P[P_ALPHA]
     seabed = P[P_SEABED]
     nu_dot = np.empty(6)
+    R = np.empty(9)
+    dw = S[S_DIST_WRENCH:S_DIST_WRENCH + 6]
     tau = S[S_TAU:S_TAU + 6]
     taken = 0
     noise_per_update = int(P[P_CUR_AXES]) if P[P_CUR_SIGMA] > 0.0 else 0
@@ -370,11 +469,22 @@ def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
         r20 = -st
         r21 = ct * sf
         r22 = ct * cf
+        if S[S_DIST_ON] != 0.0:
+            R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8] = r00, r01, r02, r10, r11, r12, r20, r21, r22
         cn, ce, cd = S[S_CURRENT], S[S_CURRENT + 1], S[S_CURRENT + 2]
         ur = u - (r00 * cn + r10 * ce + r20 * cd)
         vr = v - (r01 * cn + r11 * ce + r21 * cd)
         wr = w - (r02 * cn + r12 * ce + r22 * cd)
         accel(P, d_, cf, sf, ct, st, ur, vr, wr, p, q, r, tau, nu_dot)
+        if S[S_DIST_ON] != 0.0:
+            # Only when a disturbance is set: without one the step is the undisturbed model's,
+            # operation for operation (the trial fingerprints stay).
+            disturbance_wrench(P, S, R, n_, e_, d_, u, v, w, ur, vr, wr, p, q, r, dw)
+            i = P_MINV
+            for k in range(6):
+                j = i + 6 * k
+                nu_dot[k] += (P[j] * dw[0] + P[j + 1] * dw[1] + P[j + 2] * dw[2] + P[j + 3] * dw[3]
+                              + P[j + 4] * dw[4] + P[j + 5] * dw[5])
         u += h * nu_dot[0]
         v += h * nu_dot[1]
         w += h * nu_dot[2]

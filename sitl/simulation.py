@@ -22,12 +22,14 @@ summed per step in between.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from sitl import battery as battery_model
 from sitl import kernel as K
 from sitl.battery import BatteryState
+from sitl.disturbances import Disturbances, Tether
 from sitl.dynamics import model_array, seabed_limit
 from sitl.environment import SURFACE_PRESSURE_PA, CurrentProcess, EnvironmentParams, World
 from sitl.errors import SimulationError
@@ -96,13 +98,15 @@ class Simulation:
         self._seabed_down = seabed_limit(env.seabed_depth_m, vehicle.height_m)
         # The current's constants and first value; the compiled loop steps it (kernel.slow_update)
         # on normals drawn ahead from its own generator (``_noise``, next unused at I[I_NOISE]).
-        self._current = CurrentProcess(env, current_rng)
+        cur = CurrentProcess(env, current_rng)
         self._current_rng = current_rng
+        self._current_std = float(env.current_std_m_s)
+        self._start_ne = (float(north_m), float(east_m))
+        self._disturbances = Disturbances(payload_kg=0.0, cop_offset_m=(0.0, 0.0, 0.0), tether=False)
         self._noise = np.zeros(0)
         self._battery_params = bp = vehicle.battery
         battery0 = battery_model.initial_state(bp)
         # The compiled loop's arrays (layouts: sitl.kernel): constants P, state S, counters I.
-        cur = self._current
         ocv_table = [float(len(battery_model.CELL_OCV_SOC)), *battery_model.CELL_OCV_SOC, *battery_model.CELL_OCV_V]
         self._P = np.concatenate([model_array(vehicle), [self.dt_s, lag_factor(self.dt_s, vehicle.thruster_time_constant_s),
                                                          self._seabed_down, float(vehicle.hotel_load_w),
@@ -125,7 +129,7 @@ class Simulation:
         S[K.S_ETA:K.S_ETA + 6] = (float(north_m), float(east_m), min(float(depth_m), self._seabed_down), 0.0, 0.0,
                                   wrap_pi(float(yaw_rad)))
         S[K.S_POWER] = float(vehicle.hotel_load_w)
-        S[K.S_CURRENT:K.S_CURRENT + 3] = self._current.value
+        S[K.S_CURRENT:K.S_CURRENT + 3] = cur.value
         S[K.S_MIN_GAP] = math.inf
         self._I = np.zeros(K.I_SIZE, dtype=np.int64)
         self._I[K.I_SLOW] = self._slow_steps
@@ -208,6 +212,101 @@ class Simulation:
     @property
     def on_seabed(self) -> bool:
         return bool(self._I[K.I_ON_SEABED])
+
+    # ----------------------------------------------------------------- disturbances
+    @property
+    def disturbances(self) -> Disturbances:
+        """What is set now: payload, centre of pressure, tether (False: none), the current's mean
+        (north, east m/s), std (m/s) and time constant (s)."""
+        P = self._P
+        return replace(self._disturbances, current_ne_m_s=(float(P[K.P_CUR_MEAN]), float(P[K.P_CUR_MEAN + 1])),
+                       current_std_m_s=self._current_std, current_time_constant_s=1.0 / float(P[K.P_CUR_MU]))
+
+    @property
+    def disturbance_wrench(self) -> np.ndarray:
+        """The last step's disturbance wrench on the hull (X, Y, Z N; K, M, N N m; body frame):
+        payload weight, tether drag and the centre-of-pressure moment (the current acts through the
+        relative velocity in the model itself)."""
+        return self._S[K.S_DIST_WRENCH:K.S_DIST_WRENCH + 6].copy()
+
+    def set_current(self, north_m_s: float, east_m_s: float, down_m_s: float = 0.0, *,
+                    std_m_s: float | None = None, time_constant_s: float | None = None, step: bool = True) -> None:
+        """The water current's Gauss-Markov mean (NED m/s) from now on; ``step``: its present value
+        jumps there too (a current step), else it relaxes towards it with the time constant.
+        ``std_m_s`` / ``time_constant_s`` (None: unchanged) set the process's stationary standard
+        deviation (m/s) and time constant (s)."""
+        values = (north_m_s, east_m_s, down_m_s)
+        if not all(math.isfinite(v) for v in values):
+            raise SimulationError(f"current must be finite NED m/s, got {values!r}")
+        P, S = self._P, self._S
+        if time_constant_s is not None:
+            if not (math.isfinite(time_constant_s) and time_constant_s > 0.0):
+                raise SimulationError(f"current time constant must be > 0 s, got {time_constant_s!r}")
+            P[K.P_CUR_MU] = 1.0 / time_constant_s
+        if std_m_s is not None:
+            if not (math.isfinite(std_m_s) and std_m_s >= 0.0):
+                raise SimulationError(f"current std must be >= 0 m/s, got {std_m_s!r}")
+            self._current_std = float(std_m_s)
+        P[K.P_CUR_SIGMA] = self._current_std * math.sqrt(2.0 * P[K.P_CUR_MU])
+        P[K.P_CUR_MEAN:K.P_CUR_MEAN + 3] = values
+        if step:
+            S[K.S_CURRENT:K.S_CURRENT + 3] = values
+
+    def set_payload(self, kg: float) -> None:
+        """A net buoyancy change: ``kg`` of extra weight in water at the centre of gravity (0.5 = a
+        0.5 kg payload picked up; negative = weight dropped; 0 = none)."""
+        if not math.isfinite(kg):
+            raise SimulationError(f"payload must be a finite mass in kg, got {kg!r}")
+        self._S[K.S_PAYLOAD_N] = float(kg) * self.env.gravity_m_s2
+        self._disturbances = replace(self._disturbances, payload_kg=float(kg))
+        self._update_disturbance_flag()
+
+    def set_cop_offset(self, x_m: float, y_m: float, z_m: float) -> None:
+        """The hull drag's centre of pressure (body m from the origin; 0, 0, 0 = none)."""
+        xyz = (float(x_m), float(y_m), float(z_m))
+        if not all(math.isfinite(v) for v in xyz):
+            raise SimulationError(f"centre of pressure offset must be finite m, got {xyz!r}")
+        self._S[K.S_COP:K.S_COP + 3] = xyz
+        self._disturbances = replace(self._disturbances, cop_offset_m=xyz)
+        self._update_disturbance_flag()
+
+    def set_tether(self, tether: Tether | None) -> None:
+        """Attach ``tether`` (its anchor None: above the start position) or detach (None)."""
+        S = self._S
+        if tether is None:
+            S[K.S_TETHER_ON] = 0.0
+            self._disturbances = replace(self._disturbances, tether=False)
+        else:
+            anchor = tether.anchor_ne_m if tether.anchor_ne_m is not None else self._start_ne
+            S[K.S_TETHER_ANCHOR:K.S_TETHER_ANCHOR + 2] = anchor
+            S[K.S_TETHER_K] = 0.5 * self.env.water_density_kg_m3 * tether.drag_coefficient * tether.diameter_m
+            S[K.S_TETHER_LEN] = tether.length_m
+            S[K.S_TETHER_ATTACH:K.S_TETHER_ATTACH + 3] = tether.attach_body_m
+            S[K.S_TETHER_ON] = 1.0
+            self._disturbances = replace(self._disturbances, tether=replace(tether, anchor_ne_m=tuple(anchor)))
+        self._update_disturbance_flag()
+
+    def apply(self, change: Disturbances) -> None:
+        """Set every field of ``change`` that is not None (a current is applied as a step)."""
+        if change.current_ne_m_s is not None or change.current_std_m_s is not None \
+                or change.current_time_constant_s is not None:
+            P = self._P
+            n, e = change.current_ne_m_s if change.current_ne_m_s is not None else (P[K.P_CUR_MEAN], P[K.P_CUR_MEAN + 1])
+            self.set_current(float(n), float(e), float(P[K.P_CUR_MEAN + 2]), std_m_s=change.current_std_m_s,
+                             time_constant_s=change.current_time_constant_s, step=change.current_ne_m_s is not None)
+        if change.payload_kg is not None:
+            self.set_payload(change.payload_kg)
+        if change.cop_offset_m is not None:
+            self.set_cop_offset(*change.cop_offset_m)
+        if change.tether is not None:
+            self.set_tether(change.tether or None)
+
+    def _update_disturbance_flag(self) -> None:
+        S = self._S
+        on = S[K.S_PAYLOAD_N] != 0.0 or S[K.S_TETHER_ON] != 0.0 or any(S[K.S_COP:K.S_COP + 3] != 0.0)
+        S[K.S_DIST_ON] = 1.0 if on else 0.0
+        if not on:
+            S[K.S_DIST_WRENCH:K.S_DIST_WRENCH + 6] = 0.0
 
     # ----------------------------------------------------------------- stepping
     def _set_curve(self, curve) -> None:

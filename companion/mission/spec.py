@@ -43,6 +43,9 @@ class MissionSpec:
     acceptance_radius_m: float = 0.5
     algorithm: str = "apf-ac"
     planner: dict[str, Any] = field(default_factory=dict)
+    #: the ``[disturbances]`` table as written (current, tether, payload, centre of pressure and
+    #: ``[[disturbances.step]]``): for the emulator, which checks its keys (sitl.disturbances)
+    disturbances: dict[str, Any] = field(default_factory=dict)
     rows: int = 0
     cols: int = 0
 
@@ -95,7 +98,7 @@ class MissionSpec:
 #: planner registry.
 KNOWN_KEYS: dict[str, frozenset[str]] = {
     "": frozenset({"name", "map", "cell_size_m", "cruise_depth_m", "cruise_speed_m_s", "acceptance_radius_m",
-                   "origin", "start", "goal", "vehicle", "planner"}),
+                   "origin", "start", "goal", "vehicle", "planner", "disturbances"}),
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
@@ -207,6 +210,9 @@ def load_mission(path: str | Path) -> MissionSpec:
     planner = data.get("planner", {})
     if not isinstance(planner, dict):
         raise MissionFileError(f"{where}: [planner] must be a table")
+    disturbances = data.get("disturbances", {})
+    if not isinstance(disturbances, dict):
+        raise MissionFileError(f"{where}: [disturbances] must be a table")
     algorithm = planner.get("algorithm", "apf-ac")
     if algorithm not in ALGORITHMS:
         raise MissionFileError(f"{where}: planner.algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
@@ -227,6 +233,7 @@ def load_mission(path: str | Path) -> MissionSpec:
         acceptance_radius_m=_number(data, "acceptance_radius_m", where, default=0.5, positive=True),
         algorithm=algorithm,
         planner={k: v for k, v in planner.items() if k != "algorithm"},
+        disturbances=disturbances,
         rows=rows,
         cols=cols,
     )

@@ -36,6 +36,7 @@ from companion.control.deadband import deadband_inverse
 from companion.control.plant import AXIS_EFFORT
 from companion.control.rc_override import AxisEfforts, override_channels
 from companion.errors import UsageError
+from sitl.disturbances import Disturbances
 
 CONTROL_HZ = 50.0
 SETTLE_DEPTH_M = 2.0
@@ -154,12 +155,9 @@ class EmulatorLoop:
         for axis, c in self.controllers.items():
             c.reset(self.measurements()[axis])
 
-    def set_current(self, north: float, east: float, down: float) -> None:
-        """Switch the water current (m/s NED) now. The emulator has no command for it, so this sets
-        its Gauss-Markov process's mean and value (taken up within one 25 ms slow update)."""
-        cur = self.emu.sim._current
-        cur.mean[:] = (north, east, down)
-        cur.value[:] = (north, east, down)
+    def disturb(self, change) -> None:
+        """Change the emulator's disturbances now (:class:`sitl.disturbances.Disturbances`)."""
+        self.emu.disturb(change)
 
     def run_until(self, t_end_s: float, references: dict[str, float]) -> None:
         """Run the closed loop until ``t_end_s`` (vehicle time) holding ``references``."""
@@ -242,12 +240,12 @@ def run_axis(axis: str, kind: str, *, seed: int = 0, vehicle: str = "bluerov2-he
     loop.run_until(STEP_AT_S + WINDOW_S, refs)
     if axis == "depth":
         loop.run_until(STEP_AT_S + 2 * WINDOW_S, refs)  # the hold window before the current
-        loop.set_current(0.0, 0.0, current_m_s)
+        loop.emu.sim.set_current(0.0, 0.0, current_m_s)
     else:
         loop.forward = CRUISE_EFFORT
         loop.run_until(STEP_AT_S + 3 * WINDOW_S, refs)  # into the cruise, then its window before the current
         beam = target + math.pi / 2.0
-        loop.set_current(current_m_s * math.cos(beam), current_m_s * math.sin(beam), 0.0)
+        loop.disturb(Disturbances(current_ne_m_s=(current_m_s * math.cos(beam), current_m_s * math.sin(beam))))
     t_current = loop.time_s
     loop.run_until(t_current + WINDOW_S, refs)
     tr = loop.trace
