@@ -111,7 +111,7 @@ class UdpServer:
 
     def close(self) -> None:
         if self.link.signing is not None:
-            self.link.signing.state.save()
+            self.link.signing.state.close()
         self.link.close()
 
     def _refused(self, link, peer, msg, reason: str) -> None:
@@ -132,7 +132,7 @@ class UdpServer:
         key = SigningKey(bytes(msg.secret_key))
         if key.disables and msg.initial_timestamp == 0:
             if self.link.signing is not None:
-                self.link.signing.state.save()
+                self.link.signing.state.close()
             self.link.signing = None
             return []
         if self.config.signing_key_file:

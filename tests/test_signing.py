@@ -111,7 +111,7 @@ def test_replayed_frames_are_refused_after_a_restart(tmp_path):
     a.send(recorded[0])
     a.send(recorded[1])
     assert received(b) == ["HEARTBEAT", "HEARTBEAT"]
-    b.signing.state.save()
+    b.signing.state.close()  # a clean shutdown (a crash: see the SIGKILL tests below)
     a.close()
     b.close()
     # "Restart": a new process loads the persisted timestamps.
@@ -450,3 +450,75 @@ def test_pilot_input_under_the_gcs_id_is_signed_and_numbered_on_a_signing_link(t
     finally:
         router.close()
         autopilot.close()
+
+
+def test_a_state_file_not_closed_cleanly_moves_every_timestamp_past_the_save_interval(tmp_path):
+    path = tmp_path / "state.json"
+    clock = [1.8e9]
+    state = SigningState(path, clock=lambda: clock[0], save_every_s=10.0)
+    seen = signing_timestamp(clock[0]) + 5
+    assert state.accept_stream((0, 255, 190), seen)
+    state.save()  # a periodic save, then the process is killed (no close())
+    again = SigningState(path, clock=lambda: clock[0], save_every_s=10.0)
+    assert again.recovered and again.floor >= seen + 10 * 100_000
+    assert not again.accept_stream((0, 255, 190), seen + 100)  # sent after the save, before the crash
+    assert not again.accept_stream((0, 42, 1), seen + 100)     # a stream first heard in that interval
+    assert again.accept_stream((0, 255, 190), again.floor + 1)
+    again.close()
+    clean = SigningState(path, clock=lambda: clock[0], save_every_s=10.0)
+    assert not clean.recovered and clean.floor == 0
+
+
+def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
+    """The emulator is killed (SIGKILL) right after accepting a signed request, so its state file
+    is older than that request; restarted, it must not take the recorded request again."""
+    import signal
+    import socket
+
+    from sitl_harness import SitlProcess
+
+    from companion.mavlink.link import new_parser
+
+    keyfile = tmp_path / "key"
+    KEY.save(keyfile)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.1)
+    mav = gcs_mav(KEY)
+
+    def request() -> bytes:
+        return frame(mav, M.MAVLink_param_request_read_message(1, 1, b"WPNAV_RADIUS", -1))
+
+    def answered(proc, raw: bytes, timeout_s: float = 2.0) -> bool:
+        parser = new_parser()
+        deadline = time.monotonic() + timeout_s
+        sock.sendto(raw, ("127.0.0.1", proc.port))
+        while time.monotonic() < deadline:
+            try:
+                data = sock.recv(65535)
+            except socket.timeout:
+                continue
+            if any(m.get_type() == "PARAM_VALUE" for m in parser.parse_buffer(data) or []):
+                return True
+        return False
+
+    first = SitlProcess("--signing-key", str(keyfile), speedup=20.0)
+    try:
+        assert first.wait_started() is not None
+        assert answered(first, request(), 10.0)
+        recorded = request()
+        assert answered(first, recorded)
+        os.kill(first.proc.pid, signal.SIGKILL)
+        first.proc.wait(5)
+    finally:
+        first.stop()
+    second = SitlProcess("--signing-key", str(keyfile), speedup=20.0)
+    try:
+        assert second.wait_started() is not None
+        assert not answered(second, recorded, 3.0)
+        mav.signing.timestamp += 11 * 100_000  # a sender whose clock is past the crash margin
+        assert answered(second, request(), 5.0)
+    finally:
+        summary = second.stop()
+        sock.close()
+    assert summary["link"]["bad_signature"] >= 1

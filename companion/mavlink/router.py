@@ -251,7 +251,7 @@ class Router:
                 pass
         for link in self.links:
             if link.signing is not None:
-                link.signing.state.save()
+                link.signing.state.close()
         self.close()
 
     def _record(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float, direction: str) -> None:

@@ -113,9 +113,16 @@ def load_key(key_file: str | Path | None, passphrase: str | None) -> SigningKey 
 class SigningState:
     """Our timestamp and the last timestamp of every incoming stream, optionally kept in ``path``.
 
-    Saved at most every ``save_every_s`` (ArduPilot saves its timestamp every 30 s) and on
-    :meth:`save`; the file is written atomically. On load our timestamp becomes the larger of the
-    stored one and the clock.
+    Saved at most every ``save_every_s`` (mavlink.io: at least once a minute) and on :meth:`close`;
+    the file is written atomically. On load our timestamp becomes the larger of the stored one and
+    the clock (mavlink.io's rule). A file not closed cleanly (the process was killed) may be up to
+    ``save_every_s`` behind what was accepted before the crash, so on load every timestamp is moved
+    past that interval: each stored stream's, and ``floor`` (10 us units) = the newest of our stored
+    timestamp and the save time + the interval, at or below which no frame is accepted, from a known
+    stream or a new one. The timestamp must never go
+    backwards; a frame recorded before the crash is not taken after it. The cost: after a crash a
+    sender whose clock is behind the floor is refused until it passes it (at most ``save_every_s``).
+    While running the file says "not closed" (``clean`` false) so a crash at any time is detected.
     """
 
     def __init__(self, path: str | Path | None = None, *, clock: Callable[[], float] = time.time,
@@ -125,17 +132,30 @@ class SigningState:
         self.save_every_s = save_every_s
         self.timestamp = signing_timestamp(clock())
         self.streams: dict[tuple[int, int, int], int] = {}
+        self.floor = 0  # no signed frame at or below this timestamp is accepted (crash recovery)
+        self.recovered = False  # the file was not closed cleanly: timestamps were moved on
         self._saved_at = clock()
         self._dirty = False
-        if self.path is not None and self.path.exists():
+        if self.path is None:
+            return
+        if self.path.exists():
             try:
                 data = json.loads(self.path.read_text(encoding="utf-8"))
-                self.timestamp = max(self.timestamp, int(data.get("timestamp", 0)))
+                stored = max(int(data.get("timestamp", 0)), int(data.get("saved_at", 0)))
                 for key, ts in data.get("streams", {}).items():
                     link_id, sysid, compid = (int(v) for v in key.split(","))
                     self.streams[(link_id, sysid, compid)] = int(ts)
+                clean = data.get("clean", False) is True
             except (OSError, ValueError, AttributeError, TypeError) as exc:
                 raise UsageError(f"signing state file {self.path}: unreadable ({exc}); delete it to start over") from None
+            if not clean:
+                margin = int(save_every_s * 1e5)
+                self.recovered = True
+                self.floor = stored = stored + margin
+                self.streams = {k: v + margin for k, v in self.streams.items()}
+            self.timestamp = max(self.timestamp, stored)
+        self._dirty = True
+        self.save(clean=False)  # from now on a crash is seen at the next start
 
     def next_timestamp(self) -> int:
         """Timestamp for the next outgoing frame: strictly increasing, never behind the clock."""
@@ -145,6 +165,8 @@ class SigningState:
 
     def accept_stream(self, stream: tuple[int, int, int], ts: int) -> bool:
         """Replay rule for a correctly signed frame; records it when accepted."""
+        if ts <= self.floor:
+            return False
         last = self.streams.get(stream)
         if last is not None:
             if ts <= last:
@@ -160,10 +182,16 @@ class SigningState:
         if self._dirty and self.clock() - self._saved_at >= self.save_every_s:
             self.save()
 
-    def save(self) -> None:
+    def close(self) -> None:
+        """The last save of a clean shutdown: the next start needs no crash margin."""
+        self._dirty = True
+        self.save(clean=True)
+
+    def save(self, *, clean: bool = False) -> None:
+        """Write the file (when something changed); ``clean`` only from :meth:`close`."""
         if self.path is None or not self._dirty:
             return
-        data = {"timestamp": self.timestamp,
+        data = {"timestamp": self.timestamp, "saved_at": signing_timestamp(self.clock()), "clean": clean,
                 "streams": {f"{k[0]},{k[1]},{k[2]}": v for k, v in sorted(self.streams.items())}}
         tmp = self.path.with_name(self.path.name + ".tmp")
         try:
