@@ -101,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-connection", action="store_true",
                    help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
                         "waits for its first connection), so a companion that starts late finds it unmoved")
+    p.add_argument("--sonar", default=None, metavar="[HOST:]PORT",
+                   help="serve an emulated Ping360 (Ping protocol over UDP) there, e.g. 12345 or "
+                        "127.0.0.1:12345 (docs/sonar.md)")
     add_signing_arguments(p)
     return p
 
@@ -145,6 +148,13 @@ def main(argv: list[str] | None = None) -> int:
         listen = parse_address(args.listen, what="--listen")
         outs = tuple(parse_address(o, what="--out") for o in args.out)
         emulator = Emulator(emulator_config(args))
+        sonar = None
+        if args.sonar is not None:
+            from sitl.sonar.udp import SonarUdp
+
+            text = args.sonar if ":" in args.sonar else f"127.0.0.1:{args.sonar}"
+            sonar = SonarUdp(emulator, parse_address(text, what="--sonar"), seed=args.seed)
+            emulator.devices.append(sonar)
         if args.log_dir is not None:
             emulator.recorder = _open_recorder(args.log_dir)
         server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,
@@ -166,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{home.lat_deg:.7f},{home.lon_deg:.7f}{', no position' if args.no_position else ''}"
           f"{', signing required' if signing is not None and signing.require else ''}"
           f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}"
-          f"{', waiting for a connection' if args.wait_for_connection else ''}",
+          f"{', waiting for a connection' if args.wait_for_connection else ''}"
+          f"{f', Ping360 on udp {sonar.address[0]}:{sonar.address[1]}' if sonar is not None else ''}",
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
@@ -184,7 +195,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         server.close()
+        if sonar is not None:
+            sonar.close()
     summary = emulator.summary()
+    if sonar is not None:
+        summary["sonar"] = sonar.summary()
     summary["wall_s"] = round(server.wall_s, 3)
     summary["cpu_s"] = round(server.cpu_s, 3)
     summary["messages_sent"] = server.sent

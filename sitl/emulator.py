@@ -28,12 +28,19 @@ from sitl import kernel as K
 from sitl.simulation import Simulation
 from sitl.autopilot.motors import make_mixer
 from sitl.vehicle import preset
+from sitl.world_unknown import UnknownWorld
 
 #: ArduSub autotest home (Tools/autotest/ardusub.py): lat, lon (deg), altitude 0 m, heading 185 deg.
 DEFAULT_HOME = GeoOrigin(lat_deg=33.810313, lon_deg=-118.393867, alt_m=0.0)
 DEFAULT_HEADING_DEG = 185.0
 DEFAULT_DANGER_CLEARANCE_M = 0.5  # as companion.mission.spec's default for a mission without the key
 FRAME_CONFIG = {"vectored": 1, "vectored_6dof": 2}
+
+
+class Device(Protocol):
+    """A sensor served beside MAVLink (its own socket), stepped after every control period."""
+
+    def step(self, emulator: "Emulator") -> None: ...
 
 
 class TruthRecorder(Protocol):
@@ -82,8 +89,8 @@ class Emulator:
         env_kwargs: dict[str, Any] = {"current_mean_ned_m_s": (config.current_ne_m_s[0], config.current_ne_m_s[1], 0.0)}
         if config.current_std_m_s is not None:
             env_kwargs["current_std_m_s"] = config.current_std_m_s
-        env = EnvironmentParams(**env_kwargs)
         world = None
+        self.unknown: UnknownWorld | None = None
         start_n = start_e = 0.0
         heading = DEFAULT_HEADING_DEG
         home = DEFAULT_HOME
@@ -96,7 +103,13 @@ class Emulator:
             self.mission_spec = spec
             if danger is None:
                 danger = spec.danger_clearance_m
-            world = World(spec.load_grid())
+            # The true world: the map file's obstacles (those hidden from the companion too) and
+            # the [world] ones its map lacks (sitl.world_unknown).
+            self.unknown = UnknownWorld(spec.world, half_height_m=0.5 * vehicle.height_m)
+            world = World(spec.true_grid(), unknown=self.unknown)
+            seabed = spec.world.seabed
+            if seabed.grid_m is None and seabed.slope_north == 0.0 and seabed.slope_east == 0.0:
+                env_kwargs["seabed_depth_m"] = seabed.depth_m  # flat: the physics' own seabed
             # The mission file's cells, placed with the emulator's own frames (sitl.geodesy).
             start_n, start_e = cell_to_ned(spec.start[0], spec.start[1], spec.rows, spec.cell_size_m)
             goal_n, goal_e = cell_to_ned(spec.goal[0], spec.goal[1], spec.rows, spec.cell_size_m)
@@ -104,6 +117,7 @@ class Emulator:
             map_origin = GeoOrigin(lat_deg=spec.origin.lat_deg, lon_deg=spec.origin.lon_deg, alt_m=spec.origin.alt_m)
             lat, lon, _ = ned_to_geodetic(start_n, start_e, 0.0, map_origin)
             home = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_m=0.0)
+        env = EnvironmentParams(**env_kwargs)
         if config.heading_deg is not None:
             heading = config.heading_deg
         self.start_ne = (start_n, start_e)
@@ -137,6 +151,9 @@ class Emulator:
                                                               1.0 if self._position_ok else 0.0)
         self._collisions = 0
         self._dangerous = 0
+        self.devices: list[Device] = []
+        """Sensors served beside MAVLink (the Ping360, :mod:`sitl.sonar`): stepped after each period."""
+        self._moving_world = self.unknown is not None and self.unknown.moving
         self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
         self._battery_reading = BatteryReading()
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
@@ -189,8 +206,19 @@ class Emulator:
         PWMs held, then due telemetry. Returns messages to send."""
         sim = self.sim
         pwm = self.ap.update(sim.time_s, self.control_dt, self.estimate(), self.battery_reading())
+        unknown = self.unknown
+        if unknown is not None:
+            unknown.depth_m = float(sim._eta[2])
         sim.advance_steps(pwm, self._period_steps)
+        if unknown is not None:
+            unknown.time_s = sim.time_s
+            if self._moving_world:
+                # The obstacles moved, not only the vehicle: the physics' clearance band (which
+                # assumes a still world) is refreshed once a period (10 ms: a diver moves 3 mm).
+                sim.recheck_world()
         out = self.link.tick(sim.time_s)
+        for device in self.devices:
+            device.step(self)
         if sim.collisions != self._collisions:
             self._collisions = sim.collisions
             n, e = sim._eta[0], sim._eta[1]

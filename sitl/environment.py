@@ -91,8 +91,11 @@ class World:
     transform) lets callers skip the exact query far from obstacles (:meth:`clearance_lower_bound_m`).
     """
 
-    def __init__(self, grid: GridMap | None, cell_size_m: float | None = None) -> None:
+    def __init__(self, grid: GridMap | None, cell_size_m: float | None = None, *, unknown=None) -> None:
+        """``unknown``: a :class:`sitl.world_unknown.UnknownWorld` whose obstacles count as the
+        map's do (the ones the companion's map lacks)."""
         self.grid = grid
+        self.unknown = unknown if unknown is not None and unknown.has_obstacles else None
         self.cell_size_m = float(cell_size_m if cell_size_m is not None else (grid.cell_size_m if grid else 1.0))
         if not self.cell_size_m > 0:
             raise SimulationError(f"world cell size must be positive, got {self.cell_size_m}")
@@ -115,10 +118,12 @@ class World:
 
     @property
     def has_obstacles(self) -> bool:
-        return self._occ is not None
+        return self._occ is not None or self.unknown is not None
 
     def clearance_lower_bound_m(self, north_m: float, east_m: float) -> float:
         """A cheap lower bound on :meth:`clearance_m` (inf without obstacles; off-map: exact)."""
+        if self.unknown is not None:
+            return self.clearance_m(north_m, east_m)
         if self._lower_bound is None:
             return math.inf
         s = self.cell_size_m
@@ -129,10 +134,13 @@ class World:
         return self.clearance_m(north_m, east_m)
 
     def clearance_m(self, north_m: float, east_m: float) -> float:
-        """Metres from (north, east) to the nearest raw obstacle cell square (inf without obstacles)."""
-        if self._occ is None:
-            return math.inf
-        return grid_clearance(self._occ, self.cell_size_m, float(north_m), float(east_m))
+        """Metres from (north, east) to the nearest raw obstacle cell square or unknown obstacle
+        (inf without obstacles)."""
+        mapped = math.inf if self._occ is None else grid_clearance(self._occ, self.cell_size_m, float(north_m),
+                                                                    float(east_m))
+        if self.unknown is None:
+            return mapped
+        return min(mapped, self.unknown.clearance_m(float(north_m), float(east_m)))
 
     def collides(self, north_m: float, east_m: float, radius_m: float) -> bool:
         """True when a disc of ``radius_m`` at (north, east) overlaps an obstacle cell."""

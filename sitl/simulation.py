@@ -308,6 +308,11 @@ class Simulation:
             self._closer("dangerous_pass", gap, n_, e_)
         self._in_danger = danger
 
+    def recheck_world(self) -> None:
+        """Query the obstacle clearance now: for a world whose obstacles move (the compiled loop
+        asks only when the vehicle's own motion could change it)."""
+        self._check_world()
+
     MAX_EVENTS = 200  # a vehicle grinding along a wall must not grow the summary without bound
 
     def _event(self, kind: str, gap: float, n_: float, e_: float) -> None:

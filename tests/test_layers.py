@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: may import of the companion: the error root, the file formats (mission and map files, the log
 #: format's Foxglove messages, JSON Schemas and file names) and the MAVLink transport (one link
 #: interface with parsing, counters, sequence numbers and signing; the signing key/state files).
-SHARED_LAYER = ("companion.errors", "companion.mission.spec", "companion.planning.grid",
+SHARED_LAYER = ("companion.errors", "companion.mission.spec", "companion.mission.world", "companion.planning.grid",
                 "companion.recording.foxglove", "companion.recording.schemas", "companion.recording.naming",
                 "companion.mavlink.link", "companion.mavlink.signing", "companion.mavlink.signing_args")
 SITL_MAY_USE = SHARED_LAYER

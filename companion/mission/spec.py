@@ -15,7 +15,8 @@ from typing import Any
 
 from companion.errors import CompanionError, MissionFileError
 from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
-from companion.planning.grid import Cell, GridMap, load_map
+from companion.planning.grid import Cell, GridMap, load_occupancy, make_grid
+from companion.mission.world import WorldSpec, hidden_cells, parse_world
 
 ALGORITHMS = ("astar", "apf", "aco", "iaco", "apf-ac", "apf-ac-geodesic")
 
@@ -45,6 +46,8 @@ class MissionSpec:
     planner: dict[str, Any] = field(default_factory=dict)
     rows: int = 0
     cols: int = 0
+    world: WorldSpec = field(default_factory=WorldSpec)
+    """What the emulator knows beyond the map (``[world]``); the companion plans without it."""
 
     @property
     def keep_clearance_m(self) -> float:
@@ -56,21 +59,34 @@ class MissionSpec:
         """Planner inflation (m): vehicle radius + danger gap + safety margin (tracking allowance)."""
         return self.keep_clearance_m + self.safety_margin_m
 
+    def known_occupancy(self):
+        """The obstacles the companion knows: the map file's, less the ``[world] unknown_share``
+        hidden ones (bool ``[rows, cols]``, row 0 = north)."""
+        occ = load_occupancy(self.map_path)
+        if self.world.unknown_share > 0.0:
+            occ = occ & ~hidden_cells(occ, self.world.unknown_share, self.world.unknown_seed)
+        return occ
+
     def load_grid(self) -> GridMap:
-        """The raw map with obstacles inflated by :attr:`inflation_m` (may disconnect start and goal:
-        :func:`companion.planning.clearance.safe_grid` falls back to a narrower inflation)."""
-        grid = load_map(self.map_path, cell_size_m=self.cell_size_m, inflation_m=self.inflation_m,
-                        origin=self.origin)
-        return grid
+        """The companion's map (:meth:`known_occupancy`) with obstacles inflated by
+        :attr:`inflation_m` (may disconnect start and goal: :func:`companion.planning.clearance.safe_grid`
+        falls back to a narrower inflation)."""
+        return make_grid(self.known_occupancy(), cell_size_m=self.cell_size_m, inflation_m=self.inflation_m,
+                         origin=self.origin, name=self.map_path.stem)
+
+    def true_grid(self) -> GridMap:
+        """The map file's obstacles, hidden ones included (the emulator's world; the ``[world]``
+        unknown obstacles come on top, :mod:`sitl.world_unknown`)."""
+        return make_grid(load_occupancy(self.map_path), cell_size_m=self.cell_size_m,
+                         inflation_m=self.inflation_m, origin=self.origin, name=self.map_path.stem)
 
     def safe_grid(self, start: Cell | None = None, goal: Cell | None = None):
         """The planner grid for start -> goal (default: the mission's) keeping :attr:`inflation_m`
         where the free space allows, else the narrowest corridor, never below the vehicle radius
         (:func:`companion.planning.clearance.safe_grid`)."""
         from companion.planning.clearance import safe_grid
-        from companion.planning.grid import load_occupancy
 
-        return safe_grid(load_occupancy(self.map_path), self.start if start is None else start,
+        return safe_grid(self.known_occupancy(), self.start if start is None else start,
                          self.goal if goal is None else goal, cell_size_m=self.cell_size_m,
                          inflation_m=self.inflation_m, min_inflation_m=self.vehicle_radius_m,
                          keep_m=self.keep_clearance_m,
@@ -95,7 +111,7 @@ class MissionSpec:
 #: planner registry.
 KNOWN_KEYS: dict[str, frozenset[str]] = {
     "": frozenset({"name", "map", "cell_size_m", "cruise_depth_m", "cruise_speed_m_s", "acceptance_radius_m",
-                   "origin", "start", "goal", "vehicle", "planner"}),
+                   "origin", "start", "goal", "vehicle", "planner", "world"}),
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
@@ -192,8 +208,6 @@ def load_mission(path: str | Path) -> MissionSpec:
                            lon_deg=_number(origin_t, "lon", f"{where}: [origin]"))
     except ValueError as exc:
         raise MissionFileError(f"{where}: {exc}") from None
-    from companion.planning.grid import load_occupancy
-
     try:
         occ = load_occupancy(map_path)
     except CompanionError as exc:
@@ -229,4 +243,5 @@ def load_mission(path: str | Path) -> MissionSpec:
         planner={k: v for k, v in planner.items() if k != "algorithm"},
         rows=rows,
         cols=cols,
+        world=parse_world(data.get("world"), where, base=p.parent, extent_ne_m=(rows * cell_size, cols * cell_size)),
     )
