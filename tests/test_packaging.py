@@ -115,3 +115,58 @@ def test_installed_bench_planning_finds_the_shipped_missions(installed, tmp_path
                       "--skip-extra", "--json", "--out", "rel-bench", cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert '"simple-20"' in proc.stdout and (tmp_path / "rel-bench" / "planning.json").is_file()
+
+
+#: The quickest form of every ``companion bench NAME`` and what its output must show; each runs from
+#: an empty folder against the installed package (the shipped missions as package data, no checkout).
+BENCH_QUICKEST = {
+    "control": (["--json"], '"ladrc"'),
+    "fuzz": (["--frames", "300"], "crashes: 0"),
+    "link": (["--seconds", "0.3", "--latency-samples", "10", "--no-mavproxy"], "companion+log"),
+    "link_cuts": (["--only", "auto", "--no-restart"], "goal reached"),
+    "missions": (["scene-2", "--modes", "auto", "--seeds", "1", "--json"], '"success": true'),
+    "paper": (["--quick", "--out", "rel-paper"], "wrote rel-paper/report.md"),
+    "planning": (["--maps", "simple-20", "--runs", "1", "--ablation-runs", "0", "--skip-extra", "--out", "rel-bench"],
+                 "simple-20"),
+    "recording": (["--frames", "2000", "--runs", "1"], "messages/s"),
+    "reliability": (["--only", "upload", "--tries", "1", "--loss", "0", "--table", "uploads"], "mission upload"),
+    "replay": (["--frames", "50", "--span", "1", "--speed", "4"], "50/50 frames"),
+    "sitl": (["--duration", "5", "--trials", "0"], "peak memory"),
+    "trials": (["--max-s", "10"], "fingerprint"),
+}
+
+
+def test_every_installed_bench_has_a_quickest_form_here(installed, tmp_path):
+    proc = subprocess.run([str(installed / "python"), "-c", "from lab.commands.bench import _names; print(*_names())"],
+                          cwd=tmp_path, capture_output=True, text=True, env=_env(), timeout=60)
+    names = set(proc.stdout.split())
+    assert proc.returncode == 0 and names == set(BENCH_QUICKEST), (proc.stderr, sorted(names ^ set(BENCH_QUICKEST)))
+
+
+@pytest.mark.parametrize("bench", sorted(BENCH_QUICKEST))
+def test_installed_bench_runs_from_an_empty_folder(installed, tmp_path, bench):
+    args, shown = BENCH_QUICKEST[bench]
+    proc = _companion(installed, "bench", bench, *args, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert shown in proc.stdout, proc.stdout[-2000:]
+
+
+def test_installed_bench_missions_without_names_flies_every_shipped_mission(installed, tmp_path):
+    # Flying all of them (36 flights) is `pytest --slow`'s job (tests/test_missions.py); here: which
+    # files a bare `bench missions` picks once installed, the same list the demo resolves names from.
+    code = ("from lab.bench.missions import chosen_missions; from companion.mission.shipped import mission_names; "
+            "from pathlib import Path; m = chosen_missions([]); print(sorted(Path(p).stem for p in m) == mission_names(), "
+            "len(m), all(Path(p).is_file() for p in m))")
+    proc = subprocess.run([str(installed / "python"), "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          env=_env(), timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    same, count, exist = proc.stdout.split()
+    assert same == "True" and int(count) >= 6 and exist == "True", proc.stdout
+
+
+def test_the_wheel_carries_the_lab_and_the_shipped_missions(installed):
+    site = next(installed.parent.glob("lib/python*/site-packages"))
+    for part in ("lab/bench/paper/jobs.py", "lab/testing/link_cut.py", "lab/commands/demo.py",
+                 "companion/shipped_missions/scene-2.toml", "companion/shipped_missions/maps"):
+        assert (site / part).exists(), part

@@ -60,10 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--strict", action="store_true",
                         help="exit 1 when no route keeps the mission's danger gap (default: exit 0 with a warning)")
     parser.add_argument("--plot", metavar="FILE.png", help="write a picture of the map, path and waypoints")
-    # --- export options (another engineer adds --export-waypoints FILE --export-plan FILE here) ---
     parser.add_argument("--export-waypoints", metavar="FILE", help="write the mission as a QGC WPL 110 file")
     parser.add_argument("--export-plan", metavar="FILE", help="write the mission as a QGroundControl .plan file")
-    # ------------------------------------------------------------------------------------------------
     parser.set_defaults(func=run)
 
 

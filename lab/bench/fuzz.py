@@ -20,11 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
+    from companion.mission.shipped import resolve_mission
     from lab.testing.fuzz import fuzz
 
-    mission = args.mission or str(Path(__file__).resolve().parents[2] / "missions" / "simple-20.toml")
+    mission = str(resolve_mission(args.mission or "simple-20"))
     load = os.getloadavg()
     report = fuzz(args.frames, seed=args.seed, mission=mission)
     print(f"fuzz: {report.frames} frames x 3 programs (parser, emulator, companion) in {report.seconds:.1f} s "

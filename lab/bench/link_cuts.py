@@ -1,4 +1,5 @@
-"""The link-cut rows of ``companion bench reliability``: a link blacked out mid-mission.
+"""``companion bench link_cuts`` (also ``companion bench reliability --table link-cuts``): a link
+blacked out mid-mission.
 
 Each row is one :func:`lab.testing.link_cut.run_cut` (real emulator process, the companion in
 process, fault proxies, a witness on the emulator's own stream): the autopilot link cut for 5 s
@@ -10,6 +11,8 @@ autopilot did during the cut (its own failsafes: reported, not hidden) and how t
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -104,3 +107,27 @@ def print_restart_row(*, seed: int = 1) -> int:
     if r.attach_line:
         print(f"          {r.attach_line.strip()}")
     return int(not r.summary or r.info_code != 0)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    labels = [label for label, _ in SCENARIOS]
+    p = sub.add_parser("link_cuts", help="cut the autopilot or a ground station link mid-mission, one row per case",
+                       description="Cut a link mid-mission (real emulator process, fault proxies) and say what the "
+                                   "companion and the autopilot did; then SIGKILL and restart the companion.")
+    p.add_argument("--only", action="append", choices=labels, default=None, metavar="SCENARIO",
+                   help="run only these scenarios, repeatable (" + "; ".join(labels) + ")")
+    p.add_argument("--no-restart", action="store_true", help="leave out the kill-and-restart row")
+    p.add_argument("--seed", type=int, default=1, help="emulator seed (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """The table; exit 1 when a scenario crashed (no emulator summary, an exception)."""
+    chosen = tuple((label, kw) for label, kw in SCENARIOS if args.only is None or label in args.only)
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())}; link cuts (vehicle seconds; the companion's "
+          "clock runs at the emulator's speed-up x)")
+    crashes = print_link_cut_table(link_cut_rows(seed=args.seed, scenarios=chosen))
+    if not args.no_restart:
+        crashes += print_restart_row(seed=args.seed)
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end")
+    return 1 if crashes else 0

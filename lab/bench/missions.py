@@ -25,9 +25,8 @@ from pathlib import Path
 
 from companion.argtypes import current_ne, speedup, speedup_text
 from companion.errors import CompanionError
+from companion.mission.shipped import resolve_mission, shipped_dir
 
-REPO = Path(__file__).resolve().parents[2]
-MISSIONS = REPO / "missions"
 GUIDED_SPEEDUP = 5.0
 AUTO_SPEEDUP = 5.0  # the emulator re-requests a mission item after 1 s of its time: 0.2 s of wall here
 VEHICLE_SETPOINT_HZ = 10.0
@@ -45,7 +44,7 @@ def _seeds(text: str) -> list[int]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("missions", help="fly the shipped missions (AUTO, GUIDED) and count dangerous passes")
-    p.add_argument("missions", nargs="*", metavar="MISSION", help="mission TOML files (default: missions/*.toml)")
+    p.add_argument("missions", nargs="*", metavar="MISSION", help="mission TOML files or shipped names (default: every shipped mission)")
     p.add_argument("--modes", default="auto,guided", help="comma-separated: auto, guided (default both)")
     p.add_argument("--seeds", type=_seeds, default=[1, 2, 3], help="emulator seeds (default 1,2,3)")
     p.add_argument("--current", type=current_ne, default=(0.1, 0.0), metavar="N,E",
@@ -103,12 +102,20 @@ def _f(v, digits: int = 2) -> str:
     return "n/a" if v is None else f"{v:.{digits}f}"
 
 
+def chosen_missions(given: list[str]) -> list[str]:
+    """The mission files to fly: ``given`` (paths or shipped names), else every shipped mission."""
+    missions = [str(resolve_mission(m)) for m in given] or [str(p) for p in sorted(shipped_dir().glob("*.toml"))]
+    if not missions:
+        raise CompanionError(f"no missions to fly: none given and none shipped in {shipped_dir()}")
+    return missions
+
+
 def run(args: argparse.Namespace) -> int:
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     bad = [m for m in modes if m not in ("auto", "guided")]
     if bad or not modes:
         raise CompanionError(f"--modes takes auto and/or guided, got {args.modes!r}")
-    missions = args.missions or [str(p) for p in sorted(MISSIONS.glob("*.toml"))]
+    missions = chosen_missions(args.missions)
     from companion.mission.spec import load_mission
 
     for m in missions:
@@ -138,4 +145,4 @@ def run(args: argparse.Namespace) -> int:
     good = sum(ok(r) for r in rows)
     if not args.json:
         print(f"{good}/{len(rows)} flights with 0 collisions and 0 dangerous passes; load {os.getloadavg()[0]:.2f}")
-    return 0 if good == len(rows) else 1
+    return 0 if rows and good == len(rows) else 1  # no flight proves nothing

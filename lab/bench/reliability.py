@@ -18,7 +18,7 @@ speed-up) and :class:`~lab.testing.faults.FaultProxy` threads in the links. Scen
   the last quarter of the soak against the first. Log: the MCAP reads back, holds every mission
   and every frame the companion's links counted.
 
-``--table link-cuts`` is helper linkloss's own table (:mod:`lab.bench.link_cuts`: the
+``--table link-cuts`` is :mod:`lab.bench.link_cuts`'s table (also ``companion bench link_cuts``: the
 autopilot link cut for 5 s, a GCS link for 8 s, mid-mission, and a SIGKILLed companion restarted).
 
 One table row per scenario and rate: fault, rate, completed/attempted, datagrams the proxies
@@ -704,7 +704,7 @@ def format_row(r: Row) -> str:
             f"{r.crashes:>7} {r.memory:<40} {r.log:<10} {r.seconds:>7.1f}")
 
 
-# -- link cuts (helper linkloss: lab/bench/link_cuts.py) -----------------------------------------
+# -- link cuts (lab/bench/link_cuts.py, also `companion bench link_cuts`) -----------------------
 def _link_cut_table(args: argparse.Namespace) -> int:
     from lab.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
 

@@ -28,11 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from companion.mission.shipped import resolve_mission
 from lab.testing.faults import FaultProxy, Faults
 from lab.testing.wait import wait_until
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_MISSION = str(REPO / "missions" / "scene-2.toml")
+DEFAULT_MISSION = str(resolve_mission("scene-2"))  # the packaged copy once installed
 BLACKOUT = Faults(drop=1.0)
 CLEAR = Faults()
 _HEARTBEAT, _STATUSTEXT = 0, 253

@@ -23,11 +23,12 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from companion.mission.shipped import shipped_dir
 from lab.campaign.trial import TrialResult, TrialSpec, run_trial
 
 REPO = Path(__file__).resolve().parents[3]
-MISSIONS = REPO / "missions"
-SHARED = REPO.parent / "shared"
+MISSIONS = shipped_dir()  # the packaged copy once installed
+SHARED = REPO.parent / "shared"  # the paper's tables and the MovingAI maps; only beside a checkout
 TABLE_PLANNERS = ("aco", "iaco", "apf-ac", "apf-ac-geodesic (ours)")
 FLIGHT_PLANNERS = ("aco", "iaco", "apf-ac")  # the paper's Table 5 rows
 SCENES = ("scene-1", "scene-2", "scene-3", "scene-4")
