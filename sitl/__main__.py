@@ -84,6 +84,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--current", type=current_ne, default=(0.0, 0.0), metavar="N,E", help="mean current, m/s north,east")
     p.add_argument("--current-std", type=non_negative_float, default=None, metavar="M_S",
                    help="Gauss-Markov current standard deviation, m/s (default: the physics default, 0.02)")
+    p.add_argument("--disturb", action="append", default=[], metavar="KEY=VALUE",
+                   help="a disturbance from boot (repeatable; keys as a mission's [disturbances]: current_ne_m_s=N,E, "
+                        "current_std_m_s, current_time_constant_s, payload_kg, cop_offset_m=X,Y,Z, tether=true|false); "
+                        "wins over --current and the mission file")
+    p.add_argument("--disturb-at", action="append", default=[], metavar="T:KEY=VALUE",
+                   help="change a disturbance at T s of vehicle time (repeatable), e.g. 30:payload_kg=0.5")
     p.add_argument("--no-position", action="store_true", help="no DVL/USBL: no position estimate")
     p.add_argument("--params", type=Path, default=None, metavar="FILE", help="load/save parameters (.parm NAME VALUE)")
     p.add_argument("--mission", type=Path, default=None, metavar="FILE", help="mission TOML: world, start, home")
@@ -101,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-connection", action="store_true",
                    help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
                         "waits for its first connection), so a companion that starts late finds it unmoved")
+    p.add_argument("--sonar", default=None, metavar="[HOST:]PORT",
+                   help="serve an emulated Ping360 (Ping protocol over UDP) there, e.g. 12345 or "
+                        "127.0.0.1:12345 (docs/sonar.md)")
     add_signing_arguments(p)
     return p
 
@@ -120,12 +129,36 @@ def _open_recorder(log_dir: Path):
     return TruthLogger.open(log_dir)
 
 
+def disturbances_from_args(assignments: list[str], timed: list[str]):
+    """``--disturb`` and ``--disturb-at`` as (Disturbances or None, steps); bad ones are a
+    SimulationError naming the flag."""
+    from sitl.disturbances import from_mapping, parse_assignment
+    from sitl.errors import SimulationError
+
+    table: dict = {}
+    for text in assignments:
+        table.update(parse_assignment(text, "--disturb"))
+    steps = []
+    for text in timed:
+        at, sep, rest = text.partition(":")
+        try:
+            at_s = float(at)
+        except ValueError:
+            raise SimulationError(f"--disturb-at expects T:KEY=VALUE (T in s), got {text!r}") from None
+        if not sep:
+            raise SimulationError(f"--disturb-at expects T:KEY=VALUE (T in s), got {text!r}")
+        steps.append({"at_s": at_s, **parse_assignment(rest, "--disturb-at")})
+    start, timed_steps = from_mapping({**table, "step": steps}, "--disturb")
+    return (start if table else None), timed_steps
+
+
 def emulator_config(args: argparse.Namespace):
     """The :class:`sitl.emulator.EmulatorConfig` the parsed command line asks for (the tests build
     an in-process emulator from the same flags)."""
     from sitl.emulator import EmulatorConfig
 
-    return EmulatorConfig(vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
+    disturbances, steps = disturbances_from_args(args.disturb, args.disturb_at)
+    return EmulatorConfig(disturbances=disturbances, disturbance_steps=steps, vehicle=args.vehicle, seed=args.seed, current_ne_m_s=args.current,
                           current_std_m_s=args.current_std, no_position=args.no_position,
                           params_file=args.params, mission_file=args.mission, heading_deg=args.heading,
                           danger_clearance_m=args.danger_clearance, physics_hz=args.physics_hz,
@@ -145,6 +178,13 @@ def main(argv: list[str] | None = None) -> int:
         listen = parse_address(args.listen, what="--listen")
         outs = tuple(parse_address(o, what="--out") for o in args.out)
         emulator = Emulator(emulator_config(args))
+        sonar = None
+        if args.sonar is not None:
+            from sitl.sonar.udp import SonarUdp
+
+            text = args.sonar if ":" in args.sonar else f"127.0.0.1:{args.sonar}"
+            sonar = SonarUdp(emulator, parse_address(text, what="--sonar"), seed=args.seed)
+            emulator.devices.append(sonar)
         if args.log_dir is not None:
             emulator.recorder = _open_recorder(args.log_dir)
         server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,
@@ -166,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{home.lat_deg:.7f},{home.lon_deg:.7f}{', no position' if args.no_position else ''}"
           f"{', signing required' if signing is not None and signing.require else ''}"
           f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}"
-          f"{', waiting for a connection' if args.wait_for_connection else ''}",
+          f"{', waiting for a connection' if args.wait_for_connection else ''}"
+          f"{f', Ping360 on udp {sonar.address[0]}:{sonar.address[1]}' if sonar is not None else ''}",
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
@@ -184,7 +225,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         server.close()
+        if sonar is not None:
+            sonar.close()
     summary = emulator.summary()
+    if sonar is not None:
+        summary["sonar"] = sonar.summary()
     summary["wall_s"] = round(server.wall_s, 3)
     summary["cpu_s"] = round(server.cpu_s, 3)
     summary["messages_sent"] = server.sent
