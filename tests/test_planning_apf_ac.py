@@ -66,18 +66,18 @@ def complex30():
 
 
 def _walk(graph, tau, l_field, uniforms, *, angle=None, local=True, learn=2, s_dist=None, psi=2.0, punish=1.0,
-          beta=8.0, detour_scale=10.0, fn=None):
+          beta=8.0, detour_scale=10.0, ranking=1, fn=None):
     """One iteration of the compiled APF-AC walk (``fn``: its Python source instead); returns the
     ant buffers and the batch accumulators (reward, punishment)."""
     ants, steps = uniforms.shape[1], uniforms.shape[0]
     n1 = graph.done + 1
-    buf = kernels.AntBuffers(np.full((ants, steps), STOP, dtype=np.int8), np.full((ants, steps), graph.done),
-                             np.zeros(ants, dtype=np.int64), np.zeros(ants, dtype=bool), np.zeros(ants),
-                             np.zeros(n1, dtype=np.int64), np.full(n1, np.inf) if s_dist is None else s_dist)
+    buf = kernels.ant_buffers(ants, steps, n1, graph.done)
+    if s_dist is not None:
+        buf = buf._replace(s_dist=s_dist)
     reward, pun, deposit = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
     problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, np.where(graph.legal, 1.0, 0.0) if angle is None else angle,
                                np.asarray(l_field, dtype=float), graph.start, graph.goal, graph.done)
-    rule = kernels.ApfAcRule(1.0, beta, 1, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0)
+    rule = kernels.ApfAcRule(1.0, beta, ranking, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0, 1)
     (fn or kernels.apf_ac_ants)(problem, rule, kernels.dense_pheromone(tau, reward, pun, deposit), buf, uniforms, 0)
     return buf, reward, pun
 
@@ -246,6 +246,18 @@ def test_step7_eq12_reads_the_walked_distances(learn, field_w, s_w, move):
     buf, _, _ = _walk(graph, np.ones((graph.done + 1, 8)), [field_w, 1.0, 0.0, INF], np.full((4, 1), 0.9),
                       learn=learn, s_dist=s)
     assert buf.moves[0, 0] == move
+
+
+def test_step7_the_next_ant_ranks_with_the_distances_the_last_ant_walked():
+    # 1 x 4 corridor, start (0, 1), goal (0, 3); made-up field: west (0, 0) 1, east (0, 2) 30
+    graph = build_graph(_open(1, 4), (0, 1), (0, 3))
+    tau = np.ones((graph.done + 1, 8))
+    # ant 0 draws 0: east (the first move with weight), arrives in 2 moves: S(0,2) = 1, S(0,1) = 2.
+    # Ant 1 draws 0.4: with S, c_E = 1 + 1 = c_W = 1 + 1, equal weights, 0.4 picks east; on the
+    # field alone c_E = 31 would leave east (1 / (1 + 2.9))^8 of west's weight and 0.4 picks west
+    buf, _, _ = _walk(graph, tau, [1.0, 9.0, 30.0, 0.0, INF], np.array([[0.0, 0.4]] * 6), psi=0.0)
+    assert list(buf.arrived) == [True, True] and list(buf.s_dist[:3]) == [INF, 2.0, 1.0]
+    assert buf.moves[1, 0] == E
 
 
 def test_step7_matrix_s_keeps_each_cells_shortest_remaining_length():

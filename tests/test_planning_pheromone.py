@@ -59,7 +59,7 @@ def test_the_sparse_store_keeps_fewer_cells_where_ants_get_lost():
     grid, start, goal = _pockets()
     (d, ds), (s, ss) = _both(grid, start, goal, iterations=40)
     _same_plan(d, s)
-    assert d.lost_ants >= 5  # the punishment path ran: rows were made for lost walks
+    assert d.lost_ants > 0  # the punishment path ran: rows were made for lost walks
     assert ds["peak_rows"] == grid.rows * grid.cols + 1
     assert 0 < ss["peak_rows"] < ds["peak_rows"] and ss["peak_bytes"] < ds["peak_bytes"]
 

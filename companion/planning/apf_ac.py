@@ -32,7 +32,10 @@ silent or contradicts itself, every choice is a parameter):
   uses it as printed over the allowed (non-tabu) candidates. With 8 candidates tens of cells from
   the goal it is ~7/8 for every move, so even beta = 8 barely separates them;
   ``ranking="best"`` (*choice*) keeps the same quantity c = l_ij + L_jg but measures it against the
-  best allowed candidate, ``1 / (1 + (c_ij - min_s c_is) / detour_scale)``.
+  best legal neighbour, ``1 / (1 + (c_ij - min_s c_is) / detour_scale)``; the tabu list still removes
+  visited candidates from eq. 1. Measured against the best *legal* neighbour the row of a cell does
+  not depend on the ant, so the compiled walk caches ``eta^beta`` per cell until beta (each
+  iteration) or a neighbour's L_jg (STEP 7) changes: 7x less kernel time than ranking every step.
 * eq. 12's decay ``exp(N_cmax / N_c - 1)`` multiplies every candidate of a step alike, so it cancels
   in eq. 1, and the xi the text describes ("By setting xi, the inflection point position can be
   adjusted") is not in the formula. ``decay="printed"`` applies it as printed (no effect);
@@ -352,14 +355,11 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
     learn = LEARN_MODES.index(params.learn_distances)
     record = ColonyRecord(graph, "apf-ac", max_steps)
     problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, angle, l_field, graph.start, graph.goal, graph.done)
-    buf = kernels.AntBuffers(np.empty((params.ants, max_steps), dtype=np.int8),
-                             np.empty((params.ants, max_steps), dtype=np.int64), np.zeros(params.ants, dtype=np.int64),
-                             np.zeros(params.ants, dtype=bool), np.zeros(params.ants), np.zeros(n1, dtype=np.int64),
-                             np.full(n1, np.inf))
+    buf = kernels.ant_buffers(params.ants, max_steps, n1, graph.done)
     for it in range(1, params.iterations + 1):
         rule = kernels.ApfAcRule(float(params.alpha), iteration_beta(params, it), ranking, float(params.detour_scale),
                                  local, learn, float(params.psi), float(params.punish), float(params.tau_min),
-                                 float(params.tau_max), float(params.q))
+                                 float(params.tau_max), float(params.q), it)
         uniforms = rng.random((max_steps, params.ants))
         buf.moves.fill(STOP)
         buf.cells.fill(graph.done)

@@ -191,19 +191,72 @@ def _row(c, slot, owner, used, table, neighbour, background, fill, done):  # pra
 #: ``l_field`` [cells + 1] (cells; inf = unknown), flat ``start``, ``goal`` and the ``done`` sentinel.
 ApfAcMap = namedtuple("ApfAcMap", "neighbour move_cost angle l_field start goal done")
 #: One iteration's eq. 1/9/10/12 constants: ``ranking`` 0 printed / 1 best, ``local`` STEP 6 ant by
-#: ant, ``learn`` STEP 7 0 off / 1 min / 2 replace.
-ApfAcRule = namedtuple("ApfAcRule", "alpha beta ranking detour_scale local learn psi punish tau_min tau_max q")
+#: ant, ``learn`` STEP 7 0 off / 1 min / 2 replace, ``version`` a number new to every iteration (it
+#: invalidates the cached eq. 12 rows, whose beta changed).
+ApfAcRule = namedtuple("ApfAcRule", "alpha beta ranking detour_scale local learn psi punish tau_min tau_max q "
+                                    "version")
 #: A pheromone store's arrays (:mod:`companion.planning.pheromone`): dense when ``slot`` is empty.
 PheromoneArrays = namedtuple("PheromoneArrays", "table slot owner used background fill reward punish deposit")
 #: What the ants write: ``moves``/``cells`` [ants, T], ``steps``/``arrived``/``lengths`` [ants], the
-#: visit ``stamp`` [cells + 1] (scratch) and STEP 7's matrix ``s_dist`` [cells + 1] (cells).
-AntBuffers = namedtuple("AntBuffers", "moves cells steps arrived lengths stamp s_dist")
+#: visit ``stamp`` [cells + 1] (scratch), STEP 7's matrix ``s_dist`` [cells + 1] (cells), and the cache
+#: of eq. 12's ``eta^beta`` per edge ``eta_beta`` [cells + 1, 8] with the rule version it was computed
+#: for, ``eta_version`` [cells + 1] (ranking "best" only).
+AntBuffers = namedtuple("AntBuffers", "moves cells steps arrived lengths stamp s_dist eta_beta eta_version")
+
+
+def ant_buffers(ants: int, steps: int, n1: int, done: int) -> AntBuffers:
+    """Fresh :data:`AntBuffers` for ``ants`` walks of at most ``steps`` moves on ``n1`` = cells + 1."""
+    return AntBuffers(np.full((ants, steps), STOP, dtype=np.int8), np.full((ants, steps), done, dtype=np.int64),
+                      np.zeros(ants, dtype=np.int64), np.zeros(ants, dtype=np.bool_), np.zeros(ants),
+                      np.zeros(n1, dtype=np.int64), np.full(n1, np.inf), np.zeros((n1, 8)),
+                      np.full(n1, -1, dtype=np.int64))
 
 
 def dense_pheromone(table: np.ndarray, reward: np.ndarray, punish: np.ndarray, deposit: np.ndarray) -> PheromoneArrays:
     """The arrays of a dense table ``table[cells + 1, 8]`` (accumulators of the same shape)."""
     no_slot = np.zeros(0, dtype=np.int64)
     return PheromoneArrays(table, no_slot, no_slot, no_slot, table[0], 0.0, reward, punish, deposit)
+
+
+@njit(cache=True)
+def _goal_distance(m, s_dist, learn, j):  # pragma: no cover - compiled
+    """L_jg of cell j: the field's, or STEP 7's walked distance (``learn`` 2: where known, 1: if shorter)."""
+    lj = m.l_field[j]
+    sd = s_dist[j]
+    if (learn == 2 and sd < math.inf) or (learn == 1 and sd < lj):
+        lj = sd
+    return lj
+
+
+@njit(cache=True)
+def _eta_row(m, buf, rule, cur):  # pragma: no cover - compiled
+    """Eq. 12 ``(h a)^beta`` for the 8 legal moves of ``cur``, ranking "best": ``h = 1 / (1 + (c_j -
+    min c) / detour_scale)`` against the best *legal* neighbour (visited or not, so the row does not
+    depend on the ant and is cached until beta or a neighbour's L_jg changes); an unknown L_jg
+    counts as the worst known legal neighbour, all alike when none is known."""
+    row = buf.eta_beta[cur]
+    cmin = math.inf
+    cmax = 0.0
+    for k in range(8):
+        nb = m.neighbour[cur, k]
+        if nb == m.done:
+            row[k] = -1.0
+            continue
+        c = m.move_cost[k] + _goal_distance(m, buf.s_dist, rule.learn, nb)
+        row[k] = c
+        if c < math.inf:
+            cmin = min(cmin, c)
+            cmax = max(cmax, c)
+    for k in range(8):
+        c = row[k]
+        if c < 0.0:
+            row[k] = 0.0
+            continue
+        if c == math.inf:
+            c = cmax
+        h = 1.0 if cmin == math.inf else 1.0 / (1.0 + (c - cmin) / rule.detour_scale)
+        row[k] = (h * m.angle[cur, k]) ** rule.beta
+    buf.eta_version[cur] = rule.version
 
 
 @njit(cache=True)
@@ -257,20 +310,29 @@ def apf_ac_ants(m, rule, ph, buf, uniforms, first_ant):  # pragma: no cover - co
             if cur == m.goal:
                 break
             r = slot[cur] if sparse else cur
-            for k in range(8):
-                nb = neighbour[cur, k]
-                ok = nb != done and stamp[nb] != mark
-                cand_ok[k] = ok
-                if ok:
-                    lj = m.l_field[nb]
-                    sd = s_dist[nb]
-                    if (learn == 2 and sd < math.inf) or (learn == 1 and sd < lj):
-                        lj = sd
-                    cand_cost[k] = move_cost[k] + lj
-                    cand_angle[k] = m.angle[cur, k]
-                    cand_tau[k] = table[r, k] if r >= 0 else ph.background[nb]
-            total = _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, rule.ranking, rule.detour_scale,
-                                  rule.alpha, rule.beta, w)
+            if rule.ranking == 1:
+                if buf.eta_version[cur] != rule.version:
+                    _eta_row(m, buf, rule, cur)
+                total = 0.0
+                for k in range(8):
+                    nb = neighbour[cur, k]
+                    wk = 0.0
+                    if stamp[nb] != mark:  # the done sentinel is always marked
+                        tk = table[r, k] if r >= 0 else ph.background[nb]
+                        wk = (tk if rule.alpha == 1.0 else tk**rule.alpha) * buf.eta_beta[cur, k]
+                    w[k] = wk
+                    total += wk
+            else:
+                for k in range(8):
+                    nb = neighbour[cur, k]
+                    ok = nb != done and stamp[nb] != mark
+                    cand_ok[k] = ok
+                    if ok:
+                        cand_cost[k] = move_cost[k] + _goal_distance(m, s_dist, learn, nb)
+                        cand_angle[k] = m.angle[cur, k]
+                        cand_tau[k] = table[r, k] if r >= 0 else ph.background[nb]
+                total = _rank_weights(cand_cost, cand_angle, cand_tau, cand_ok, rule.ranking, rule.detour_scale,
+                                      rule.alpha, rule.beta, w)
             if total <= 0.0:
                 break
             k = _sample(w, uniforms[t, a] * SHRINK * total)
@@ -309,6 +371,8 @@ def apf_ac_ants(m, rule, ph, buf, uniforms, first_ant):  # pragma: no cover - co
                 c = cells[a, t]
                 if rest < s_dist[c]:
                     s_dist[c] = rest
+                    for k in range(8):  # the cached eq. 12 rows that read L_cg are stale now
+                        buf.eta_version[neighbour[c, k]] = -1
     return ants
 
 
@@ -333,7 +397,4 @@ def warm_up() -> None:
             ph = PheromoneArrays(table, np.full(5, -1, dtype=np.int64), np.zeros(5, dtype=np.int64),
                                  np.zeros(1, dtype=np.int64), np.ones(5), 1.0, acc, acc, acc)
         apf_ac_ants(ApfAcMap(nb, np.ones(8), wt, np.zeros(5), 0, 1, 4),
-                    ApfAcRule(1.0, 8.0, 1, 3.0, True, 2, 1.0, 1.0, 0.05, 20.0, 1.0), ph,
-                    AntBuffers(np.full((2, 4), STOP, dtype=np.int8), np.full((2, 4), 4, dtype=np.int64),
-                               np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_), np.zeros(2),
-                               np.zeros(5, dtype=np.int64), np.full(5, np.inf)), u, 0)
+                    ApfAcRule(1.0, 8.0, 1, 3.0, True, 2, 1.0, 1.0, 0.05, 20.0, 1.0, 1), ph, ant_buffers(2, 4, 5, 4), u, 0)
