@@ -721,6 +721,77 @@ def _set_ablation_markdown(abl: dict[str, Any]) -> list[str]:
     return lines
 
 
+#: The search space of :func:`tune`: APF-AC's parameters the paper does not give (Table 1's alpha 1,
+#: beta 8, 40 ants, 100 iterations stay; xi within Table 1's 1.2-1.5; the readings stay the
+#: faithful defaults). (low, high, log scale) or a tuple of choices.
+TUNE_SPACE: dict[str, Any] = {
+    "rho": (0.05, 0.6, False), "psi": (0.5, 10.0, True), "punish": (0.2, 3.0, True), "kappa": (0.0, 1.0, False),
+    "angle_floor": (0.2, 3.0, True), "detour_scale": (1.0, 20.0, True), "beta_floor": (0.1, 1.0, False),
+    "xi": (1.2, 1.5, False), "elite": ("so-far", "iteration"),
+}
+
+
+def tune_score(row: dict[str, Any], aco: dict[str, Any]) -> float:
+    """What the search minimises: mean gap to A* (%), + 100 per failed-run share, + 10 when the
+    setting loses more ants or converges later than ACO on the same maps (issue 20's goals)."""
+    gap = row["gap_pct"]["mean"]
+    score = (gap if gap is not None else 100.0) + 100.0 * (1.0 - (row["success"]["mean"] or 0.0))
+    worse = any((row[k]["mean"] or math.inf) > (aco[k]["mean"] or 0.0) for k in ("lost_ants", "convergence_iteration"))
+    return score + (10.0 if worse else 0.0)
+
+
+def _sample_setting(rng: np.random.Generator) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name, spec in TUNE_SPACE.items():
+        if isinstance(spec[0], str):
+            out[name] = spec[int(rng.integers(0, len(spec)))]
+        else:
+            lo, hi, log = spec
+            v = math.exp(rng.uniform(math.log(lo), math.log(hi))) if log else rng.uniform(lo, hi)
+            out[name] = round(float(v), 3)
+    return out
+
+
+def tune(settings: int, search_seed: int = 0, screen: tuple[int, int] = (20, 2), final: tuple[int, int] = (50, 3),
+         top: int = 5, progress: Progress | None = None) -> dict[str, Any]:
+    """Random search of :data:`TUNE_SPACE` on the **tuning set only** (``mapgen.TRAIN_SEEDS``): the
+    current defaults and ``settings`` random settings (from ``search_seed``) on the first
+    ``screen[0]`` tuning maps x seeds ``0..screen[1]-1``; the ``top`` best and the defaults again on
+    ``final[0]`` maps x ``final[1]`` seeds. Returns every setting's figures and the winner."""
+    from companion.planning.mapgen import TRAIN_SEEDS
+
+    rng = np.random.default_rng(search_seed)
+    base = ApfAcParams()
+    defaults = {k: getattr(base, k) for k in TUNE_SPACE}
+    candidates = [defaults] + [_sample_setting(rng) for _ in range(settings)]
+
+    def measure(cands: list[dict[str, Any]], maps: int, runs: int) -> list[dict[str, Any]]:
+        cases = set_cases("train", maps)
+        planners = {"aco": PLANNERS["aco"], "iaco": PLANNERS["iaco"]}
+        planners.update({str(i): (lambda g, s, e, r, p=replace(base, **c): plan_apf_ac(g, s, e, p, r))
+                         for i, c in enumerate(cands)})
+        res = run_set("tune", cases, planners, runs, progress)
+        rows = res["planners"]
+        refs.append({"maps": maps, "runs": runs, "aco": rows["aco"], "iaco": rows["iaco"]})
+        return [{"params": c, "figures": rows[str(i)], "score": tune_score(rows[str(i)], rows["aco"])}
+                for i, c in enumerate(cands)]
+
+    refs: list[dict[str, Any]] = []
+
+    screened = measure(candidates, *screen)
+    best = sorted(range(1, len(screened)), key=lambda i: screened[i]["score"])[:top]
+    finals = measure([candidates[0]] + [candidates[i] for i in best], *final)
+    winner = min(finals, key=lambda f: f["score"])
+    return {"search_seed": search_seed, "settings": settings, "space": {k: list(v) for k, v in TUNE_SPACE.items()},
+            "score": tune_score.__doc__.split(":", 1)[1].strip(), "references": refs, "table1": {"alpha": base.alpha, "beta": base.beta,
+                                                                      "ants": base.ants, "iterations": base.iterations},
+            "screen": {"train_map_seeds": list(TRAIN_SEEDS[:screen[0]]), "ant_seeds": list(range(screen[1])),
+                       "results": screened},
+            "final": {"train_map_seeds": list(TRAIN_SEEDS[:final[0]]), "ant_seeds": list(range(final[1])),
+                      "results": finals},
+            "winner": winner, "load": _load()}
+
+
 def _public(report: dict[str, Any]) -> dict[str, Any]:
     return {k: ({n: {kk: vv for kk, vv in d.items() if not kk.startswith("_")} for n, d in v.items()}
                 if k == "maps" else v) for k, v in report.items()}
@@ -733,6 +804,8 @@ def run(args: argparse.Namespace) -> int:
     if args.ablation_runs < 0:
         raise CompanionError(f"--ablation-runs must be at least 0, got {args.ablation_runs}")
     out = Path(args.out)
+    if args.tune is not None:
+        return run_tune(args)
     cases = build_cases(args.maps)
     paper_file = SHARED / "paper" / "tables.json"
     paper = json.loads(paper_file.read_text()) if paper_file.is_file() else None
@@ -788,6 +861,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_tune(args: argparse.Namespace) -> int:
+    """``--tune N``: the random search on the tuning set, written to ``--tune-out`` (JSON)."""
+    if args.tune < 0:
+        raise CompanionError(f"--tune must be at least 0, got {args.tune}")
+    from companion.planning import kernels
+
+    kernels.warm_up()
+    progress = Progress((args.tune + 3) * 20 * 2 + 8 * 50 * 3)
+    result = tune(args.tune, search_seed=args.tune_seed, progress=progress)
+    path = Path(args.tune_out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1, default=float) + "\n")
+    w = result["winner"]
+    print(f"best of {args.tune} settings + the defaults on the tuning set: {json.dumps(w['params'])} "
+          f"(score {w['score']:.3f}); wrote {path}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("planning", help="planners vs A* and the paper's Tables 2/3, like for like")
     parser.add_argument("--runs", type=int, default=30, help="seeds per ant planner and map (default 30)")
@@ -808,6 +899,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--set-runs", type=int, default=10, help="seeds per planner and set map (default 10)")
     parser.add_argument("--ablation-maps", type=int, default=20,
                         help="first maps of the set for the APF-AC ablation (default 20)")
+    parser.add_argument("--tune", type=int, metavar="N",
+                        help="instead of the bench: random search of N APF-AC settings on the tuning set only")
+    parser.add_argument("--tune-seed", type=int, default=0, help="seed of the --tune search (default 0)")
+    parser.add_argument("--tune-out", default="docs/planning-tuning.json", help="where --tune writes its JSON")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object instead of the tables")
     parser.add_argument("--skip-extra", action="store_true",
                         help="skip the python-motion-planning comparison and the Berlin_1_256 run")
