@@ -347,9 +347,10 @@ def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
     assert m.kind == "trap"
 
     def run(**kw):
-        # constant beta: with 5 iterations the decay would leave the heuristic almost nothing
-        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0, **kw),
-                           np.random.default_rng(0))
+        # constant beta (with 5 iterations the decay would leave the heuristic almost nothing) and a
+        # sharp ranking, so that ants arrive within 5 iterations and S gets walked distances
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0,
+                                                                detour_scale=5.0, **kw), np.random.default_rng(0))
 
     a, b = run(), run(**other)
     assert (a.lost_ants, a.ant_steps) != (b.lost_ants, b.ant_steps)

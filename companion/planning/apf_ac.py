@@ -66,7 +66,7 @@ silent or contradicts itself, every choice is a parameter):
   the path of the worst ant is updated according to formula (10)": ``tau <- (1 - rho) tau + sum_k
   Q / L_k`` over arrived ants, then ``+psi / L_best`` on the best ant and ``-punish / L_worst`` on
   the iteration's longest arrived ant. *choice* (``elite``): the best ant is the best-so-far path
-  (``"so-far"``, default: measured to converge earlier) or the iteration's best (``"iteration"``).
+  (``"so-far"``) or the iteration's best (``"iteration"``, default: the tuning search's choice).
   *choice*: ``tau_min <= tau <= tau_max`` after every update (the text never says how tau stays
   positive); ``tau_min = 0.001`` so punished dead-end edges really fade.
 * Defaults of the parameters the paper does not give were tuned on the generated tuning maps
@@ -111,7 +111,9 @@ LEARN_MODES = ("off", "min", "replace")
 
 @dataclass(frozen=True, kw_only=True)
 class ApfAcParams:
-    """APF-AC parameters (paper Table 1 where it gives them; lengths in cells).
+    """APF-AC parameters (paper Table 1 where it gives them; lengths in cells). The defaults of the
+    parameters the paper does not give come from a random search on the tuning maps only
+    (``companion bench planning --tune``, seeds in docs/planning-tuning.json).
 
     Attributes:
         ants, iterations, alpha, beta: eq. 1 (Table 1: 40, 100-200, 1, 8).
@@ -144,25 +146,25 @@ class ApfAcParams:
     iterations: int = 100
     alpha: float = 1.0
     beta: float = 8.0
-    xi: float = 1.5
-    beta_floor: float = 0.25
+    xi: float = 1.452
+    beta_floor: float = 0.159
     decay: Literal["exponent", "printed"] = "exponent"
-    rho: float = 0.3
+    rho: float = 0.066
     q: float = 1.0
-    psi: float = 5.0
-    punish: float = 1.0
+    psi: float = 4.312
+    punish: float = 0.209
     tau0: float = 1.0
-    kappa: float = 0.3
+    kappa: float = 0.758
     tau_min: float = 0.001
     tau_max: float = 20.0
-    angle_floor: float = 1.0
+    angle_floor: float = 0.802
     goal_distance: Literal["potential", "euclidean"] = "potential"
     trap_tail: Literal["unknown", "straight"] = "unknown"
     ranking: Literal["best", "printed"] = "best"
-    detour_scale: float = 10.0
+    detour_scale: float = 16.173
     local_update: Literal["ant", "iteration"] = "ant"
     learn_distances: Literal["replace", "min", "off"] = "replace"
-    elite: Literal["iteration", "so-far"] = "so-far"
+    elite: Literal["iteration", "so-far"] = "iteration"
     apf: ApfParams = field(default_factory=lambda: ApfParams(variant="improved"))
     max_steps: int | None = None
     pheromone: Literal["dense", "sparse"] = "dense"
