@@ -181,7 +181,7 @@ def test_walk_engine_obeys_moves_and_tabu():
     start, goal = (4, 0), (0, 12)
     graph = build_graph(grid, start, goal)
     tau = np.ones((graph.done + 1, 8))
-    w = weight_table(graph, tau, np.ones_like(tau), 1.0, 1.0)
+    w = weight_table(graph, tau, np.ones_like(tau), 1.0)
     walks = walk_ants(graph, w, 30, np.random.default_rng(1), 200)
     for ant in range(30):
         path = walks.path(graph, ant)
@@ -293,3 +293,106 @@ def test_bench_planning_reports_a_generated_set_with_paired_tests(tmp_path, caps
                                                      "L_jg straight tail through walls"}
     text = (tmp_path / "planning.md").read_text()
     assert "## Generated test set" in text and "## simple-20" in text
+
+
+def test_iaco_turn_factor_by_hand():
+    from companion.planning.iaco import turn_factor
+
+    f = turn_factor(2.0, 0.1)
+    assert f.shape == (9, 8)
+    assert f[2, 2] == pytest.approx(1.0)  # straight on: cos 0
+    assert f[2, 3] == pytest.approx((((1 + 1 / math.sqrt(2)) / 2 + 0.1) / 1.1) ** 2)  # 45 degrees
+    assert f[2, 4] == pytest.approx(((0.5 + 0.1) / 1.1) ** 2)  # 90 degrees
+    assert f[2, 6] == pytest.approx((0.1 / 1.1) ** 2)  # reversing
+    assert np.all(f[8] == 1.0)  # no previous move yet
+
+
+def test_iaco_band_distance_to_the_start_goal_segment_by_hand():
+    from companion.planning.iaco import segment_distance
+
+    d = segment_distance((3, 5), (0, 0), (2, 4))
+    assert d[0, 0] == 0.0 and d[2, 4] == 0.0 and d[1, 2] == pytest.approx(0.0)
+    # (0, 4): projection t = (0*2 + 4*4) / 20 = 0.8 -> (1.6, 3.2), distance hypot(1.6, 0.8)
+    assert d[0, 4] == pytest.approx(math.hypot(1.6, 0.8))
+    # (2, 0): t = 4/20 = 0.2 -> (0.4, 0.8): hypot(1.6, 0.8); beyond the end, (0, 4) of a shorter segment
+    assert d[2, 0] == pytest.approx(math.hypot(1.6, 0.8))
+    assert segment_distance((3, 5), (0, 0), (0, 2))[0, 4] == pytest.approx(2.0)  # clipped to the end point
+    assert segment_distance((2, 2), (1, 1), (1, 1))[0, 0] == pytest.approx(math.sqrt(2))  # a point
+
+
+#: (class, field, a value at the edge that is accepted, the nearest value that is refused)
+EDGES = [(cls, f, ok, bad) for cls in (AcoParams, IacoParams, ApfAcParams, ApfAcGeodesicParams)
+         for f, ok, bad in (("ants", 1, 0), ("iterations", 1, 0), ("alpha", 0.0, -0.1), ("beta", 0.0, -0.1),
+                            ("rho", 0.99, 1.0), ("rho", 0.01, 0.0), ("q", 1e-6, 0.0), ("tau0", 1e-6, 0.0),
+                            ("max_steps", 1, 0))] + \
+        [(IacoParams, f, ok, bad) for f, ok, bad in (("band_width", 1e-6, 0.0), ("tau_min", 1e-6, 0.0),
+                                                     ("tau_max", 20.0, math.inf), ("sigma", 0.0, -1.0),
+                                                     ("kappa", 0.0, -1.0), ("gamma", 0.0, -1.0),
+                                                     ("turn_floor", 0.0, -1.0), ("q0_start", 0.0, 1.0),
+                                                     ("q0_end", 0.99, -0.01))] + \
+        [(cls, f, ok, bad) for cls in (ApfAcParams, ApfAcGeodesicParams)
+         for f, ok, bad in (("xi", 1e-6, 0.0), ("tau_min", 1e-6, 0.0), ("detour_scale", 1e-6, 0.0),
+                            ("psi", 0.0, -1.0), ("punish", 0.0, -1.0), ("kappa", 0.0, -1.0),
+                            ("angle_floor", 0.0, -1.0), ("beta_floor", 1.0, 1.01), ("beta_floor", 0.0, -0.01))]
+
+
+@pytest.mark.parametrize("cls,name,ok,bad", EDGES, ids=lambda v: getattr(v, "__name__", str(v)))
+def test_parameter_checks_draw_the_line_where_documented(cls, name, ok, bad):
+    assert getattr(cls(**{name: ok}), name) == ok
+    with pytest.raises(PlanningError, match=f"{name} must be"):
+        cls(**{name: bad})
+
+
+@pytest.mark.parametrize("cls", [IacoParams, ApfAcParams])
+def test_tau_bounds_must_be_ordered(cls):
+    with pytest.raises(PlanningError, match="tau_min must be below tau_max"):
+        cls(tau_min=2.0, tau_max=2.0)
+
+
+@pytest.mark.parametrize("name,value", [("decay", "x"), ("trap_tail", "x"), ("learn_distances", True),
+                                        ("elite", "x"), ("pheromone", "x")])
+def test_apf_ac_readings_name_their_choices(name, value):
+    with pytest.raises(PlanningError, match=f"{name} must be one of"):
+        ApfAcParams(**{name: value})
+
+
+def test_the_walk_engine_is_what_was_asked_for():
+    from companion.planning import colony, kernels
+
+    with colony.use_engine("numpy"):
+        assert not colony.compiled()
+    with colony.use_engine("numba"):
+        assert colony.compiled() == kernels.AVAILABLE
+    with pytest.raises(PlanningError, match="walk engine must be auto, numpy or numba"):
+        with colony.use_engine("gpu"):
+            pass
+
+
+def test_a_typo_in_ants_is_refused_before_memory_runs_out():
+    from companion.planning.colony import MAX_WALK_BYTES, check_walk_memory
+
+    check_walk_memory(100, 1000, 100, compiled=False)
+    with pytest.raises(PlanningError, match="1000000 ants on 999 cells would need"):
+        check_walk_memory(1000000, 1000, 100, compiled=False)
+    ants = MAX_WALK_BYTES // (33 * 100)  # the compiled walk keeps no tabu map per ant
+    check_walk_memory(ants, 1000, 100, compiled=True)
+    with pytest.raises(PlanningError):
+        check_walk_memory(ants, 1000, 100, compiled=False)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_both_walk_engines_count_moves_arrivals_and_lengths(engine):
+    from companion.planning import colony
+
+    grid = make_grid(np.zeros((1, 4), dtype=bool))
+    graph = build_graph(grid, (0, 0), (0, 3))
+    w = weight_table(graph, np.ones((graph.done + 1, 8)), np.ones((graph.done + 1, 8)), 1.0)
+    with colony.use_engine(engine):
+        walks = walk_ants(graph, w, 3, np.random.default_rng(0), 2)  # 2 moves: nobody reaches (0, 3)
+        done = walk_ants(graph, w, 2, np.random.default_rng(0), 5)
+        on_goal = build_graph(grid, (0, 2), (0, 2))
+        still = walk_ants(on_goal, weight_table(on_goal, np.ones_like(w), np.ones_like(w), 1.0), 2,
+                          np.random.default_rng(0), 5)
+    assert list(walks.steps) == [2, 2, 2] and not walks.arrived.any() and list(walks.lengths) == [2.0, 2.0, 2.0]
+    assert list(done.steps) == [3, 3] and done.arrived.all() and done.path(graph, 0) == ((0, 0), (0, 1), (0, 2), (0, 3))
+    assert list(still.steps) == [0, 0] and still.arrived.all() and list(still.lengths) == [0.0, 0.0]

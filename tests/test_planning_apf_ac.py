@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.sparse.csgraph as csgraph
 
+from companion.errors import PlanningError
 from companion.mission.spec import load_mission
 from companion.planning import astar, colony, kernels
 from companion.planning.aco import AcoParams, plan_aco
@@ -339,7 +340,8 @@ def test_default_apf_ac_gets_what_aco_gets(complex30):
 
 
 @pytest.mark.parametrize("other", [{"learn_distances": "off"}, {"learn_distances": "min"},
-                                   {"local_update": "iteration"}])
+                                   {"local_update": "iteration"}, {"ranking": "printed"}, {"elite": "so-far"},
+                                   {"trap_tail": "straight"}, {"goal_distance": "euclidean"}, {"kappa": 0.0}])
 def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
     from companion.planning.mapgen import generate_map
 
@@ -347,9 +349,9 @@ def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
     assert m.kind == "trap"
 
     def run(**kw):
-        # constant beta (with 5 iterations the decay would leave the heuristic almost nothing) and a
-        # sharp ranking, so that ants arrive within 5 iterations and S gets walked distances
-        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0,
+        # constant beta (with 8 iterations the decay would leave the heuristic almost nothing) and a
+        # sharp ranking, so that ants arrive within 8 iterations and S gets walked distances
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=8, beta_floor=1.0,
                                                                 detour_scale=5.0, **kw), np.random.default_rng(0))
 
     a, b = run(), run(**other)
@@ -417,3 +419,30 @@ def test_compiled_apf_ac_walk_matches_its_python_source():
     assert np.array_equal(b1.arrived, b2.arrived)
     assert np.allclose(t1, t2) and np.array_equal(b1.s_dist, b2.s_dist)
     assert b1.arrived.any() and not b1.arrived.all()  # some ants arrive, some are lost: both branches ran
+
+
+def test_in_batch_mode_step7_still_learns_after_each_iteration():
+    from companion.planning.mapgen import generate_map
+
+    m = generate_map(1002)
+
+    def run(**kw):
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0,
+                                                                detour_scale=5.0, local_update="iteration", **kw),
+                           np.random.default_rng(0))
+
+    a, b = run(), run(learn_distances="off")
+    assert (a.lost_ants, a.ant_steps) != (b.lost_ants, b.ant_steps)
+
+
+@pytest.mark.parametrize("pheromone", ["dense", "sparse"])
+def test_run_time_is_the_calls_own_and_ants_by_the_billion_are_refused(pheromone):
+    import time
+
+    grid = _trap()
+    t0 = time.perf_counter()
+    r = plan_apf_ac(grid, (4, 0), TRAP_GOAL, ApfAcParams(ants=5, iterations=3, pheromone=pheromone),
+                    np.random.default_rng(0))
+    assert 0.0 < r.runtime_s <= time.perf_counter() - t0
+    with pytest.raises(PlanningError, match="ants on 25 cells would need"):
+        plan_apf_ac(grid, (4, 0), TRAP_GOAL, ApfAcParams(ants=10**9, pheromone=pheromone), np.random.default_rng(0))

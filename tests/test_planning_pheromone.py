@@ -60,7 +60,9 @@ def test_the_sparse_store_keeps_fewer_cells_where_ants_get_lost():
     (d, ds), (s, ss) = _both(grid, start, goal, iterations=40)
     _same_plan(d, s)
     assert d.lost_ants > 0  # the punishment path ran: rows were made for lost walks
-    assert ds["peak_rows"] == grid.rows * grid.cols + 1
+    n1 = grid.rows * grid.cols + 1
+    assert ds == {"store": "dense", "cells": n1, "peak_rows": n1, "peak_bytes": 4 * 8 * 8 * n1}  # 4 tables
+    assert ss["store"] == "sparse" and ss["cells"] == n1 and set(ss) == set(ds)
     assert 0 < ss["peak_rows"] < ds["peak_rows"] and ss["peak_bytes"] < ds["peak_bytes"]
 
 
@@ -71,7 +73,7 @@ def _tiny_stores():
     cell_tau = 1.0 + rng.random(graph.done)  # an uneven start, like STEP 3's ellipse
     tau = graph.per_move(cell_tau.reshape(3, 4), fill=1.0)
     tau[graph.done] = 1.0
-    dense = DensePheromone(tau, batch=False)
+    dense = DensePheromone(tau)
     sparse = SparsePheromone(graph.neighbour, graph.done, np.append(cell_tau, 1.0), 1.0, batch=False, capacity=1)
     return graph, dense, sparse
 

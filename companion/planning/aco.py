@@ -80,7 +80,7 @@ def plan_aco(grid: GridMap, start: Cell, goal: Cell, params: AcoParams, rng: np.
     max_steps = step_limit(grid, params.max_steps)
     record = ColonyRecord(graph, "aco", max_steps)
     for it in range(1, params.iterations + 1):
-        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha, 1.0), params.ants, rng, max_steps)
+        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha), params.ants, rng, max_steps)
         record.add(it, walks)
         deposit = np.where(walks.arrived, params.q / np.maximum(walks.lengths, 1e-9), 0.0)
         tau *= 1.0 - params.rho

@@ -352,7 +352,7 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
                                 float(np.clip(params.tau0, params.tau_min, params.tau_max)), not local,
                                 initial_capacity(max_steps, n1))
     else:
-        store = DensePheromone(initial_pheromone(grid, start, goal, params, graph), not local)
+        store = DensePheromone(initial_pheromone(grid, start, goal, params, graph))
     ranking = 0 if params.ranking == "printed" else 1
     learn = LEARN_MODES.index(params.learn_distances)
     record = ColonyRecord(graph, "apf-ac", max_steps)

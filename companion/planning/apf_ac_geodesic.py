@@ -142,7 +142,7 @@ def plan_apf_ac_geodesic(grid: GridMap, start: Cell, goal: Cell, params: ApfAcGe
         if last_beta is None or abs(beta_eff - last_beta) > 1e-3 * params.beta:
             eta_beta = np.exp(beta_eff * log_eta)  # recomputed only when the exponent moved
             last_beta = beta_eff
-        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha, 1.0), params.ants, rng, max_steps)
+        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha), params.ants, rng, max_steps)
         record.add(it, walks)
         lengths = np.maximum(walks.lengths, 1e-9)
         # eq. 3/4 + eq. 9 for arrived ants, eq. 10 for lost ants, together eq. 11

@@ -311,11 +311,10 @@ def edge_amounts(graph: ColonyGraph, walks: Walks, per_ant: np.ndarray) -> np.nd
     return out.reshape(graph.done + 1, 8)
 
 
-def weight_table(graph: ColonyGraph, tau: np.ndarray, eta: np.ndarray, alpha: float, beta: float) -> np.ndarray:
-    """Eq. 1's numerator ``tau^alpha * eta^beta`` with zero on illegal moves and on the goal row."""
-    t = tau if alpha == 1.0 else tau**alpha
-    e = eta if beta == 1.0 else eta**beta
-    w = t * e
+def weight_table(graph: ColonyGraph, tau: np.ndarray, eta_beta: np.ndarray, alpha: float) -> np.ndarray:
+    """Eq. 1's numerator ``tau^alpha * eta^beta`` (``eta_beta`` already raised to beta) with zero on
+    illegal moves and on the goal and ``done`` rows."""
+    w = (tau if alpha == 1.0 else tau**alpha) * eta_beta
     w[~graph.legal] = 0.0
     w[graph.goal] = 0.0
     w[graph.done] = 0.0

@@ -141,7 +141,7 @@ def plan_iaco(grid: GridMap, start: Cell, goal: Cell, params: IacoParams, rng: n
     for it in range(1, n_it + 1):
         frac = 0.0 if n_it == 1 else (it - 1) / (n_it - 1)
         q0 = params.q0_start + (params.q0_end - params.q0_start) * frac
-        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha, 1.0), params.ants, rng,
+        walks = walk_ants(graph, weight_table(graph, tau, eta_beta, params.alpha), params.ants, rng,
                           max_steps, turn=turn, q0=q0)
         record.add(it, walks)
         lengths = np.maximum(walks.lengths, 1e-9)

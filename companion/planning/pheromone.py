@@ -53,15 +53,11 @@ class DensePheromone:
 
     sparse = False
 
-    def __init__(self, tau: np.ndarray, batch: bool) -> None:
+    def __init__(self, tau: np.ndarray) -> None:
         self.table = tau
         self.deposit = np.zeros_like(tau)
         self.reward = np.zeros_like(tau)
         self.punish = np.zeros_like(tau)
-        empty = np.zeros(0, dtype=np.int64)
-        self.slot = self.owner = self.used = empty
-        self.background = tau[0]
-        self.fill = 0.0
         self.peak_rows = len(tau)
         self.peak_bytes = self.nbytes
 
