@@ -100,6 +100,7 @@ class UdpServer:
         self._poller.register(self.sock, select.POLLIN)
         self.link.on_refused = self._refused
         self._refusals_reported = 0
+        self._expire_next_s = -float("inf")
 
     @property
     def address(self) -> Address:
@@ -185,6 +186,10 @@ class UdpServer:
             self.handle_frames(self.link.read())
         if self.link.signing is not None:
             self.link.signing.state.maybe_save()
+        now = self.link.clock()
+        if now >= self._expire_next_s:  # forget peers silent for PEER_TIMEOUT_S, once a second
+            self._expire_next_s = now + 1.0
+            self.link.expire(now)
 
     def _readable(self, timeout_s: float) -> bool:
         """A datagram is waiting, or arrives within ``timeout_s`` (s; 0: just look)."""

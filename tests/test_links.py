@@ -195,3 +195,91 @@ def test_commands_for_the_autopilot_from_other_systems_are_still_forwarded(route
         pass
     assert [m.get_type() for m, _ in _frames(autopilot)] == ["COMMAND_LONG"]
     assert router.refused_commands == 0
+
+
+# -- peers: only valid frames make one, bounded, expiring; datagrams bounded ----------------------------
+def _udp_link(**kw):
+    from companion.mavlink.link import DatagramLink
+
+    return DatagramLink.udp("gcs-listen", ("127.0.0.1", 0), **kw)
+
+
+def _from_many_addresses(link, payload: bytes, n: int) -> None:
+    """``payload`` once from each of ``n`` fresh sockets (ephemeral ports), read as it comes."""
+    import socket
+
+    for i in range(n):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(payload, link.address)
+        if i % 100 == 99:  # read before the socket buffer overflows (the kernel would drop the rest)
+            link.read()
+    link.read()
+
+
+def test_garbage_from_3000_addresses_makes_no_peer():
+    link = _udp_link()
+    try:
+        _from_many_addresses(link, b"\x00", 3000)
+        assert link.peers == [] and link.counters.bad_crc > 2500
+    finally:
+        link.close()
+
+
+def test_valid_frames_from_3000_addresses_make_at_most_max_peers():
+    from companion.mavlink.link import MAX_PEERS
+
+    link = _udp_link()
+    try:
+        _from_many_addresses(link, _heartbeat_from(M.MAVLink(None, 255, 190)), 3000)
+        assert len(link.peers) == MAX_PEERS
+        assert link.counters.peers_refused > 2500
+    finally:
+        link.close()
+
+
+def test_one_huge_datagram_yields_a_bounded_number_of_frames():
+    import socket
+
+    from companion.mavlink.link import MAX_FRAMES_PER_DATAGRAM
+
+    link = _udp_link()
+    mav = M.MAVLink(None, 255, 190)
+    datagram = b"".join(_heartbeat_from(mav, seq=i % 256) for i in range(3000))[:65000]
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 17)
+            s.sendto(datagram, link.address)
+        got = []
+        for _ in range(50):
+            got += link.read()
+            if got:
+                break
+            __import__("time").sleep(0.01)
+        assert len(got) == MAX_FRAMES_PER_DATAGRAM and link.counters.datagrams_cut == 1
+    finally:
+        link.close()
+
+
+def test_silent_peers_expire_and_leave_the_routing_table():
+    import socket
+
+    from companion.mavlink.link import PEER_TIMEOUT_S
+
+    now = [1000.0]
+    master, autopilot = memory_pair("master", "autopilot")
+    gcs = _udp_link(clock=lambda: now[0])
+    router = Router(master, [gcs], clock=lambda: now[0])
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(_heartbeat_from(M.MAVLink(None, 255, 190)), gcs.address)
+            for _ in range(50):
+                if router.poll(0.02):
+                    break
+        assert len(router.gcs_peers()) == 1 and router.table.systems[255]
+        now[0] += PEER_TIMEOUT_S + 1
+        assert len(router.expire_peers()) == 1
+        assert router.gcs_peers() == [] and not router.table.systems[255]
+        assert gcs.counters.peers_expired == 1
+    finally:
+        router.close()
+        autopilot.close()

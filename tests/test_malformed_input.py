@@ -195,6 +195,46 @@ def test_the_emulator_process_survives_garbage_and_a_flood_and_still_answers():
     assert "Traceback" not in proc.stderr
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="needs Linux /proc")
+def test_a_flood_from_3000_addresses_leaves_the_emulator_neither_busy_nor_deaf():
+    """Garbage and valid heartbeats from 3000 loopback addresses: afterwards the emulator (real
+    time) sends its telemetry to a bounded number of peers, so it is not busy, and still answers."""
+    from sitl_harness import Gcs, SitlProcess
+
+    proc = SitlProcess(speedup=1.0)
+    gcs = Gcs(proc.port, speedup=1.0)
+    good = bytes(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(M.MAVLink(None, 255, 190)))
+    try:
+        assert gcs.wait_heartbeat(20) is not None
+        for i in range(3000):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.sendto(b"\x00" if i % 2 else good, ("127.0.0.1", proc.port))
+            if i % 50 == 49:
+                time.sleep(0.005)  # let it read: a full socket buffer would drop the rest
+        time.sleep(0.5)
+        cpu0, t0 = _cpu_s(proc.proc.pid), time.monotonic()
+        time.sleep(2.0)
+        busy = (_cpu_s(proc.proc.pid) - cpu0) / (time.monotonic() - t0)
+        assert busy < 0.2, f"the emulator used {busy:.0%} of a core after the flood"
+        gcs.flush()
+        ack = None
+        for _ in range(3):
+            ack = gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            if ack is not None:
+                break
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    finally:
+        gcs.close()
+        summary = proc.stop()
+    assert summary is not None and summary["link"]["peers_refused"] > 0
+
+
 if os.environ.get("UWC_FUZZ_FRAMES"):  # opt-in long run: UWC_FUZZ_FRAMES=1000000 pytest -k long_fuzz
     def test_long_fuzz():
         assert fuzz(int(os.environ["UWC_FUZZ_FRAMES"]), seed=0, mission=MISSION).crashes == []

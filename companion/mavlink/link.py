@@ -1,10 +1,10 @@
 """MAVLink links: the only module that reads and writes sockets and serial ports (picking a free
 port for a child to listen on is :mod:`companion.mavlink.ports`).
 
-Every link (:class:`BaseLink`) parses what it reads with a parser from an injectable factory
-(one parser per peer), checks signatures when given a :class:`~companion.mavlink.signing.Signing`,
-counts what happens (:class:`LinkCounters`: frames in/out, bad CRC, refused signatures, sequence
-gaps per source system/component = loss, send errors) and encodes the frames we originate with its
+Every link (:class:`BaseLink`) parses what it reads with a parser from an injectable factory,
+checks signatures when given a :class:`~companion.mavlink.signing.Signing`, counts what happens
+(:class:`LinkCounters`: frames in/out, bad CRC, refused signatures, sequence gaps per source
+system/component = loss, send errors, refused and expired peers) and encodes the frames we originate with its
 own encoder, so each link has its own advancing sequence number (pymavlink's ``pack()`` does not
 advance it; only ``MAVLink.send`` does).
 
@@ -20,6 +20,10 @@ unchanged.
 
 A ``udpin`` link serves several peers at once (QGroundControl, MAVProxy, a script on one port):
 each sender address is a :class:`Peer`; :meth:`Link.send` goes to one peer or to all of them.
+Only an accepted frame (good CRC, and signature when the link signs) makes a sender a peer; a
+link has at most :data:`MAX_PEERS`, forgets one silent for :data:`PEER_TIMEOUT_S`
+(:meth:`BaseLink.expire`) and takes at most :data:`MAX_FRAMES_PER_DATAGRAM` frames from one
+datagram. A ``udpout`` link is connected to its one peer and hears no one else.
 """
 
 from __future__ import annotations
@@ -45,6 +49,13 @@ _HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(?P<port
 _SERIAL = re.compile(r"^(?P<dev>(/dev/|COM)[^:,]+)(?:[:,](?P<baud>\d+))?$")
 
 UDP_MAX = 65535
+#: A link answers at most this many peers (UDP senders); a frame from one more is dropped and counted.
+MAX_PEERS = 32
+#: A learned peer not heard for this long (link clock, s) is forgotten (fixed peers never are).
+PEER_TIMEOUT_S = 30.0
+#: At most this many frames are taken from one datagram (a 65 KB datagram holds ~3000 small frames;
+#: a sender packing an MTU holds ~70): the rest are dropped and counted, never forwarded.
+MAX_FRAMES_PER_DATAGRAM = 64
 
 
 @dataclass(frozen=True)
@@ -161,6 +172,9 @@ class LinkCounters:
     bad_crc: int = 0          # garbage, truncated frames, bad CRC or length (parser BAD_DATA)
     bad_signature: int = 0    # refused by the signing check (unsigned, wrong key, replayed)
     send_errors: int = 0
+    peers_refused: int = 0    # frames from a new sender while the link had MAX_PEERS peers
+    peers_expired: int = 0    # learned peers forgotten after PEER_TIMEOUT_S of silence
+    datagrams_cut: int = 0    # datagrams whose frames beyond MAX_FRAMES_PER_DATAGRAM were dropped
     lost: int = 0
     lost_by_source: dict[str, int] = field(default_factory=dict)
     _last_seq: dict[tuple[int, int], int] = field(default_factory=dict, repr=False)
@@ -203,7 +217,8 @@ class LinkCounters:
     def as_dict(self) -> dict[str, Any]:
         return {"frames_in": self.frames_in, "frames_out": self.frames_out, "bad_crc": self.bad_crc,
                 "bad_signature": self.bad_signature, "send_errors": self.send_errors, "lost": self.lost,
-                "lost_by_source": dict(sorted(self.lost_by_source.items()))}
+                "peers_refused": self.peers_refused, "peers_expired": self.peers_expired,
+                "datagrams_cut": self.datagrams_cut, "lost_by_source": dict(sorted(self.lost_by_source.items()))}
 
 
 class BaseLink:
@@ -215,7 +230,7 @@ class BaseLink:
     Args:
         name: short name used in logs and routing ("master", "gcs", "gcs-listen").
         clock: receive-time source (seconds); injected for tests and logs.
-        parser_factory: makes one parser per peer (default :func:`new_parser`).
+        parser_factory: makes the link's parser (default :func:`new_parser`).
         signing: check incoming and sign outgoing frames (None: no signing).
         link_id: the MAVLink 2 signing link id of this link.
     """
@@ -232,8 +247,14 @@ class BaseLink:
         self.encoder = mavlink2.MAVLink(None, *source)
         self.on_refused: RefusedHook | None = None
         self.datagrams = False  # True: every read is one whole datagram (UDP, socket pair)
-        self._parsers: dict[tuple | None, mavlink2.MAVLink] = {}
+        # One parser: a stream link has one peer, and a datagram holds whole frames (what is left
+        # of one is dropped), so senders cannot interleave inside the parser.
+        self._parser = parser_factory()
         self._peers: dict[tuple | None, Peer] = {}
+        self._heard_s: dict[tuple | None, float] = {}  # learned peers -> last accepted frame (link clock)
+        self._fixed: set[tuple | None] = set()  # peers that never expire (the only one, --out peers)
+        self.max_peers = MAX_PEERS
+        self.peer_timeout_s = PEER_TIMEOUT_S
 
     # -- compatibility counters ------------------------------------------------------------------
     @property
@@ -266,32 +287,69 @@ class BaseLink:
             raw = self.signing.sign(raw, self.link_id)
         return raw
 
-    # -- reading ---------------------------------------------------------------------------------
-    def _peer_for(self, addr: tuple | None) -> tuple[Peer, mavlink2.MAVLink]:
-        parser = self._parsers.get(addr)
-        if parser is None:
-            parser = self._parsers[addr] = self.parser_factory()
-            if addr not in self._peers:
-                self._peers[addr] = Peer(self.name, addr)
-        return self._peers[addr], parser
+    # -- peers -----------------------------------------------------------------------------------
+    def add_fixed_peer(self, addr: tuple | None) -> Peer:
+        """A peer that is always sent to and never expires (a connected link's only one, ``--out``)."""
+        peer = self._peers.get(addr) or Peer(self.name, addr)
+        self._peers[addr] = peer
+        self._fixed.add(addr)
+        self._heard_s.pop(addr, None)
+        return peer
 
-    def ingest(self, data: bytes, addr: tuple | None = None, t: float | None = None) -> list[Frame]:
-        """Parse received bytes from ``addr``: good frames out, everything else counted."""
-        peer, parser = self._peer_for(addr)
-        t = self.clock() if t is None else t
-        c = self.counters
-        try:
-            msgs = parser.parse_buffer(data) or []
-        except Exception:  # a corrupt frame must not kill routing
-            c.bad_crc += 1
-            return []
+    def _admit(self, addr: tuple | None, t: float) -> Peer | None:
+        """A new peer for ``addr`` (its first accepted frame), or None when the link is full."""
+        if len(self._peers) >= self.max_peers:
+            self.expire(t)
+            if len(self._peers) >= self.max_peers:
+                return None
+        peer = self._peers[addr] = Peer(self.name, addr)
+        return peer
+
+    def expire(self, now: float) -> list[Peer]:
+        """Forget learned peers not heard for ``peer_timeout_s`` (link clock, s); returns them."""
+        limit = now - self.peer_timeout_s
+        gone = [a for a, heard in self._heard_s.items() if heard < limit]
+        out = []
+        for addr in gone:
+            del self._heard_s[addr]
+            out.append(self._peers.pop(addr))
+        self.counters.peers_expired += len(out)
+        return out
+
+    # -- reading ---------------------------------------------------------------------------------
+    def _parse(self, data: bytes) -> list:
+        """The frames in ``data`` (BAD_DATA included), at most MAX_FRAMES_PER_DATAGRAM from a datagram."""
+        parser = self._parser
+        msgs = []
+        m = parser.parse_char(data)
+        while m is not None:
+            msgs.append(m)
+            if self.datagrams and len(msgs) >= MAX_FRAMES_PER_DATAGRAM:
+                if parser.buf_len() >= mavlink2.HEADER_LEN_V1 + 2:
+                    self.counters.datagrams_cut += 1  # at least one more frame (or its start) left unread
+                break
+            m = parser.parse_char(b"")
         if self.datagrams and parser.buf_len() > 0:
-            # A MAVLink frame never spans UDP datagrams: a leftover is a truncated frame. Drop it
-            # so it cannot swallow the start of the next datagram's good frame.
-            c.bad_crc += 1
+            # A MAVLink frame never spans UDP datagrams: a leftover is a truncated frame (or frames
+            # beyond the limit). Drop it so it cannot swallow the start of the next datagram's frame.
+            if len(msgs) < MAX_FRAMES_PER_DATAGRAM:
+                self.counters.bad_crc += 1
             parser.buf = bytearray()
             parser.buf_index = 0
             parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        return msgs
+
+    def ingest(self, data: bytes, addr: tuple | None = None, t: float | None = None) -> list[Frame]:
+        """Parse received bytes from ``addr``: good frames out, everything else counted. Only an
+        accepted frame (CRC, and signature when the link signs) makes ``addr`` a peer."""
+        t = self.clock() if t is None else t
+        c = self.counters
+        try:
+            msgs = self._parse(data)
+        except Exception:  # a corrupt frame must not kill routing
+            c.bad_crc += 1
+            return []
+        peer = self._peers.get(addr)
         out = []
         signing = self.signing
         for msg in msgs:
@@ -304,11 +362,18 @@ class BaseLink:
                 if reason is not None:
                     c.bad_signature += 1
                     if self.on_refused is not None:
-                        self.on_refused(self, peer, msg, reason)
+                        self.on_refused(self, peer or Peer(self.name, addr), msg, reason)
                     continue
+            if peer is None:
+                peer = self._admit(addr, t)
+                if peer is None:
+                    c.peers_refused += 1
+                    return out
             c.frames_in += 1
             c.note_seq(msg.get_srcSystem(), msg.get_srcComponent(), msg.get_seq())
             out.append((peer, msg, raw, t))
+        if out and addr not in self._fixed:
+            self._heard_s[addr] = t
         return out
 
     def _recv_datagrams(self) -> list[tuple[bytes, tuple | None]]:
@@ -365,7 +430,7 @@ class Link(BaseLink):
         if ep.kind == "udpout":
             self._connect_udpout()
         if not self._udp_server:
-            self._peers[None] = Peer(name)
+            self.add_fixed_peer(None)
 
     def _connect_udpout(self) -> None:
         """Connect the ``udpout`` socket to its peer: the kernel then binds it to the local address
@@ -459,9 +524,9 @@ class DatagramLink(BaseLink):
         self.datagrams = True
         self.connected = connected
         if connected:
-            self._peers[None] = Peer(name)
+            self.add_fixed_peer(None)
         for addr in fixed_peers:
-            self._peers[tuple(addr)] = Peer(name, tuple(addr))
+            self.add_fixed_peer(tuple(addr))
 
     @classmethod
     def udp(cls, name: str, listen: tuple[str, int], **kwargs: Any) -> DatagramLink:

@@ -177,6 +177,7 @@ class Router:
         self.dropped = 0
         self.gcs_sysid = gcs_sysid
         self.refused_commands = 0
+        self._expire_next_s = -float("inf")
         #: ``on_refused_command(peer, msg)``: a command refused by :func:`command_allowed`.
         self.on_refused_command: Callable[[Peer, object], None] | None = None
 
@@ -325,7 +326,18 @@ class Router:
         for link in self.links:
             if link.signing is not None:
                 link.signing.state.maybe_save()
+        now = self.clock()
+        if now >= self._expire_next_s:
+            self._expire_next_s = now + 1.0
+            self.expire_peers()
         return n
+
+    def expire_peers(self) -> list[Peer]:
+        """Forget the peers each link forgot (silent for its ``peer_timeout_s``), routes included."""
+        gone = [p for link in self.links for p in link.expire(link.clock())]
+        for peer in gone:
+            self.table.forget_peer(peer)
+        return gone
 
     # -- our own frames ----------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:

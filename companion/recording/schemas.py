@@ -325,6 +325,9 @@ LINK_COUNTERS: dict[str, Any] = {"type": "object", "description": "what one link
     "bad_signature": {"type": "integer", "description": "refused by the signing check"},
     "send_errors": _INTEGER,
     "lost": {"type": "integer", "description": "frames missing from sequence gaps"},
+    "peers_refused": {"type": "integer", "description": "frames from a new sender while the link was full"},
+    "peers_expired": {"type": "integer", "description": "learned peers forgotten after a silence"},
+    "datagrams_cut": {"type": "integer", "description": "datagrams whose frames beyond the per-datagram limit were dropped"},
     "lost_by_source": free_object('"sysid/compid" -> frames lost', _INTEGER)}}
 """One link's counters (``companion.mavlink.link.LinkCounters``; the emulator's link has the same)."""
 
