@@ -63,18 +63,31 @@ class RoutePlanner:
         self.startup = self.make_plan(m.start, m.goal, m.cruise_depth_m)
 
     def goal_refusal(self, lat: float, lon: float, depth: float) -> str | None:
-        """Why a GCS goal (deg, deg, m positive down or NaN) cannot be flown; None when it can."""
+        """Why a GCS goal (deg, deg, m positive down or NaN = the cruise depth) cannot be flown;
+        None when it can. Refused: lat/lon not finite or off the map or in an obstacle; a depth that
+        is +/-inf, above the surface, below the vehicle's limit (``[vehicle] max_depth_m``) or at or
+        below the seabed there less the vehicle's radius (the mission's ``[world]`` seabed: the
+        chart the operator gave, 50 m when none)."""
         from companion.planning.geo import geodetic_to_ned, ned_to_cell
 
+        m = self.mission
         if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
             return f"bad lat/lon {lat},{lon}"
-        n, e, _ = geodetic_to_ned(lat, lon, 0.0, self.mission.origin)
-        cell = ned_to_cell(n, e, self.mission.rows, self.mission.cell_size_m)
+        n, e, _ = geodetic_to_ned(lat, lon, 0.0, m.origin)
+        cell = ned_to_cell(n, e, m.rows, m.cell_size_m)
         if not self.grid.is_free(cell):
             where = "off the map" if not self.grid.in_bounds(cell) else "in an (inflated) obstacle"
             return f"{lat:.7f},{lon:.7f} is {where}"
-        if math.isfinite(depth) and depth < 0:
-            return f"depth {depth:g} m is above the surface (depth is positive down)"
+        if math.isinf(depth):
+            return f"depth {depth:g} is not a number of metres (NaN means the cruise depth)"
+        d = m.cruise_depth_m if math.isnan(depth) else depth
+        if d < 0:
+            return f"depth {d:g} m is above the surface (depth is positive down)"
+        if d > m.max_depth_m:
+            return f"depth {d:g} m is below the vehicle's depth limit of {m.max_depth_m:g} m"
+        seabed = float(m.world.seabed.depth_at(n, e))
+        if d > seabed - m.vehicle_radius_m:
+            return f"depth {d:g} m is at or below the seabed there ({seabed:.1f} m)"
         return None
 
     def route(self, goal, state: VehicleState, *, mission_items: bool = False) -> Route:

@@ -394,15 +394,15 @@ class Companion:
                 self.log("USER_1 goal refused: no mission/map loaded (start with --mission FILE)", level="warning",
                          gcs=True)
                 return
+            why = self.routes.goal_refusal(lat, lon, depth)  # a bad goal is refused whatever is running
+            if why is not None:
+                self._ack(msg, mavlink.MAV_RESULT_DENIED)
+                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
+                return
             if self.flying:
                 self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
                 self.log("USER_1 goal refused: a mission is running (send USER_2 to abort first)", level="warning",
                          gcs=True)
-                return
-            why = self.routes.goal_refusal(lat, lon, depth)
-            if why is not None:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
-                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
                 return
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log(f"USER_1 goal {lat:.7f},{lon:.7f} depth {depth:g} m: planning", gcs=True)

@@ -333,6 +333,35 @@ def test_a_mode_request_for_another_system_does_not_stop_the_mission(emulator):
         gcs.close()
 
 
+@pytest.mark.parametrize("depth, why", [(5000.0, "depth limit"), (1e6, "depth limit"), (math.inf, "not a number"),
+                                        (-math.inf, "not a number"), (49.9, "seabed"), (-3.0, "above the surface")])
+def test_user1_goals_at_impossible_depths_are_denied_with_a_reason(depth, why):
+    """A goal on the map but 5000 m deep, infinite, at the seabed (50 m) or above the surface is
+    refused with MAV_RESULT_DENIED and a STATUSTEXT naming why (no autopilot needed)."""
+    from companion.mission.spec import load_mission
+    from companion.planning.geo import cell_to_ned, ned_to_geodetic
+
+    spec = load_mission(MISSION)
+    lat, lon, _ = ned_to_geodetic(*cell_to_ned(*spec.goal, spec.rows, spec.cell_size_m), 0.0, spec.origin)
+    listen = free_udp_port()
+    run = Running(_config(free_udp_port(), mission=MISSION, execute="guided", gcs=(),
+                          gcs_listen=(f"udpin:127.0.0.1:{listen}",)))
+    gcs = Gcs(listen, 255)
+    try:
+        assert gcs.recv("HEARTBEAT", 5, lambda m: m.get_srcComponent() == 191) is not None
+        ack = gcs.request(gcs.conn.mav.command_long_send, 1, 191, M.MAV_CMD_USER_1, 0, 0, 0, 0, 0, lat, lon, depth,
+                          answer="COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_USER_1)
+        assert ack is not None and ack.result == M.MAV_RESULT_DENIED
+        chunks: list = []  # a long STATUSTEXT comes in 50-byte chunks sharing one id
+        gcs.recv("STATUSTEXT", 1.5, lambda m: chunks.append(m) and False)
+        first = next(m for m in chunks if "USER_1 goal refused" in m.text)
+        text = "".join(m.text for m in sorted((m for m in chunks if m.id == first.id), key=lambda m: m.chunk_seq))
+        assert why in text, text
+    finally:
+        run.stop()
+        gcs.close()
+
+
 @pytest.fixture
 def slow_emulator():
     """ADRC runs on the vehicle's 50 Hz telemetry: 5x keeps the companion's wall-clock load sane."""

@@ -37,6 +37,11 @@ def as_received(msg, src=(255, 190)):
 
 @lru_cache(maxsize=1)
 def guided_emulator() -> Emulator:
+    return fresh_guided_emulator()
+
+
+def fresh_guided_emulator() -> Emulator:
+    """An emulator armed in GUIDED (its own, for a test that flies it)."""
     emu = Emulator(EmulatorConfig(seed=3))
     emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 2989,
                                                           0, 0, 0, 0, 0)))
@@ -238,3 +243,55 @@ def test_a_flood_from_3000_addresses_leaves_the_emulator_neither_busy_nor_deaf()
 if os.environ.get("UWC_FUZZ_FRAMES"):  # opt-in long run: UWC_FUZZ_FRAMES=1000000 pytest -k long_fuzz
     def test_long_fuzz():
         assert fuzz(int(os.environ["UWC_FUZZ_FRAMES"]), seed=0, mission=MISSION).crashes == []
+
+
+# -- absurd but well-formed mission values: what ArduSub does with them --------------------------------------
+def _upload(emu, items) -> int:
+    """Upload ``items`` ((frame, command, p1, p2, x, y, z) after home) to the emulator; the MISSION_ACK type."""
+    emu.handle(as_received(M.MAVLink_mission_count_message(1, 1, len(items) + 1, 0)))
+    out = emu.handle(as_received(M.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0)))
+    for seq, (frame, command, p1, p2, x, y, z) in enumerate(items, start=1):
+        out = emu.handle(as_received(M.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, command, 0, 1, p1, p2, 0, 0, x, y, z, 0)))
+    acks = [m for m in out if m.get_type() == "MISSION_ACK"]
+    return acks[-1].type if acks else -1
+
+
+@pytest.mark.parametrize("z, result", [(1e6, M.MAV_MISSION_INVALID_PARAM7), (-83000.0, M.MAV_MISSION_INVALID_PARAM7),
+                                       (-5000.0, M.MAV_MISSION_ACCEPTED), (82999.0, M.MAV_MISSION_ACCEPTED)])
+def test_waypoint_altitudes_beyond_what_a_location_holds_are_refused_as_ardupilot_does(z, result):
+    """AP_Mission refuses |alt| >= 83 km (LOCATION_ALT_MAX_M) with INVALID_PARAM7 and stores the rest."""
+    emu = Emulator(EmulatorConfig(seed=4))
+    lat, lon = int(emu.ap.home.lat_deg * 1e7), int(emu.ap.home.lon_deg * 1e7)
+    assert _upload(emu, [(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 0, lat, lon, z)]) == result
+
+
+def test_an_absurd_speed_and_depth_in_auto_end_at_the_thrusters_limit_and_the_seabed():
+    """DO_CHANGE_SPEED 1e9 m/s is taken (ArduSub's WPNav has no upper bound) and a waypoint at
+    5000 m depth is stored: the emulated vehicle goes no faster than its thrusters allow and
+    stops on the seabed, with every state value finite."""
+    emu = fresh_guided_emulator()
+    north = emu.ap.home.lat_deg + 20.0 / 111_320.0
+    lat, lon = int(north * 1e7), int(emu.ap.home.lon_deg * 1e7)
+    assert _upload(emu, [(M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 1, 1e9, 0, 0, 0),
+                         (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 0, lat, lon, -5000.0)]) \
+        == M.MAV_MISSION_ACCEPTED
+    emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 3, 0, 0, 0, 0, 0)))
+    fastest, deepest = 0.0, 0.0
+    while emu.time_s < 150.0:
+        for m in emu.step():
+            if m.get_type() == "LOCAL_POSITION_NED":
+                assert all(math.isfinite(v) for v in (m.x, m.y, m.z, m.vx, m.vy, m.vz))
+                fastest, deepest = max(fastest, math.hypot(m.vx, m.vy)), max(deepest, m.z)
+    assert emu.ap.wp_speed_cm_s == pytest.approx(1e11)
+    assert 0.3 < fastest < 3.0  # a BlueROV2 Heavy tops out near 1.5 m/s
+    assert 40.0 < deepest <= 50.0  # the emulator's seabed is at 50 m
+
+
+def test_a_speed_under_wpnav_minimum_is_accepted_and_ignored_as_ardupilot_does():
+    emu = fresh_guided_emulator()
+    before = emu.ap.wp_speed_cm_s
+    out = emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 0.1, -1,
+                                                                0, 0, 0, 0)))
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
+    assert emu.ap.wp_speed_cm_s == before

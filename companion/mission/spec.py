@@ -23,6 +23,7 @@ ALGORITHMS = ("astar", "apf", "aco", "iaco", "apf-ac", "apf-ac-geodesic")
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
 DEFAULT_DANGER_CLEARANCE_M = 0.5
+DEFAULT_MAX_DEPTH_M = 100.0  # a BlueROV2's depth rating
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +42,8 @@ class MissionSpec:
     vehicle_radius_m: float
     safety_margin_m: float
     danger_clearance_m: float = DEFAULT_DANGER_CLEARANCE_M
+    #: deepest the vehicle may be sent (m; ``[vehicle] max_depth_m``, default a BlueROV2's 100 m rating)
+    max_depth_m: float = DEFAULT_MAX_DEPTH_M
     acceptance_radius_m: float = 0.5
     algorithm: str = "apf-ac"
     planner: dict[str, Any] = field(default_factory=dict)
@@ -118,7 +121,7 @@ KNOWN_KEYS: dict[str, frozenset[str]] = {
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
-    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m"}),
+    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m"}),
 }
 
 
@@ -230,6 +233,11 @@ def load_mission(path: str | Path) -> MissionSpec:
     algorithm = planner.get("algorithm", "apf-ac")
     if algorithm not in ALGORITHMS:
         raise MissionFileError(f"{where}: planner.algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    max_depth = _number(vehicle, "max_depth_m", f"{where}: [vehicle]", default=DEFAULT_MAX_DEPTH_M, positive=True)
+    cruise_depth = _number(data, "cruise_depth_m", where, minimum=0.0)
+    if cruise_depth > max_depth:
+        raise MissionFileError(f"{where}: cruise_depth_m {cruise_depth:g} is below the vehicle's depth limit "
+                               f"([vehicle] max_depth_m = {max_depth:g})")
     return MissionSpec(
         name=str(data.get("name", p.stem)),
         path=p,
@@ -238,7 +246,8 @@ def load_mission(path: str | Path) -> MissionSpec:
         origin=origin,
         start=start,
         goal=goal,
-        cruise_depth_m=_number(data, "cruise_depth_m", where, minimum=0.0),
+        cruise_depth_m=cruise_depth,
+        max_depth_m=max_depth,
         cruise_speed_m_s=_number(data, "cruise_speed_m_s", where, positive=True),
         vehicle_radius_m=_number(vehicle, "radius_m", f"{where}: [vehicle]", minimum=0.0),
         safety_margin_m=_number(vehicle, "safety_margin_m", f"{where}: [vehicle]", default=0.0, minimum=0.0),

@@ -30,6 +30,8 @@ from sitl.geodesy import GeoOrigin, geodetic_to_ned, ned_to_geodetic
 __all__ = ["Autopilot", "BatteryReading", "Estimate", "GuidedTarget", "PilotInput", "RC_OVERRIDE_TIMEOUT_S"]
 
 RC_OVERRIDE_TIMEOUT_S = 3.0  # RC_OVERRIDE_TIME default
+#: AC_WPNav ignores a waypoint speed below this (WPNAV_WP_SPEED_MIN, cm/s).
+WPNAV_WP_SPEED_MIN_CM_S = 20.0
 
 
 class Autopilot:
@@ -248,10 +250,15 @@ class Autopilot:
         return True
 
     def change_speed(self, speed_m_s: float) -> bool:
-        """DO_CHANGE_SPEED: horizontal waypoint speed (m/s); -1/-2/0 leave/reset as MAVLink says."""
+        """DO_CHANGE_SPEED: horizontal waypoint speed (m/s); -1/-2/0 leave/reset as MAVLink says.
+
+        As ArduSub: any positive speed is taken (AC_WPNav::set_speed_NE_cms has no upper bound; the
+        thrusters bound what the vehicle does), one under WPNAV_WP_SPEED_MIN (20 cm/s) is ignored."""
         if speed_m_s == -2:
             self.wp_speed_cm_s = self.params["WPNAV_SPEED"]
         elif speed_m_s > 0 and math.isfinite(speed_m_s):
+            if speed_m_s * 100.0 < WPNAV_WP_SPEED_MIN_CM_S:
+                return True
             self.wp_speed_cm_s = speed_m_s * 100.0
         else:
             return speed_m_s == -1

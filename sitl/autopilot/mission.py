@@ -59,6 +59,12 @@ class MissionItem:
         return self.y * 1e-7
 
 
+#: Largest altitude magnitude (m) an ArduPilot Location holds (AP_Common/Location.h): AP_Mission
+#: refuses an item at or beyond it with MAV_MISSION_INVALID_PARAM7; anything smaller is stored, and a
+#: depth the vehicle cannot reach ends at the seabed (ArduSub sets no depth bound of its own).
+LOCATION_ALT_MAX_M = 83000.0
+
+
 def validate_item(item: MissionItem) -> int:
     """MAV_MISSION_RESULT for storing ``item`` (MAV_MISSION_ACCEPTED when it is fine)."""
     if item.command not in KNOWN_COMMANDS:
@@ -85,10 +91,8 @@ def validate_item(item: MissionItem) -> int:
             return mav.MAV_MISSION_INVALID_PARAM5_X
         if not (-1_800_000_000 <= item.y <= 1_800_000_000):
             return mav.MAV_MISSION_INVALID_PARAM6_Y
-        if not math.isfinite(item.z):
-            return mav.MAV_MISSION_INVALID_PARAM7
-    elif item.command in NAV_COMMANDS and not math.isfinite(item.z):
-        return mav.MAV_MISSION_INVALID_PARAM7
+    if (item.frame in GLOBAL_FRAMES or item.command in NAV_COMMANDS) and not abs(item.z) < LOCATION_ALT_MAX_M:
+        return mav.MAV_MISSION_INVALID_PARAM7  # NaN, inf, or more than a Location holds (AP_Mission)
     return mav.MAV_MISSION_ACCEPTED
 
 
