@@ -1,10 +1,10 @@
 """``python -m sitl.warm_up``: compile (or load from numba's on-disk cache) the emulator's kernels
 now, with the argument types an emulator start uses, so its first start only loads them.
 
-``make demo`` runs its two parts (through :func:`lab.commands.demo.warm_up`) in processes of
-their own while pip installs the rest of the project: the ~20 s of CPU a fresh install's first
-emulator start would spend compiling moves onto the core pip leaves idle. :func:`controllers` needs
-only numpy and numba, :func:`physics` scipy too (and our own sources on the path). The kernels are
+``python -m lab.warm_up`` (which ``make demo`` runs after installing) compiles its two parts in
+processes of their own, beside the planner's: the ~20 s of CPU a fresh install's first emulator
+start would spend compiling. :func:`controllers` needs only numpy and numba, :func:`physics` scipy
+too (and our own sources on the path). The kernels are
 the ones a real start compiles: the physics step (through a real :class:`Simulation` with a world
 that has an obstacle), the clearance search, the sensor sample and the emulator's per-step
 estimate, the 6-DOF mixer, and the autopilot's controllers (:mod:`sitl.autopilot.control_kernel`,
@@ -20,7 +20,7 @@ import numpy as np
 
 def controllers() -> None:
     """Compile (or load) the autopilot's controller kernels: they are built at import, with explicit
-    signatures, and need only numpy and numba (no scipy), so ``make demo`` starts them first."""
+    signatures, and need only numpy and numba (no scipy)."""
     import sitl.autopilot.control_kernel  # noqa: F401
 
 

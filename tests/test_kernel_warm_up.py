@@ -1,5 +1,5 @@
-"""The kernels' warm-ups compile what a real run compiles (``make demo`` runs the demo's beside pip,
-the benchmarks the planner's before they time anything): numba
+"""The kernels' warm-ups compile what a real run compiles (``make demo`` runs ``python -m lab.warm_up``
+after installing, the benchmarks the planner's before they time anything): numba
 compiles one specialisation per set of argument types, so a warm-up with other types (a writable
 array where the planner passes a read-only one) compiles for nothing and the first run compiles again.
 
@@ -71,7 +71,8 @@ print(json.dumps({"planner": planner, "emulator": added(found, before)}))
 
 def test_the_demo_warm_up_leaves_nothing_for_the_demo_s_first_plan_and_emulator_to_compile():
     added = _run("""
-from lab.commands.demo import DEFAULT_MISSION, warm_up
+from lab.commands.demo import DEFAULT_MISSION
+from lab.warm_up import warm_up
 from companion.mission.spec import load_mission
 from companion.planning import kernels as P
 from companion.routes import RoutePlanner
@@ -92,7 +93,17 @@ print(json.dumps(added(found, before)))
 
 
 def test_an_unknown_warm_up_part_is_refused_with_the_parts_that_exist():
-    from lab.commands.demo import warm_up
+    from companion.errors import UsageError
+    from lab.warm_up import warm_up
 
-    with pytest.raises(ValueError, match=r"unknown warm-up part\(s\) physcis; choose from controllers, planner, physics"):
+    with pytest.raises(UsageError, match=r"unknown warm-up part\(s\) physcis; choose from controllers, planner, physics"):
         warm_up("physcis")
+
+
+def test_the_warm_up_command_refuses_an_unknown_part_in_one_line_before_compiling_anything():
+    r = subprocess.run([sys.executable, "-m", "lab.warm_up", "planner", "physcis"], cwd=REPO, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == ("python -m lab.warm_up: error: unknown warm-up part(s) physcis; "
+                                                 "choose from controllers, planner, physics")
+    assert "Traceback" not in r.stderr

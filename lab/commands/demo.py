@@ -108,37 +108,6 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report.success else 1
 
 
-#: The demo's warm-up in parts that can compile side by side, each in its own process (numba's
-#: cache takes concurrent writers: each file is written whole). "controllers" needs only numpy and
-#: numba; "planner" and "physics" need scipy too.
-WARM_UP_PARTS = ("controllers", "planner", "physics")
-
-
-def warm_up(*parts: str, mission_name: str = DEFAULT_MISSION) -> None:
-    """Compile (or load from numba's cache) what a first ``companion demo`` run compiles, by doing
-    it: plan the mission (the planner's kernels, with exactly its argument types) and build what an
-    emulator start builds (:mod:`sitl.warm_up`). No ``parts``: all of :data:`WARM_UP_PARTS`.
-    ``make demo`` runs the parts beside pip while pip installs the rest."""
-    from sitl import warm_up as emulator_kernels
-
-    unknown = set(parts) - set(WARM_UP_PARTS)
-    if unknown:
-        raise ValueError(f"unknown warm-up part(s) {', '.join(sorted(unknown))}; "
-                         f"choose from {', '.join(WARM_UP_PARTS)}")
-    for part in parts or WARM_UP_PARTS:
-        if part == "controllers":
-            emulator_kernels.controllers()
-        elif part == "physics":
-            emulator_kernels.physics()
-        else:
-            from companion.mission.spec import load_mission
-            from companion.planning.registry import plan
-
-            mission = load_mission(mission_name)
-            grid = mission.safe_grid(mission.start, mission.goal).grid  # the grid the companion plans on
-            plan(grid, mission.start, mission.goal, mission.algorithm, params=dict(mission.planner))
-
-
 def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
     """The companion for the emulator on ``port`` (it plans when made: a bad mission raises here),
     its recorder (None with --no-log) and the listening ground-station links."""
