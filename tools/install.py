@@ -25,11 +25,11 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
-#: pip settings that only change pip's own output or checks: nothing to carry over.
+#: pip settings that only change pip's own output or checks (or name the file pip read them from): nothing to carry over.
 _IGNORED = {"disable-pip-version-check", "no-color", "progress-bar", "root-user-action", "no-input", "quiet",
             "verbose", "no-cache-dir", "cache-dir", "no-python-version-warning", "compile", "no-compile",
             "break-system-packages", "require-virtualenv", "log", "retries", "exists-action", "use-feature",
-            "no-warn-script-location", "no-warn-conflicts"}
+            "no-warn-script-location", "no-warn-conflicts", "config-file"}
 
 
 def check_python() -> None:
@@ -39,11 +39,19 @@ def check_python() -> None:
                  % (sys.executable, *sys.version_info[:2], *need, *need))
 
 
-def pip_settings(python: str) -> dict[str, str]:
-    """pip's effective settings (files and ``PIP_*`` variables), name -> value: a variable wins over
-    the files, an ``install`` section over ``global``."""
-    out = subprocess.run([python, "-m", "pip", "config", "list"], capture_output=True, text=True)
-    if out.returncode != 0:
+def python_with_pip() -> str | None:
+    """This interpreter if it has pip, else the one its venv was made from, if that has."""
+    for python in (sys.executable, os.path.join(sys.base_prefix, "bin", "python3")):
+        if subprocess.run([python, "-m", "pip", "--version"], capture_output=True).returncode == 0:
+            return python
+    return None
+
+
+def pip_settings(python: str | None) -> dict[str, str]:
+    """pip's effective settings (files and ``PIP_*`` variables) as ``python``'s pip reads them, name ->
+    value: a variable wins over the files, an ``install`` section over ``global``."""
+    out = subprocess.run([python, "-m", "pip", "config", "list"], capture_output=True, text=True) if python else None
+    if out is None or out.returncode != 0:
         return {}
     rank = {"global": 0, "install": 1, ":env:": 2}
     found: dict[str, tuple[int, str]] = {}
@@ -111,14 +119,14 @@ def main(argv: list[str]) -> int:
     reason = "UW_INSTALLER=pip" if os.environ.get("UW_INSTALLER") == "pip" else None
     uv = None
     if reason is None:
-        options = uv_options(pip_settings(sys.executable))
+        pip = python_with_pip()
+        options = uv_options(pip_settings(pip))
         if isinstance(options, str):
             reason = options
         else:
             uv = find_uv(sys.executable, python)
-            if uv is None:  # pip (>= 22.3, for --python) puts uv into the venv
-                subprocess.run([sys.executable, "-m", "pip", "--python", python, "install", "--quiet", "uv"],
-                               capture_output=True)
+            if uv is None and pip:  # pip (>= 22.3, for --python) puts uv into the venv
+                subprocess.run([pip, "-m", "pip", "--python", python, "install", "--quiet", "uv"], capture_output=True)
                 uv = find_uv(python)
             reason = None if uv else "uv could not be installed"
     if uv is not None:
