@@ -137,7 +137,8 @@ def main(argv: list[str]) -> int:
     print(f"set-up: pip installs {what} into {venv} ({reason})", flush=True)
     if subprocess.run([python, "-m", "pip", "--version"], capture_output=True).returncode != 0:
         subprocess.run([python, "-m", "ensurepip", "--default-pip"], check=True, capture_output=True)
-    return subprocess.run([python, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", *args]).returncode
+    # -qq: warnings about the configured indexes too; errors still show
+    return subprocess.run([python, "-m", "pip", "install", "-qq", "--disable-pip-version-check", *args]).returncode
 
 
 if __name__ == "__main__":
