@@ -33,6 +33,10 @@ from companion.mavlink.signing import log_safe
 #: Default ground station system id whose commands the companion obeys (ArduPilot SYSID_MYGCS).
 DEFAULT_GCS_SYSID = 255
 COMMAND_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+#: A ground station's system id stays "in use" this long after its last GCS HEARTBEAT (s; the
+#: autopilot's GCS failsafe timeout, FS_GCS_TIMEOUT, is 5 s).
+GCS_SEEN_S = 5.0
+MAX_GCS_SYSTEMS = 255
 
 
 class CountersSink(Protocol):
@@ -164,13 +168,16 @@ class Router:
         self.compid = compid
         self._mav = mavlink.MAVLink(None, sysid, compid)
         self._lock = threading.Lock()
-        self.gcs_sysids: set[int] = set()
+        #: Systems heard on the autopilot link: the vehicle side, whatever a GCS-side frame claims.
+        self.vehicle_sysids: set[int] = set()
+        self._gcs_heard_s: dict[int, float] = {}  # sysid -> router clock of its last GCS HEARTBEAT
         self.on_message: Callable[[Peer, object, bool, Decision], None] | None = None
         self.on_frame: FrameHook | None = None
         self.forwarded = 0
         self.dropped = 0
         self.gcs_sysid = gcs_sysid
         self.refused_commands = 0
+        self._expire_next_s = -float("inf")
         #: ``on_refused_command(peer, msg)``: a command refused by :func:`command_allowed`.
         self.on_refused_command: Callable[[Peer, object], None] | None = None
 
@@ -184,6 +191,16 @@ class Router:
             self._mav.srcSystem = sysid
             for link in self.links:
                 link.set_source(sysid, self.compid)
+
+    @property
+    def gcs_sysids(self) -> frozenset[int]:
+        """Systems that are ground stations now: a HEARTBEAT of type GCS heard on a ground-station
+        link within the last :data:`GCS_SEEN_S`. Which side a system is on comes from the link it
+        was heard on: any other frame from the GCS side (a RADIO_STATUS, which passes unsigned; an
+        onboard component such as mavlink2rest under the vehicle's id) makes no system a GCS, and
+        the autopilot is adopted from the master link whatever the GCS side said."""
+        now = self.clock()
+        return frozenset(s for s, t in self._gcs_heard_s.items() if now - t <= GCS_SEEN_S)
 
     @property
     def own(self) -> tuple[int, int]:
@@ -235,7 +252,7 @@ class Router:
                 pass
         for link in self.links:
             if link.signing is not None:
-                link.signing.state.save()
+                link.signing.state.close()
         self.close()
 
     def _record(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float, direction: str) -> None:
@@ -253,9 +270,14 @@ class Router:
     # -- one frame ---------------------------------------------------------------------------
     def route_frame(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float) -> Decision:
         from_master = peer.link == self.master.name
-        self.table.learn(msg.get_srcSystem(), msg.get_srcComponent(), peer)
-        if not from_master:
-            self.gcs_sysids.add(msg.get_srcSystem())
+        src = msg.get_srcSystem()
+        self.table.learn(src, msg.get_srcComponent(), peer)
+        if from_master:
+            self.vehicle_sysids.add(src)
+        elif msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT and msg.type == mavlink.MAV_TYPE_GCS:
+            heard = self._gcs_heard_s
+            if src in heard or len(heard) < MAX_GCS_SYSTEMS:
+                heard[src] = self.clock()
         if self.on_frame is not None:
             self._record(peer, msg, raw, t, "in")
         candidates = self.gcs_peers() if from_master else self.master.peers
@@ -304,7 +326,18 @@ class Router:
         for link in self.links:
             if link.signing is not None:
                 link.signing.state.maybe_save()
+        now = self.clock()
+        if now >= self._expire_next_s:
+            self._expire_next_s = now + 1.0
+            self.expire_peers()
         return n
+
+    def expire_peers(self) -> list[Peer]:
+        """Forget the peers each link forgot (silent for its ``peer_timeout_s``), routes included."""
+        gone = [p for link in self.links for p in link.expire(link.clock())]
+        for peer in gone:
+            self.table.forget_peer(peer)
+        return gone
 
     # -- our own frames ----------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:
