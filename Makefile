@@ -27,19 +27,13 @@ $(VENV)/.test: pyproject.toml setup.py
 
 demo: $(VENV)/.demo
 	$(BIN)/companion demo
-
 install: $(VENV)/.test
-
 test: $(VENV)/.test
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 bench: $(VENV)/.test
 	@$(INSTALL) -e '.[test,bench]'
-	$(BIN)/companion bench planning --runs 30 --movingai-runs 10
-	$(BIN)/companion bench sitl
-	$(BIN)/companion bench link
-	$(BIN)/companion bench recording
-	$(BIN)/companion bench control
+	for b in "planning --runs 30 --movingai-runs 10" sitl link recording control; do $(BIN)/companion bench $$b || exit; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
