@@ -14,7 +14,6 @@ export PYTHONDONTWRITEBYTECODE :=
 
 .PHONY: demo test install bench clean
 .DELETE_ON_ERROR:
-
 $(VENV)/.demo: pyproject.toml setup.py
 	@$(INSTALL) -e .
 	@echo "set-up: compiling the kernels ($(WARM_UP))" && $(WARM_UP)
@@ -29,6 +28,7 @@ demo: $(VENV)/.demo
 	$(BIN)/companion demo
 install: $(VENV)/.test
 test: $(VENV)/.test
+	$(BIN)/ruff check --quiet . && $(BIN)/mypy
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 bench: $(VENV)/.test

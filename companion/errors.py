@@ -52,3 +52,8 @@ class UsageError(CompanionError):
 
 class ControlError(CompanionError):
     """Controller gains or inputs are inconsistent (zero b0, negative bandwidth, unknown axis, ...)."""
+
+
+class ParameterError(CompanionError, ValueError):
+    """A value outside its range or malformed where it is given (a non-positive timeout or speed-up,
+    a latitude outside -90..90, a cell that is not ROW,COL); also a ValueError, as a bad argument is."""

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable
 
-from companion.errors import CompanionError
+from companion.errors import CompanionError, ParameterError
 from lab import forked
 
 REPO = Path(__file__).resolve().parents[1]
@@ -130,7 +130,7 @@ class EmulatorProcess:
                  launch: str | None = None) -> None:
         launch = launch or DEFAULT_LAUNCH
         if launch not in LAUNCHES:
-            raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
+            raise ParameterError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
         self.port = port
         self._summary_dir = tempfile.TemporaryDirectory(prefix="sitl-summary-")
         self._summary_path = Path(self._summary_dir.name) / "summary.json"

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.errors import ParameterError
+
 _A = 6378137.0  # WGS-84 semi-major axis, m
 _F = 1.0 / 298.257223563
 _B = _A * (1.0 - _F)  # semi-minor axis, m
@@ -38,9 +40,9 @@ class GeoOrigin:
 
     def __post_init__(self) -> None:
         if not -90.0 <= self.lat_deg <= 90.0:  # NaN fails too
-            raise ValueError(f"latitude {self.lat_deg} is outside -90..90 degrees")
+            raise ParameterError(f"latitude {self.lat_deg} is outside -90..90 degrees")
         if not -180.0 <= self.lon_deg <= 180.0:
-            raise ValueError(f"longitude {self.lon_deg} is outside -180..180 degrees")
+            raise ParameterError(f"longitude {self.lon_deg} is outside -180..180 degrees")
 
 
 def wrap_pi(angle_rad: float) -> float:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+from companion.errors import ParameterError
+
 #: Wall-clock seconds the loop may catch up after falling behind (ArduPilot SITL: 0.1 s).
 MAX_LAG_S = 0.1
 
@@ -24,7 +26,7 @@ class Pacer:
 
     def __init__(self, speedup: float, *, max_lag_s: float = MAX_LAG_S) -> None:
         if not speedup > 0:
-            raise ValueError(f"speedup must be positive, got {speedup!r}")
+            raise ParameterError(f"speedup must be positive, got {speedup!r}")
         self.speedup = speedup
         self.max_lag_s = max_lag_s
         self.dropped_s = 0.0

@@ -9,7 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from cli_harness import run_cli
 
 REPO = Path(__file__).resolve().parents[1]

@@ -10,7 +10,6 @@ import pytest
 from companion.errors import NoPathError, PlanningError
 from companion.mission.spec import load_mission
 from companion.planning.aco import AcoParams, plan_aco
-from companion.planning.apf import plan_apf
 from companion.planning.apf_ac import ApfAcParams, heuristic_decay, plan_apf_ac
 from companion.planning.apf_ac_geodesic import ApfAcGeodesicParams, plan_apf_ac_geodesic
 from companion.planning.astar import plan_astar

@@ -33,7 +33,7 @@ def test_process_recorder_writes_the_same_messages_as_the_in_process_one(tmp_pat
     for kind, cls in (("proc", ProcessRecorder), ("inproc", Recorder)):
         t = [T0]
         kwargs = {} if cls is ProcessRecorder else {"background_flush": False}
-        with cls(tmp_path / kind, clock=lambda: t[0], **kwargs) as rec:
+        with cls(tmp_path / kind, clock=lambda: t[0], **kwargs) as rec:  # noqa: B023 (used within this iteration)
             for i, (msg, raw) in enumerate(frames):
                 t[0] += 1_000_000
                 rec.record_frame("master", "in", raw, None if cls is ProcessRecorder else msg)

@@ -263,7 +263,7 @@ def test_chunks_are_flushed_every_half_second_of_log_time(tmp_path):
     frames = synthetic_frames(100)
     clock = FakeClock()
     rec = Recorder(tmp_path, clock=clock, background_flush=False, chunk_size=1 << 30)
-    for i, (msg, raw) in enumerate(frames):
+    for msg, raw in frames:
         clock.t += 20_000_000  # 50 Hz: 2 s in all
         rec.record_frame("master", "in", raw, msg)
     size_before_close = rec.path.stat().st_size

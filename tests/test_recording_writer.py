@@ -59,4 +59,4 @@ def test_both_recorders_have_the_protocols_signatures():
             got = inspect.signature(getattr(cls, name))
             assert [(p.name, p.kind, p.default) for p in got.parameters.values()] == \
                 [(p.name, p.kind, p.default) for p in expected.parameters.values()], f"{cls.__name__}.{name}"
-        assert isinstance(getattr(cls, "closed"), property), cls.__name__
+        assert isinstance(cls.closed, property), cls.__name__

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from companion.errors import ParameterError
 from companion.mavlink.link import mavlink
 
 TIMEOUT_S = 1.5
@@ -92,7 +93,7 @@ class CommandClient:
         A second send of a command still pending replaces it (the older one ends without ACK).
         """
         if len(params) > 7:
-            raise ValueError(f"COMMAND_LONG takes 7 params, got {len(params)}")
+            raise ParameterError(f"COMMAND_LONG takes 7 params, got {len(params)}")
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         msg = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, command, 0, *p)
         old = self._pending.pop(command, None)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from companion.errors import LinkError
+from companion.errors import LinkError, ParameterError
 from companion.mavlink.link import mavlink
 
 OWN_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
@@ -72,7 +72,7 @@ class HeartbeatMonitor:
 
     def __init__(self, *, timeout_s: float = 3.0) -> None:
         if not timeout_s > 0:
-            raise ValueError(f"heartbeat timeout must be positive, got {timeout_s}")
+            raise ParameterError(f"heartbeat timeout must be positive, got {timeout_s}")
         self.timeout_s = timeout_s
         self.last_s: float | None = None
         self.alive = False

@@ -352,7 +352,7 @@ class Router:
         by_link: dict[str, list[Peer]] = {}
         for dest in dests:
             by_link.setdefault(dest.link, []).append(dest)
-        for name, peers in by_link.items():
+        for peers in by_link.values():
             link = self._link_of(peers[0])
             with self._lock:
                 raw = link.pack(msg, encoder=encoder)

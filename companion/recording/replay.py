@@ -23,7 +23,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.errors import LogFileError
+from companion.errors import LogFileError, ParameterError
 from companion.recording.reader import LogReader, vehicle_mission, vehicle_params
 
 _MISSION_PROTOCOL_IDS = frozenset({
@@ -57,9 +57,9 @@ class ReplayOptions:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"speed must be a positive number, not {self.speed}")
+            raise ParameterError(f"speed must be a positive number, not {self.speed}")
         if self.start_s < 0 or (self.end_s is not None and self.end_s <= self.start_s):
-            raise ValueError(f"bad replay window: start {self.start_s} s, end {self.end_s} s")
+            raise ParameterError(f"bad replay window: start {self.start_s} s, end {self.end_s} s")
 
 
 def select_frames(frames: Iterable[tuple[int, bytes]], *, log_start_ns: int, start_s: float = 0.0,

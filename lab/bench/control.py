@@ -29,13 +29,14 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from companion.argtypes import non_negative_float, positive_float
+from companion.argtypes import non_negative_float
 from companion.control import AXES, PID, AxisPlant, make_controller, plant_from_vehicle
 from companion.control.controller import Controller, wrap_pi
 from companion.control.deadband import deadband_inverse
 from companion.control.plant import AXIS_EFFORT
 from companion.control.rc_override import AxisEfforts, override_channels
 from companion.errors import UsageError
+from lab.errors import HarnessError
 from sitl.disturbances import Disturbances
 
 CONTROL_HZ = 50.0
@@ -122,7 +123,7 @@ class EmulatorLoop:
         self.send(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0,
                                                        0, 0, 0))
         if not self.emu.ap.armed:
-            raise RuntimeError("emulator refused to arm")
+            raise HarnessError("emulator refused to arm")
         while self.attitude is None or self.depth_m is None:
             self._step_vehicle()
 

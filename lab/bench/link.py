@@ -28,6 +28,7 @@ from pathlib import Path
 
 from companion.argtypes import positive_float, positive_int
 from companion.mavlink.link import mavlink
+from lab.errors import HarnessError
 
 REPO = Path(__file__).resolve().parents[2]
 ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
@@ -100,10 +101,10 @@ class _Rig:
             if self.ap_peer:
                 self.ap.sendto(bytes(mavlink.MAVLink_heartbeat_message(12, 3, 81, 19, 3, 3).pack(hb)), self.ap_peer)
         if self.ap_peer is None:
-            raise RuntimeError("router never sent to the autopilot side")
+            raise HarnessError("router never sent to the autopilot side")
         if self.gcs_peer is None:
             # MAVProxy --out udpout only speaks once the master is heard; the heartbeat above did it.
-            raise RuntimeError("router never sent to the GCS side")
+            raise HarnessError("router never sent to the GCS side")
         self.gcs.sendto(bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs_hb)), self.gcs_peer)
         time.sleep(0.3)
         self.drain()
@@ -258,7 +259,10 @@ def measure(kind: str, args, tmp: str) -> dict:
     finally:
         _stop(proc)
         rig.close()
-    per = (lambda a, b: (b - a) / frames * 1e6 if frames else float("nan"))
+
+    def per(a: float, b: float) -> float:
+        return (b - a) / frames * 1e6 if frames else float("nan")
+
     return {"fps": fps, "lat": lat, "cpu_us": per(cpu0[0], cpu1[0]), "child_cpu_us": per(cpu0[1], cpu1[1])}
 
 

@@ -28,10 +28,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lab.campaign.trial import TrialResult, TrialSpec, mission_for, plan_route, trial_result
+from companion.errors import ParameterError
 from companion.executors import EXECUTORS
 from companion.executors.base import Route
 from companion.mavlink.link import mavlink
+from lab.campaign.trial import TrialResult, TrialSpec, mission_for, plan_route, trial_result
+from lab.errors import HarnessError
 
 DEFAULT_SPEEDUP = 10.0
 
@@ -90,7 +92,7 @@ def truth_samples(log_dir: Path) -> dict[str, np.ndarray]:
 
     files = sorted(Path(log_dir).glob("*.mcap"))
     if not files:
-        raise RuntimeError(f"the emulator wrote no ground-truth log in {log_dir}")
+        raise HarnessError(f"the emulator wrote no ground-truth log in {log_dir}")
     rows = [m.json() for m in open_log(files[-1]).iter_messages(["/truth/state"])]
     gap = [r["min_clearance_m"] for r in rows]
     return {"t": np.array([r["time_s"] for r in rows]), "n": np.array([r["eta"][0] for r in rows]),
@@ -111,9 +113,9 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
     from lab.launch import EmulatorProcess
 
     if spec.executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
+        raise ParameterError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
     if not (speedup > 0 and math.isfinite(speedup)):
-        raise ValueError(f"a process trial needs a finite positive speed-up, got {speedup!r}")
+        raise ParameterError(f"a process trial needs a finite positive speed-up, got {speedup!r}")
     mission = mission_for(spec.mission, spec.vehicle, spec.speed_m_s)
     route, _, planned_len = plan_route(spec, mission)
     limit = wall_limit_s if wall_limit_s is not None else 60.0 + 4.0 * (spec.max_s + 60.0) / speedup
@@ -175,7 +177,7 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
             summary = emulator[0].stop() if emulator else None
         cpu = time.process_time() - cpu0 + (summary["cpu_s"] if summary is not None else 0.0)
         if summary is None:
-            raise RuntimeError(f"the emulator gave no summary: {emulator[0].exit_reason() if emulator else ''}")
+            raise HarnessError(f"the emulator gave no summary: {emulator[0].exit_reason() if emulator else ''}")
         truth = truth_samples(Path(log_dir))
     if report is not None:
         success, reason = report.success, report.reason

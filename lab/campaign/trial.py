@@ -16,10 +16,12 @@ from typing import Callable
 
 import numpy as np
 
+from companion.errors import ParameterError
 from companion.executors import EXECUTORS
 from companion.executors.base import ExecutorSettings, Route
 from companion.mavlink.link import mavlink
 from companion.vehicle_state import VehicleState
+from lab.errors import HarnessError
 
 COMPANION = (1, 191)
 VEHICLE = (1, 1)
@@ -46,7 +48,7 @@ class Wire:
         dec = self._dec
         out = dec.parse_char(raw)
         if out is None or dec.buf_len() != 0:
-            raise RuntimeError(f"{msg.get_type()} did not survive the wire")
+            raise HarnessError(f"{msg.get_type()} did not survive the wire")
         return out
 
 
@@ -230,7 +232,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     from sitl.emulator import Emulator, EmulatorConfig
 
     if spec.executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
+        raise ParameterError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
     mission = mission_for(spec.mission, spec.vehicle, spec.speed_m_s)
     route, _, planned_len = plan_route(spec, mission)
     emu = Emulator(EmulatorConfig(mission_file=Path(spec.mission), vehicle=spec.vehicle, seed=spec.seed,

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from companion.errors import ParameterError
+
 
 @dataclass(frozen=True, kw_only=True)
 class Faults:
@@ -39,9 +41,9 @@ class Faults:
         for name in ("drop", "duplicate", "reorder"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name} must be a probability in 0..1, got {v}")
+                raise ParameterError(f"{name} must be a probability in 0..1, got {v}")
         if self.delay_s < 0 or self.jitter_s < 0 or self.reorder_s < 0:
-            raise ValueError("delays must be >= 0")
+            raise ParameterError("delays must be >= 0")
 
     def decide(self, rng: np.random.Generator) -> tuple[int, bool, float]:
         """(copies to deliver 0..2, hold back for reordering, delay s) for one datagram."""

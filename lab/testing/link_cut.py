@@ -28,7 +28,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from companion.errors import ParameterError
 from companion.mission.shipped import resolve_mission
+from lab.errors import HarnessError
 from lab.testing.faults import FaultProxy, Faults
 from lab.testing.wait import wait_until
 
@@ -191,7 +193,7 @@ def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.
     from lab.launch import EmulatorProcess
 
     if link not in ("autopilot", "gcs"):
-        raise ValueError(f"link must be 'autopilot' or 'gcs', got {link!r}")
+        raise ParameterError(f"link must be 'autopilot' or 'gcs', got {link!r}")
     result = CutResult(scenario=f"{link} link cut", execute=execute, cut_s=cut_s, speedup=speedup)
     clock = scaled_clock(speedup)
     tmp = Path(tempfile.mkdtemp(prefix="link-cut-"))
@@ -236,9 +238,9 @@ def run_cut(link: str = "autopilot", execute: str = "auto", *, cut_s: float = 5.
             return (c.state.time_boot_ms - ex.started_boot_ms) / 1000.0
 
         if not wait_until(lambda: flown_s() >= fly_before_s or not thread.is_alive(), wall_timeout_s):
-            raise RuntimeError(f"the mission did not fly {fly_before_s:g} s: " + " | ".join(result.lines[-5:]))
+            raise HarnessError(f"the mission did not fly {fly_before_s:g} s: " + " | ".join(result.lines[-5:]))
         if not thread.is_alive():
-            raise RuntimeError("the companion ended before the cut: " + " | ".join(result.lines[-5:]))
+            raise HarnessError("the companion ended before the cut: " + " | ".join(result.lines[-5:]))
         frames_out0 = c.router.master.counters.frames_out
         t_cut, utc0 = clock(), time.time_ns()
         cut_proxy.set_faults(up=BLACKOUT, down=BLACKOUT)

@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lab.errors import HarnessError
 from lab.testing.link_cut import DEFAULT_MISSION, REPO
 from lab.testing.wait import wait_until
 
@@ -73,11 +74,11 @@ def _until(err: queue.Queue, seen: list[str], text: str, timeout_s: float) -> No
         except queue.Empty:
             break
         if line is None:
-            raise RuntimeError("the companion ended early:\n" + "".join(seen))
+            raise HarnessError("the companion ended early:\n" + "".join(seen))
         seen.append(line)
         if text in line:
             return
-    raise RuntimeError(f"no {text!r} in {timeout_s:g} s:\n" + "".join(seen))
+    raise HarnessError(f"no {text!r} in {timeout_s:g} s:\n" + "".join(seen))
 
 
 def counters_on_disk(log_dir: Path) -> bool:
@@ -120,14 +121,14 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
         # an emulator still starting then (or one that could not bind its port) failed the run as
         # "no heartbeat". Its startup line says its socket is bound.
         if emulator.wait_started(timeout_s) is None:
-            raise RuntimeError(f"the emulator did not start: {emulator.exit_reason() or 'no startup line'}")
+            raise HarnessError(f"the emulator did not start: {emulator.exit_reason() or 'no startup line'}")
         proc, err = _start(emulator.port, first, mission)
         seen: list[str] = []
         try:
             _until(err, seen, kill_at, timeout_s)
             # Recorded while running: the point of periodic counters.
             if not wait_until(lambda: counters_on_disk(first), 30, poll_s=0.2):
-                raise RuntimeError("no link counters reached the log while the companion ran")
+                raise HarnessError("no link counters reached the log while the companion ran")
         finally:
             _kill_group(proc)  # the companion and its log writer, mid-mission
         out.killed_log = next(first.glob("*.mcap"))

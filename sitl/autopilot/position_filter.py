@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from companion.errors import ParameterError
 from sitl import kernel as K
 
 
@@ -43,7 +44,7 @@ class PositionFilter:
 
     def __init__(self, *, velocity_noise_m_s: float, position_noise_m: float) -> None:
         if velocity_noise_m_s < 0.0 or position_noise_m < 0.0:
-            raise ValueError("sensor noise must be >= 0")
+            raise ParameterError("sensor noise must be >= 0")
         self.velocity_noise_m_s = float(velocity_noise_m_s)
         self.position_noise_m = float(position_noise_m)
         self._gain_dt = -math.inf  # the interval the gain is for (none yet)

@@ -23,8 +23,10 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from companion.errors import ParameterError
 from companion.mission.shipped import shipped_dir
 from lab.campaign.trial import TrialResult, TrialSpec, run_trial
+from lab.errors import HarnessError
 
 REPO = Path(__file__).resolve().parents[3]
 MISSIONS = shipped_dir()  # the packaged copy once installed
@@ -86,8 +88,8 @@ def planning_job(case_name: str, planner: str, runs: int, first_seed: int) -> di
 def best_path_job(scene: str, planner: str, best_of: int, first_seed: int) -> dict[str, Any]:
     """A planner's shortest path of ``best_of`` seeds on a scene's safe grid (the one the companion
     plans on), with the mission's planner parameters."""
-    from lab.campaign.trial import mission_for
     from companion.planning.registry import plan
+    from lab.campaign.trial import mission_for
 
     m = mission_for(MISSIONS / f"{scene}.toml", FLIGHT_VEHICLE)
     grid = m.safe_grid(m.start, m.goal).grid
@@ -129,12 +131,12 @@ def scaling_grid(side: int, seed: int):
             continue
         if a.success:
             return grid, start, goal, a.length
-    raise RuntimeError(f"no connected {side}x{side} scaling map for seed {seed}")
+    raise HarnessError(f"no connected {side}x{side} scaling map for seed {seed}")
 
 
 def _scaling_planner(planner: str, stats: dict) -> Callable:
-    from lab.bench.planning import PLANNERS
     from companion.planning.apf_ac import ApfAcParams, plan_apf_ac
+    from lab.bench.planning import PLANNERS
 
     if planner.startswith("apf-ac"):
         params = ApfAcParams(pheromone="sparse" if planner.endswith("sparse") else "dense")
@@ -163,9 +165,9 @@ def scaling_job(planner: str, side: int | str, seed: int) -> dict[str, Any]:
     """Run time (wall s, fastest of :data:`TIMED_RUNS` runs) and peak traced memory (MB, another
     identical run under tracemalloc) of one planner on a generated map of ``side`` cells or the Berlin_1_256 map; for
     APF-AC also what its pheromone store held at most (MB allocated, cells with stored edges)."""
-    from lab.bench.planning import movingai_row
     from companion.planning.astar import plan_astar
     from companion.planning.grid import load_map
+    from lab.bench.planning import movingai_row
 
     if side == "Berlin_1_256":
         mai = SHARED / "benchmarks" / "movingai"
@@ -215,7 +217,7 @@ def run_job(job: tuple) -> Any:
         return run_trial_processes(spec, speedup=speedup)
     if kind == "scaling":
         return scaling_job(*args)
-    raise ValueError(f"unknown job kind {kind!r}")
+    raise ParameterError(f"unknown job kind {kind!r}")
 
 
 def _warm(_: int = 0) -> None:
