@@ -43,12 +43,20 @@ class GuidedExecutor(FlightExecutor):
         self.emit(position_target(self.state, x, y, depth_m, yaw_rad))
         self.setpoints_sent += 1
 
+    def guidance_for(self, waypoints_ned, acceptance_radius_m: float) -> LosGuidance:
+        """Line-of-sight guidance along ``waypoints_ned`` ((north, east, depth) metres)."""
+        return LosGuidance([(w[0], w[1]) for w in waypoints_ned],
+                           LosParams(lookahead_m=self.settings.lookahead_m, acceptance_radius_m=acceptance_radius_m))
+
+    def steer(self) -> tuple[float, float] | None:
+        """Called every setpoint period before the target is computed: a subclass may swap
+        :attr:`guidance` (a new path) or return a point (north_m, east_m) to hold at instead."""
+        return None
+
     def fly(self, route: Route):
         st = self.state
         yield from self.wait(lambda: st.local_ned is not None, 3.0)
-        guidance = LosGuidance([(n, e) for n, e, _ in route.waypoints_ned],
-                               LosParams(lookahead_m=self.settings.lookahead_m,
-                                         acceptance_radius_m=route.acceptance_radius_m))
+        self.guidance = guidance = self.guidance_for(route.waypoints_ned, route.acceptance_radius_m)
         depth = route.goal_ned[2]
         yield from self.set_mode("GUIDED")
         # GUIDED position targets are flown at the waypoint speed: set it to the mission's cruise
@@ -71,6 +79,13 @@ class GuidedExecutor(FlightExecutor):
                 next_t = self.now
                 continue
             self.check_flying(deadline)
+            hold = self.steer()
+            if hold is not None:  # a subclass holds here (its reason said once, by itself)
+                self._send_target(hold[0], hold[1], depth, st.yaw_rad or 0.0)
+                next_t = max(next_t + period, self.now)
+                yield from self.wait(lambda: not self.link_alive(), next_t - self.now)
+                continue
+            guidance = self.guidance  # a subclass may have swapped the path (replanning)
             sp = guidance.update(st.north_m, st.east_m)
             near_depth = st.depth_m is not None and abs(st.depth_m - depth) <= max(0.5, route.acceptance_radius_m)
             if sp.done and near_depth:

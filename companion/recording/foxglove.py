@@ -147,3 +147,31 @@ def path_cells_to_ned(path_cells: Sequence[tuple[int, int]], rows: int, cell_siz
         return []
     north, east = cell_to_ned([r for r, _ in path_cells], [c for _, c in path_cells], rows, cell_size_m)
     return [[n, e, float(depth_m)] for n, e in zip(np.atleast_1d(north).tolist(), np.atleast_1d(east).tolist())]
+
+
+def occupancy_message(probability: np.ndarray, cell_size_m: float, t_ns: int) -> dict[str, Any]:
+    """foxglove.Grid of an occupancy probability grid (``[rows, cols]``, row 0 = north, 0..1) as
+    0..100, laid out as :func:`grid_message` (data row 0 = the southern row)."""
+    values = np.clip(np.rint(np.asarray(probability, dtype=float)[::-1] * 100.0), 0, 100).astype(np.uint8)
+    return {
+        "timestamp": foxglove_time(t_ns), "frame_id": "ned",
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": NED_IN_WORLD},
+        "column_count": int(values.shape[1]),
+        "cell_size": {"x": float(cell_size_m), "y": float(cell_size_m)},
+        "row_stride": int(values.shape[1]), "cell_stride": 1,
+        "fields": [{"name": "occupancy", "offset": 0, "type": 1}],  # NumericType UINT8
+        "data": base64.b64encode(values.tobytes()).decode(),
+    }
+
+
+def point_cloud_message(points_ned: Sequence[Sequence[float]], t_ns: int) -> dict[str, Any]:
+    """foxglove.PointCloud of points (north_m, east_m, down_m) in frame ``ned``: x, y, z float32."""
+    pts = np.asarray(points_ned, dtype=np.float32).reshape(-1, 3)
+    return {
+        "timestamp": foxglove_time(t_ns), "frame_id": "ned",
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": _IDENTITY},
+        "point_stride": 12,
+        "fields": [{"name": "x", "offset": 0, "type": 7}, {"name": "y", "offset": 4, "type": 7},
+                   {"name": "z", "offset": 8, "type": 7}],  # NumericType FLOAT32
+        "data": base64.b64encode(pts.tobytes()).decode(),
+    }

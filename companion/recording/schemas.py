@@ -250,6 +250,16 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
                                media_type=_STRING, data={"type": "string", "contentEncoding": "base64"}),
         }}},
     }, "An update to the entities displayed in a 3D scene"),
+    "foxglove.PointCloud": _fox("PointCloud", {
+        "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE,
+        "point_stride": {"type": "integer", "minimum": 0},
+        "fields": {"type": "array", "items": {"type": "object", "properties": {
+            "name": {"type": "string"}, "offset": {"type": "integer"},
+            "type": _fox_enum("NumericType", "UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32",
+                              "FLOAT32", "FLOAT64")}}},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    }, "A collection of N-dimensional points, which may contain additional fields with information like normals, "
+       "intensity, etc."),
 }
 
 
@@ -371,3 +381,14 @@ def check_foxglove_compatible(schema: dict[str, Any], path: str = "") -> list[st
         else:
             problems.append(f"{where}: type must be one string of {_SCALARS + ('object', 'array')}, got {ptype!r}")
     return problems
+
+
+SONAR_PING_SCHEMA = generic_schema("companion.SonarPing", "one Ping360 ping as the companion placed it", {
+    "time_s": {"type": "number", "description": "companion clock, s"},
+    "angle_grad": {"type": "integer", "description": "head angle, gradians (0 = the bow, clockwise)"},
+    "bin_m": {"type": "number", "description": "range per sample, m"},
+    "gain_setting": {"type": "integer"},
+    "samples": {"type": "string", "contentEncoding": "base64", "description": "u8 intensities, nearest first"},
+    "pose": {"type": "object", "properties": {k: {"type": "number"} for k in ("north_m", "east_m", "depth_m",
+                                                                              "yaw_rad")}},
+})
