@@ -100,6 +100,7 @@ class UdpServer:
         self._poller.register(self.sock, select.POLLIN)
         self.link.on_refused = self._refused
         self._refusals_reported = 0
+        self._expire_next_s = -float("inf")
 
     @property
     def address(self) -> Address:
@@ -111,7 +112,7 @@ class UdpServer:
 
     def close(self) -> None:
         if self.link.signing is not None:
-            self.link.signing.state.save()
+            self.link.signing.state.close()
         self.link.close()
 
     def _refused(self, link, peer, msg, reason: str) -> None:
@@ -132,7 +133,7 @@ class UdpServer:
         key = SigningKey(bytes(msg.secret_key))
         if key.disables and msg.initial_timestamp == 0:
             if self.link.signing is not None:
-                self.link.signing.state.save()
+                self.link.signing.state.close()
             self.link.signing = None
             return []
         if self.config.signing_key_file:
@@ -185,6 +186,10 @@ class UdpServer:
             self.handle_frames(self.link.read())
         if self.link.signing is not None:
             self.link.signing.state.maybe_save()
+        now = self.link.clock()
+        if now >= self._expire_next_s:  # forget peers silent for PEER_TIMEOUT_S, once a second
+            self._expire_next_s = now + 1.0
+            self.link.expire(now)
 
     def _readable(self, timeout_s: float) -> bool:
         """A datagram is waiting, or arrives within ``timeout_s`` (s; 0: just look)."""
