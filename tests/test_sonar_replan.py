@@ -4,7 +4,6 @@ In lockstep with the in-process emulator; the pings cross real loopback UDP."""
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -12,8 +11,7 @@ from exec_harness import Lockstep, distance_ne, route_for
 
 from companion.executors.base import ExecutorSettings
 from companion.executors.guided import GuidedExecutor
-from companion.executors.replan import Replanner, ReplanningAuto, ReplanningGuided, ReplanSettings, path_ahead
-from companion.mission.spec import load_mission
+from companion.executors.replan import ReplanningAuto, ReplanningGuided, ReplanSettings, path_ahead
 from companion.perception.ping360_client import Ping360Client, ScanSettings
 from sitl.sonar.udp import SonarUdp
 
