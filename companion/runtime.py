@@ -211,6 +211,7 @@ class Companion:
             raise
         self.router = Router(master, links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
         self.router.on_message = self._on_message
+        self.router.on_setup_signing = self._setup_signing_allowed
         self.router.report_refusals(lambda text: self.log(text, level="warning"))
         if recorder is not None:
             self.attach_recorder(recorder)
@@ -314,6 +315,48 @@ class Companion:
         self._mode_probe_s = now
         self.send(mavlink.MAVLink_command_long_message(st.sysid, st.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
                                                        mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+    def _setup_signing_allowed(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes) -> bool:
+        """Forward a ground station's SETUP_SIGNING to the autopilot (and take the key ourselves)?
+
+        ArduPilot (GCS_Signing.cpp) takes SETUP_SIGNING while disarmed from any link whose signing
+        check the frame passed, and applies the key to all its links. Through the companion it is
+        forwarded only when: the companion signs (it must take the key too, or be locked out), the
+        frame was signed with the current key, it comes from the commanding ground station
+        (``gcs_sysid``), it is aimed at the vehicle (not broadcast), the vehicle is known disarmed,
+        the key is not all zeros (signing off is done on the vehicle's own link) and it can be saved
+        in the companion's key file (a passphrase key could not outlive a restart). Then every link of
+        ours signs with the new key. Otherwise refused, said to the ground station."""
+        from companion.mavlink.signing import SigningKey, signed_frame
+
+        st, signing, src = self.state, self.cfg.signing, msg.get_srcSystem()
+        why = None
+        if signing is None:
+            why = "the companion does not sign (start it with --signing-key FILE, see docs/security.md)"
+        elif not signed_frame(raw):
+            why = "it is not signed with the current key"
+        elif self.cfg.gcs_sysid is not None and src != self.cfg.gcs_sysid:
+            why = f"only the ground station system {self.cfg.gcs_sysid} may change the key"
+        elif st.sysid is None or msg.target_system != st.sysid:
+            why = f"it must be aimed at the vehicle (system {st.sysid if st.sysid is not None else '?'})"
+        elif st.armed or st.custom_mode is None:
+            why = "the vehicle is armed" if st.armed else "the vehicle's arming state is not known yet"
+        elif not any(msg.secret_key):
+            why = "an all-zero key turns signing off: do that on the vehicle's own link"
+        elif signing.key_file is None:
+            why = "the companion's key comes from a passphrase and a new key could not outlive a restart"
+        if why is None:
+            previous = signing.key
+            signing.set_key(SigningKey(bytes(msg.secret_key)))
+            if not signing.save_key():
+                signing.set_key(previous)
+                why = f"cannot save the new key to {signing.key_file}"
+        if why is not None:
+            self.log(f"SETUP_SIGNING from {src} refused: {why}", level="warning", gcs=True)
+            return False
+        self.log(f"SETUP_SIGNING from {src}: forwarded to the autopilot; the companion signs with the new key "
+                 f"(saved to {signing.key_file})", level="warning", gcs=True)
+        return True
 
     def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us

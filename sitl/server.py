@@ -125,8 +125,8 @@ class UdpServer:
 
     def _setup_signing(self, msg) -> list:
         """SETUP_SIGNING as ArduPilot handles it (see module docstring)."""
-        if msg.target_system not in (0, self.emu.ap.sysid):
-            return []
+        if msg.target_system not in (0, self.emu.ap.sysid) or msg.target_component not in (0, 1):
+            return []  # not for us (ArduPilot's routing handles only what targets it)
         if self.emu.ap.armed:
             return [mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_WARNING,
                                                        b"ERROR: Won't setup signing when armed")]

@@ -320,3 +320,20 @@ def test_a_spoofed_radio_status_neither_silences_the_companion_nor_stops_it_adop
         t.join(5)
         spoof.close()
         autopilot.close()
+
+
+def test_setup_signing_from_a_gcs_is_not_forwarded_without_a_policy():
+    from companion.mavlink.link import memory_pair
+
+    master, autopilot = memory_pair("master", "autopilot")
+    gcs, station = memory_pair("gcs", "station")
+    router = Router(master, [gcs], sysid=1)
+    try:
+        station.send(_frame(mavlink.MAVLink_setup_signing_message(1, 1, list(range(1, 33)), 123), 255, 190))
+        while router.poll(0.2):
+            pass
+        assert autopilot.read() == [] and router.dropped == 1
+    finally:
+        router.close()
+        autopilot.close()
+        station.close()

@@ -163,6 +163,7 @@ def test_logs_never_see_the_key_or_signatures(tmp_path):
     lines: list[str] = []
     router.on_frame = lambda peer, msg, raw, t, direction: logged.append(raw)
     router.report_refusals(lines.append)
+    router.on_setup_signing = lambda peer, msg, raw: True  # a policy that forwards it (the router alone never does)
     mav = gcs_mav(KEY)
     try:
         new_key = bytes(range(200, 232))
@@ -522,3 +523,98 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
         summary = second.stop()
         sock.close()
     assert summary["link"]["bad_signature"] >= 1
+
+
+class _Through:
+    """A ground station -> companion (thread) -> emulator (process) rig; keys optional."""
+
+    def __init__(self, tmp_path, key: SigningKey | None, gcs_key: SigningKey | None = None) -> None:
+        import threading
+
+        from pymavlink import mavutil
+        from sitl_harness import SitlProcess, free_udp_port
+
+        from companion.runtime import Companion, CompanionConfig
+
+        args = ()
+        signing = None
+        if key is not None:
+            self.keyfile = tmp_path / "key"
+            key.save(self.keyfile)
+            (tmp_path / "sitl-key").write_text(key.secret.hex())
+            args = ("--signing-key", str(tmp_path / "sitl-key"), "--signing-state", str(tmp_path / "sitl.ts"))
+            signing = signing_from_options(key_file=str(self.keyfile), passphrase=None,
+                                           state_file=str(tmp_path / "comp.ts"), allow_unsigned=None, program="t")
+        self.emulator = SitlProcess(*args, speedup=20.0)
+        listen = free_udp_port()
+        self.lines: list[str] = []
+        self.companion = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{self.emulator.port}", gcs=(),
+                                                   gcs_listen=(f"udpin:{listen}",), signing=signing),
+                                   log=self.lines.append)
+        self.worker = threading.Thread(target=self.companion.run, daemon=True)
+        self.worker.start()
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=255, source_component=190,
+                                              dialect="ardupilotmega")
+        if gcs_key is not None:
+            self.gcs.setup_signing(gcs_key.secret, sign_outgoing=True)
+
+    def wait(self, mtype, cond, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            m = self.gcs.recv_match(type=mtype, blocking=True, timeout=0.1)
+            if m is not None and cond(m):
+                return m
+        return None
+
+    def param(self, timeout_s=5.0):
+        for _ in range(max(1, int(timeout_s))):
+            self.gcs.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
+            m = self.wait("PARAM_VALUE", lambda m: m.param_id == "WPNAV_RADIUS", 1.0)
+            if m is not None:
+                return m
+        return None
+
+    def close(self):
+        self.gcs.close()
+        self.companion.stop()
+        self.worker.join(10)
+        self.emulator.stop()
+
+
+def test_setup_signing_through_a_companion_that_does_not_sign_is_refused(tmp_path):
+    """One SETUP_SIGNING from a peer must not key the autopilot behind an unsigned companion (it
+    would lock the companion and every ground station out)."""
+    rig = _Through(tmp_path, None)
+    try:
+        assert rig.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1, 30) is not None
+        assert rig.param() is not None
+        rig.gcs.mav.setup_signing_send(1, 1, list(OTHER.secret), signing_timestamp(time.time()))
+        text = rig.wait("STATUSTEXT", lambda m: "SETUP_SIGNING" in m.text, 5)
+        assert text is not None and "refused" in text.text
+        time.sleep(0.3)
+        assert rig.param() is not None  # the emulator still answers unsigned requests: no key was set
+    finally:
+        rig.close()
+
+
+def test_a_signed_setup_signing_from_the_gcs_rekeys_the_emulator_and_the_companion(tmp_path):
+    rig = _Through(tmp_path, KEY, gcs_key=KEY)
+    try:
+        assert rig.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1 and rig.companion.state.custom_mode
+                        is not None, 30) is not None
+        assert rig.param() is not None
+        rig.gcs.mav.setup_signing_send(1, 1, list(OTHER.secret), signing_timestamp(time.time()))
+        deadline = time.monotonic() + 5  # said with the new key already: read in the companion's log
+        while time.monotonic() < deadline and not any("forwarded" in line for line in rig.lines):
+            time.sleep(0.05)
+        assert any("SETUP_SIGNING from 255: forwarded" in line for line in rig.lines), rig.lines
+        rig.gcs.setup_signing(OTHER.secret, sign_outgoing=True)
+        assert rig.param() is not None  # companion and emulator both took the new key
+        assert SigningKey.from_file(rig.keyfile) == OTHER
+        c = rig.companion.router.master.counters  # frames in flight at the switch may be refused, no more
+        bad, heard = c.bad_signature, c.frames_in
+        time.sleep(0.5)
+        assert c.bad_signature == bad and c.frames_in > heard  # the companion was not locked out
+    finally:
+        rig.close()

@@ -178,6 +178,9 @@ class Router:
         self.gcs_sysid = gcs_sysid
         self.refused_commands = 0
         self._expire_next_s = -float("inf")
+        #: ``on_setup_signing(peer, msg, raw) -> bool``: forward a SETUP_SIGNING from the GCS side?
+        #: (None: never.) Called before anything else sees the frame.
+        self.on_setup_signing: Callable[[Peer, object, bytes], bool] | None = None
         #: ``on_refused_command(peer, msg)``: a command refused by :func:`command_allowed`.
         self.on_refused_command: Callable[[Peer, object], None] | None = None
 
@@ -280,6 +283,14 @@ class Router:
                 heard[src] = self.clock()
         if self.on_frame is not None:
             self._record(peer, msg, raw, t, "in")
+        if not from_master and msg.get_msgId() == mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:
+            # A new key for the vehicle: forwarded only when the companion's policy says so (it is
+            # then also the companion's key); by default never, as a key set on the autopilot alone
+            # would lock the companion (and every other ground station) out.
+            gate = self.on_setup_signing
+            if gate is None or not gate(peer, msg, raw):
+                self.dropped += 1
+                return Decision()
         candidates = self.gcs_peers() if from_master else self.master.peers
         decision = decide(target=target_of(msg), candidates=(p for p in candidates if p != peer),
                           table=self.table, own=self.own, unknown_to_all=not from_master)

@@ -216,17 +216,28 @@ class Signing:
     """
 
     def __init__(self, key: SigningKey, state: SigningState | None = None, *, require: bool = True,
-                 sign_outgoing: bool = True) -> None:
+                 sign_outgoing: bool = True, key_file: str | Path | None = None) -> None:
         self.key = key
         self.state = state or SigningState()
         self.require = require
         self.sign_outgoing = sign_outgoing
+        self.key_file = Path(key_file) if key_file else None  # where set_key()'s key is saved
 
     def __repr__(self) -> str:
         return f"Signing(require={self.require}, sign_outgoing={self.sign_outgoing})"
 
     def set_key(self, key: SigningKey) -> None:
         self.key = key
+
+    def save_key(self) -> bool:
+        """Write the current key to ``key_file`` (owner-only); False without a file or on an OS error."""
+        if self.key_file is None:
+            return False
+        try:
+            self.key.save(self.key_file)
+        except OSError:
+            return False
+        return True
 
     # -- outgoing -----------------------------------------------------------------------------
     def sign(self, frame: bytes, link_id: int) -> bytes:
@@ -250,8 +261,7 @@ class Signing:
     # -- incoming -----------------------------------------------------------------------------
     def check(self, frame: bytes, msg_id: int) -> str | None:
         """None when ``frame`` (a CRC-checked frame) is acceptable, else the reason for refusing it."""
-        signed = len(frame) > SIGNATURE_LEN + 12 and frame[0] == mavlink.PROTOCOL_MARKER_V2 and frame[2] & 1
-        if not signed:
+        if not signed_frame(frame):
             if not self.require or msg_id in UNSIGNED_ALLOWED:
                 return None
             return UNSIGNED
@@ -263,6 +273,11 @@ class Signing:
         if not self.state.accept_stream((link_id, frame[5], frame[6]), ts):
             return REPLAYED
         return None
+
+
+def signed_frame(frame: bytes) -> bool:
+    """True for a MAVLink 2 frame that carries a signature block."""
+    return len(frame) > SIGNATURE_LEN + 12 and frame[0] == mavlink.PROTOCOL_MARKER_V2 and bool(frame[2] & 1)
 
 
 def _crc_extra(msg_id: int) -> int | None:
@@ -314,4 +329,4 @@ def signing_from_options(*, key_file: str | None, passphrase: str | None, state_
     if key.disables:
         raise UsageError("the signing key is all zeros (that key means 'signing off'); use a random key")
     state = SigningState(state_file or default_state_path(key_file, program))
-    return Signing(key, state, require=not allow_unsigned)
+    return Signing(key, state, require=not allow_unsigned, key_file=key_file)
