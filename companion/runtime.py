@@ -105,6 +105,7 @@ class CompanionConfig:
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
@@ -197,6 +198,7 @@ class Companion:
 
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
+        self._sonar = self._sonar_setup(config)
         links: list[Link] = []
         try:
             master = Link("master", config.master, signing=config.signing)
@@ -245,6 +247,21 @@ class Companion:
             except CompanionError:
                 self.router.close()
                 raise
+
+    def _sonar_setup(self, config: CompanionConfig):
+        """(client, replan settings) for ``--sonar``, checked before anything moves; None without it."""
+        if config.sonar is None:
+            return None
+        from companion.errors import UsageError
+        from companion.executors.replan import replan_settings
+        from companion.perception.ping360_client import Ping360Client, parse_sonar_address, scan_settings
+
+        if self.mission is None or config.execute not in ("guided", "auto"):
+            raise UsageError("--sonar needs --mission and --execute guided or auto (it replans the mission's path)")
+        where = str(self.mission.path)
+        scan = scan_settings(self.mission.sonar, f"{where}: [sonar]")
+        replan = replan_settings(self.mission.replan, self.mission.sonar, where)
+        return Ping360Client(parse_sonar_address(config.sonar), scan), replan
 
     # -- logging ---------------------------------------------------------------------------------
     def log(self, text: str, *, level: str = "info", gcs: bool = False) -> None:
@@ -480,6 +497,11 @@ class Companion:
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control
+        if self._sonar is not None:
+            from companion.executors.replan import ReplanningAuto, ReplanningGuided
+
+            cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
+            kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -574,6 +596,9 @@ class Companion:
                 self._send(ex.stop("shutting down", neutral=True))
                 self._finish_executor()
             self.router.shutdown(self.log, self.recorder)
+            if self._sonar is not None:
+                self._sonar[0].stop()
+                self._sonar[0].close()
         if self.cfg.once:
             return 0 if self.reports and self.reports[-1].success else 1
         return 0

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from exec_harness import Lockstep, distance_ne, route_for
+from sitl_harness import REPO
 
 from companion.executors.base import ExecutorSettings
 from companion.executors.guided import GuidedExecutor
@@ -146,3 +147,39 @@ def test_bad_sonar_data_is_said_a_silence_holds_the_vehicle_and_the_flight_goes_
     assert any("sonar silent" in t and "holding position" in t for t in warnings)
     assert any(t == "sonar back: flying on" for t, _, _ in lines)
     assert ex.stats.holds >= 1
+
+
+def test_companion_run_with_sonar_flies_the_wall_mission_through_real_processes():
+    """`companion-sitl --sonar` and the companion's --sonar (as `companion bench missions` flies
+    a mission whose map lacks obstacles): processes, loopback UDP, wall clock at 5x."""
+    from lab.bench.missions import fly as bench_fly
+
+    row = bench_fly(str(REPO / WALL), "guided", 1, (0.0, 0.0), timeout_s=200.0)
+    assert row["success"], row
+    assert (row["collisions"], row["dangerous_passes"]) == (0, 0), row
+
+
+@pytest.mark.parametrize("tables, words", [
+    ({"replan": {"planner": "dijkstra"}}, "replan planner must be one of mission, astar, dstar-lite"),
+    ({"replan": {"look_ahead": 5}}, "unknown key 'look_ahead'"),
+    ({"sonar": {"range_m": 80}}, "sonar range must be 0.75..50 m"),
+    ({"sonar": {"threshold": 300}}, "threshold must be an integer 1..255"),
+])
+def test_bad_sonar_or_replan_tables_are_one_clear_error(tables, words):
+    from companion.errors import MissionFileError
+    from companion.executors.replan import replan_settings
+    from companion.perception.ping360_client import scan_settings
+
+    with pytest.raises(MissionFileError, match=words.replace(".", r"\.")):
+        scan_settings(tables.get("sonar", {}))
+        replan_settings(tables.get("replan", {}), tables.get("sonar", {}))
+
+
+def test_a_bad_sonar_address_is_a_usage_error():
+    from companion.errors import UsageError
+    from companion.perception.ping360_client import parse_sonar_address
+
+    assert parse_sonar_address("12345") == ("127.0.0.1", 12345)
+    assert parse_sonar_address("udp:192.168.2.2:9092") == ("192.168.2.2", 9092)
+    with pytest.raises(UsageError, match="expected HOST:PORT or PORT"):
+        parse_sonar_address("ping360")

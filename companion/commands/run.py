@@ -43,7 +43,7 @@ _KEYS: dict[str, tuple[str, type | tuple[type, ...]]] = {
     "setpoint_rate": ("setpoint_rate_hz", (int, float)), "lookahead": ("lookahead_m", (int, float)),
     "position_timeout": ("position_timeout_s", (int, float)), "mission_timeout": ("mission_timeout_s", (int, float)),
     "connect_timeout": ("connect_timeout_s", (int, float)), "on_link_loss": ("on_link_loss", str),
-    "gcs_sysid": ("gcs_sysid", int), "any_commander": ("any_commander", bool),
+    "gcs_sysid": ("gcs_sysid", int), "any_commander": ("any_commander", bool), "sonar": ("sonar", str),
     "signing_key": ("signing_key", str), "signing_passphrase": ("signing_passphrase", str),
     "signing_state": ("signing_state", str), "signing_allow_unsigned": ("signing_allow_unsigned", bool),
 }
@@ -92,6 +92,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="only this ground station system may command the companion (USER_1/USER_2 ...; default 255)")
     p.add_argument("--any-commander", action="store_true", default=None,
                    help="accept commands to component 191 from any system id")
+    p.add_argument("--sonar", metavar="HOST:PORT",
+                   help="a Ping360 on UDP (companion-sitl --sonar; 9092 on BlueOS): guided/auto see with it and "
+                        "replan round what the map lacks (the mission's [sonar] and [replan] tables; docs/sonar.md)")
     add_signing_arguments(p)
     p.add_argument("--config", metavar="FILE", help="TOML file with the same keys as the flags")
     g = p.add_argument_group("--execute adrc", "the companion closes yaw, depth, roll and pitch itself in MANUAL")

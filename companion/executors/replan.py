@@ -75,6 +75,36 @@ class ReplanSettings:
             raise CompanionError(f"replan look-ahead must be positive, got {self.lookahead_m}")
 
 
+def replan_settings(replan: dict, sonar: dict | None = None, where: str = "mission") -> ReplanSettings:
+    """A mission's ``[replan]`` table (``planner``, ``lookahead_m``, ``stop_distance_m``, ``wait_s``,
+    ``silence_hold_s``) and ``[sonar] threshold`` as :class:`ReplanSettings`."""
+    from dataclasses import replace
+
+    from companion.errors import MissionFileError
+
+    known = ("planner", "lookahead_m", "stop_distance_m", "wait_s", "silence_hold_s")
+    unknown = sorted(set(replan) - set(known))
+    if unknown:
+        raise MissionFileError(f"{where}: [replan]: unknown key {unknown[0]!r} (known: {', '.join(known)})")
+    kw = {}
+    for key in known[1:]:
+        if key in replan:
+            v = replan[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise MissionFileError(f"{where}: [replan] {key} must be a positive number, got {v!r}")
+            kw[key] = float(v)
+    occupancy = OccupancyParams()
+    if sonar and "threshold" in sonar:
+        t = sonar["threshold"]
+        if isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 255:
+            raise MissionFileError(f"{where}: [sonar] threshold must be an integer 1..255, got {t!r}")
+        occupancy = replace(occupancy, threshold=t)
+    try:
+        return ReplanSettings(planner=replan.get("planner", "mission"), occupancy=occupancy, **kw)
+    except CompanionError as exc:
+        raise MissionFileError(f"{where}: [replan] {exc}") from None
+
+
 class SonarView:
     """Poses and the occupancy grid of one mission's cells (see the module docstring)."""
 

@@ -50,6 +50,11 @@ class MissionSpec:
     rows: int = 0
     cols: int = 0
     world: WorldSpec = field(default_factory=WorldSpec)
+    #: the ``[sonar]`` and ``[replan]`` tables as written: the companion's scan and replanning
+    #: settings, checked where they are used (companion.perception.ping360_client.scan_settings,
+    #: companion.executors.replan.replan_settings)
+    sonar: dict[str, Any] = field(default_factory=dict)
+    replan: dict[str, Any] = field(default_factory=dict)
     """What the emulator knows beyond the map (``[world]``); the companion plans without it."""
 
     @property
@@ -114,7 +119,8 @@ class MissionSpec:
 #: planner registry.
 KNOWN_KEYS: dict[str, frozenset[str]] = {
     "": frozenset({"name", "map", "cell_size_m", "cruise_depth_m", "cruise_speed_m_s", "acceptance_radius_m",
-                   "origin", "start", "goal", "vehicle", "planner", "disturbances", "world"}),
+                   "origin", "start", "goal", "vehicle", "planner", "disturbances", "world",
+                   "sonar", "replan"}),
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
@@ -175,6 +181,13 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols):
         raise MissionFileError(f"{where}: {what} {cell[0]},{cell[1]} is off the map ({rows} rows x {cols} columns)")
     return cell
+
+
+def _table(data: dict, name: str, where: str) -> dict[str, Any]:
+    value = data.get(name, {})
+    if not isinstance(value, dict):
+        raise MissionFileError(f"{where}: [{name}] must be a table")
+    return dict(value)
 
 
 def load_mission(path: str | Path) -> MissionSpec:
@@ -250,5 +263,7 @@ def load_mission(path: str | Path) -> MissionSpec:
         disturbances=disturbances,
         rows=rows,
         cols=cols,
+        sonar=_table(data, "sonar", where),
+        replan=_table(data, "replan", where),
         world=parse_world(data.get("world"), where, base=p.parent, extent_ne_m=(rows * cell_size, cols * cell_size)),
     )

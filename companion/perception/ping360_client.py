@@ -82,6 +82,31 @@ class ScanSettings:
         return (400 - half) % 400, half
 
 
+#: ``[sonar]`` keys of a mission file -> ScanSettings fields
+SONAR_KEYS = {"range_m": "range_m", "sector_deg": "sector_deg", "step_grad": "step_grad",
+              "samples": "number_of_samples", "gain": "gain_setting"}
+
+
+def scan_settings(table: dict, where: str = "[sonar]") -> ScanSettings:
+    """A mission's ``[sonar]`` table as :class:`ScanSettings` (CompanionError naming a bad key or value)."""
+    from companion.errors import MissionFileError
+
+    unknown = sorted(set(table) - set(SONAR_KEYS) - {"threshold"})
+    if unknown:
+        raise MissionFileError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted([*SONAR_KEYS, 'threshold']))})")
+    kw = {}
+    for key, name in SONAR_KEYS.items():
+        if key in table:
+            v = table[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise MissionFileError(f"{where}: {key} must be a number, got {v!r}")
+            kw[name] = int(v) if name in ("step_grad", "number_of_samples", "gain_setting") else float(v)
+    try:
+        return ScanSettings(**kw)
+    except ValueError as exc:
+        raise MissionFileError(f"{where}: {exc}") from None
+
+
 def auto_transmit_message(scan: ScanSettings) -> bytes:
     """The ``auto_transmit`` request for ``scan`` (brping's packer)."""
     m = PingMessage(D.PING360_AUTO_TRANSMIT)
@@ -141,6 +166,25 @@ def ping_from_message(msg, time_s: float) -> Ping | None:
     bin_m = period * SAMPLE_TICK_S * SPEED_OF_SOUND_M_S / 2.0
     return Ping(time_s=time_s, angle_grad=int(msg.angle), samples=np.frombuffer(data, dtype=np.uint8).copy(),
                 bin_m=bin_m, gain_setting=int(msg.gain_setting))
+
+
+def parse_sonar_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT``, ``udp:HOST:PORT`` or ``PORT`` (on 127.0.0.1) -> (host, port); CompanionError naming the problem."""
+    from companion.errors import UsageError
+
+    t = text.strip()
+    if t.startswith("udp:"):
+        t = t[4:]
+    host, sep, port = t.rpartition(":")
+    if not sep:
+        host, port = "127.0.0.1", t
+    try:
+        p = int(port)
+    except ValueError:
+        raise UsageError(f"--sonar {text!r}: expected HOST:PORT or PORT (the Ping360's UDP port)") from None
+    if not 0 < p < 65536 or not host:
+        raise UsageError(f"--sonar {text!r}: port must be 1..65535 and the host named")
+    return host, p
 
 
 class Ping360Client:

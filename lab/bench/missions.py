@@ -66,13 +66,22 @@ def fly(mission: str, mode: str, seed: int, current_ne: tuple[float, float], *, 
     rate = speedup_text(GUIDED_SPEEDUP if mode == "guided" else auto_speedup)
     lines: list[str] = []
     extra = {"setpoint_rate_hz": VEHICLE_SETPOINT_HZ * GUIDED_SPEEDUP} if mode == "guided" else {}
+    sonar: tuple[str, ...] = ()
+    from companion.mission.spec import load_mission
+
+    if load_mission(mission).world.differs_from_map:
+        # The map lacks obstacles ([world], docs/sonar.md): flown with the emulated Ping360 and
+        # replanning, as `companion bench replanning` does.
+        sonar_port = free_udp_port()
+        sonar = ("--sonar", str(sonar_port))
+        extra["sonar"] = f"127.0.0.1:{sonar_port}"
     config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(), mission=mission, execute=mode, once=True,
                              mission_timeout_s=timeout_s, statustext=False, **extra)
     companion = Companion(config, log=lines.append)  # ready before the vehicle starts drifting
     t0 = time.monotonic()
     emulator = EmulatorProcess("--mission", str(mission), "--seed", str(seed),
                                f"--current={current_ne[0]:g},{current_ne[1]:g}",  # '=': N may be negative
-                               port=port, speedup=rate)
+                               *sonar, port=port, speedup=rate)
     try:
         code = companion.run()
     finally:
