@@ -427,6 +427,9 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
     ("companion", ["run", "--gcs-sysid", "0"], "--gcs-sysid must be 1..255"),
     ("companion", ["run", "--signing-state", "x.json"], "need --signing-key"),
     ("sitl", ["--signing-passphrase", ""], "must not be empty"),
+    ("companion", ["signing", "setup", "--master", "udpout:nowhere:1", "--key", "pyproject.toml"],
+     "expected 64 hexadecimal characters"),
+    ("companion", ["signing", "setup", "--master", "bogus", "--key", "/nonexistent/dir/key"], "cannot write the key file"),
 ])
 def test_bad_signing_and_commander_flags_give_one_line_and_exit_2(module, args, words):
     from cli_harness import run_cli
@@ -618,3 +621,57 @@ def test_a_signed_setup_signing_from_the_gcs_rekeys_the_emulator_and_the_compani
         assert c.bad_signature == bad and c.frames_in > heard  # the companion was not locked out
     finally:
         rig.close()
+
+
+def test_signing_setup_keys_the_autopilot_in_one_step(tmp_path):
+    """`companion signing setup --master CONN --key FILE`: a new key written, the autopilot keyed
+    and checked; then it refuses unsigned requests and answers signed ones."""
+    import subprocess
+    import sys
+
+    from sitl_harness import REPO, SitlProcess
+
+    proc = SitlProcess(speedup=20.0)
+    keyfile = tmp_path / "vehicle.key"
+    try:
+        done = subprocess.run([sys.executable, "-m", "companion", "signing", "setup", "--master",
+                               f"udpout:127.0.0.1:{proc.port}", "--key", str(keyfile)], cwd=REPO,
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert "signs with the key" in done.stdout and "new key written" in done.stdout
+        key = SigningKey.from_file(keyfile)
+        assert key.secret.hex() not in done.stdout + done.stderr
+        assert oct(os.stat(keyfile).st_mode & 0o777) == "0o600"
+        unsigned, signed = _signed_gcs(proc.port, None), _signed_gcs(proc.port, key)
+        try:
+            assert signed.wait_heartbeat(20) is not None
+            assert _param(signed) is not None
+            assert _param(unsigned, 2.0) is None
+        finally:
+            unsigned.close()
+            signed.close()
+    finally:
+        proc.stop()
+
+
+def test_an_unsigned_radio_status_makes_no_stranger_a_peer_of_a_signing_link(tmp_path):
+    """RADIO_STATUS passes unsigned, but on a signing link only a signed frame makes a sender a
+    peer: an unsigned listener gets no telemetry."""
+    import socket
+
+    from companion.mavlink.link import DatagramLink
+
+    link = DatagramLink.udp("gcs-listen", ("127.0.0.1", 0), signing=Signing(KEY, SigningState()))
+    radio = frame(gcs_mav(None, sysid=51), M.MAVLink_radio_status_message(200, 190, 100, 10, 10, 0, 0))
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(radio, link.address)
+            time.sleep(0.05)
+            assert link.read() == [] and link.peers == []
+            s.sendto(hb(gcs_mav(KEY)), link.address)  # heard signed: now a peer, its radio's frames pass
+            s.sendto(radio, link.address)
+            time.sleep(0.05)
+            assert [m.get_type() for _, m, _, _ in link.read()] == ["HEARTBEAT", "RADIO_STATUS"]
+            assert len(link.peers) == 1
+    finally:
+        link.close()

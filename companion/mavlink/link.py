@@ -41,6 +41,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import LinkError
+from companion.mavlink.signing import signed_frame
 
 #: The dialect module every part of the companion uses (MAVLink 2 framing, ardupilotmega).
 mavlink = mavlink2
@@ -365,6 +366,13 @@ class BaseLink:
                         self.on_refused(self, peer or Peer(self.name, addr), msg, reason)
                     continue
             if peer is None:
+                if signing is not None and signing.require and not signed_frame(raw):
+                    # An unsigned frame the link lets through (RADIO_STATUS) makes no stranger a
+                    # peer of a signing link: unsigned listeners get no telemetry.
+                    c.bad_signature += 1
+                    if self.on_refused is not None:
+                        self.on_refused(self, Peer(self.name, addr), msg, "unsigned, from a sender not yet heard signed")
+                    continue
                 peer = self._admit(addr, t)
                 if peer is None:
                     c.peers_refused += 1
