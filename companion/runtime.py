@@ -58,6 +58,8 @@ PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
 #: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
 MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
+USER2_ABORT = "aborted by operator (USER_2)"
+OPERATOR_STOPS = frozenset({GCS_TOOK_CONTROL, USER2_ABORT})
 #: Record the link counters this often (companion clock, s): a killed companion's log still has them.
 COUNTERS_PERIOD_S = 1.0
 
@@ -105,6 +107,9 @@ class CompanionConfig:
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    # An operator's stop of the startup mission is kept here across restarts (None: not kept).
+    state_file: str | None = None
+    fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
     sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
@@ -240,6 +245,13 @@ class Companion:
         self._params_logged = False
         self.setpoints_sent = 0
         self.overrides_sent = 0
+        self._startup_flight = False
+        self._stops = None
+        if self.mission is not None and config.state_file:
+            from companion.stopped import StopRecord, mission_fingerprint
+
+            self._stops = StopRecord(config.state_file)
+            self._fingerprint = mission_fingerprint(self.mission.path, self.mission.map_path)
         if self.routes is not None:
             # Plan before anything moves (and before a demo starts its emulator, whose vehicle would
             # drift meanwhile): a bad mission is bad input (exit 2), found at once.
@@ -472,7 +484,7 @@ class Companion:
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log("USER_2 abort: holding position" if running else "USER_2 abort: nothing running", gcs=True)
             if running:
-                self._send(self.executor.stop("aborted by operator (USER_2)", neutral=True))
+                self._send(self.executor.stop(USER2_ABORT, neutral=True))
                 self._finish_executor()
                 self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
         else:
@@ -545,6 +557,7 @@ class Companion:
 
             cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
             kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
+        self._startup_flight = goal is None
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -607,18 +620,46 @@ class Companion:
                       track_ne=tuple(self.track))
         report = MissionReport(success=out.success, reason=out.reason, mode=ex.name,
                                result=out.result.result if out.result is not None else None, **kw)
+        if self._startup_flight and (out.reason == USER2_ABORT or ex.mode_taken):
+            self._record_operator_stop(out.reason)  # before the report: whoever waits for it sees both
         self.reports.append(report)
         if out.success:
             self.log(f"mission complete: goal reached ({ex.name})", gcs=True)
-        elif out.hold or out.reason in (GCS_TOOK_CONTROL, "aborted by operator (USER_2)", "shutting down"):
+        elif out.hold or out.reason in (*OPERATOR_STOPS, "shutting down"):
             self.log(f"mission stopped: {out.reason}", level="warning", gcs=True)
         else:
             self.log(f"mission failed: {out.reason}", level="error", gcs=True)
 
     # -- the loop --------------------------------------------------------------------------------
+    def _operator_stopped_before(self) -> bool:
+        """True (said on stderr, in the log and to the GCS) when an operator stopped this mission
+        before a restart; ``fly_again`` clears the record instead."""
+        if self._stops is None:
+            return False
+        if self.cfg.fly_again:
+            self._stops.clear()
+            return False
+        stop = self._stops.stopped(self._fingerprint)
+        if stop is None:
+            return False
+        why = (f"not flying {self.mission.name}: an operator stopped it at {stop.get('at')} ({stop.get('reason')}); "
+               "send USER_1 for a goal, or restart with --fly-again")
+        self.log(why, level="warning", gcs=True)
+        self.reports.append(MissionReport(success=False, reason=why, mode=self.cfg.execute))
+        return True
+
+    def _record_operator_stop(self, reason: str) -> None:
+        if self._stops is None:
+            return
+        try:
+            self._stops.record(self._fingerprint, str(self.mission.path), reason)
+        except OSError as exc:
+            self.log(f"cannot keep the operator's stop in {self._stops.path}: {exc.strerror or exc} "
+                     "(a restart would fly the mission again)", level="error", gcs=True)
+
     def run(self) -> int:
         """Route until stopped (or, with ``once``, until the first mission ends); returns the exit code."""
-        if self.mission is not None:
+        if self.mission is not None and not self._operator_stopped_before():
             self.start_executor(None)
         try:
             while not self._stopping:

@@ -362,6 +362,44 @@ def test_user1_goals_at_impossible_depths_are_denied_with_a_reason(depth, why):
         gcs.close()
 
 
+def test_an_operators_stop_survives_a_restart(emulator, tmp_path):
+    """The GCS switches to POSHOLD during the startup mission; the companion that restarts (as
+    systemd's Restart=on-failure would) does not fly the mission again, unless told --fly-again."""
+    import dataclasses
+
+    state = str(tmp_path / "companion-state.json")
+    listen = free_udp_port()
+    config = _config(emulator.port, mission=MISSION, execute="guided", gcs_listen=(f"udpin:127.0.0.1:{listen}",),
+                     state_file=state)
+    run = Running(config)
+    gcs = Gcs(listen, 255)  # heartbeats throughout: the autopilot's GCS failsafe stays quiet
+    try:
+        assert run.wait_for(lambda: run.companion.setpoints_sent > 20, 30), run.lines[-5:]
+        gcs.recv("HEARTBEAT", 5)
+        gcs.send(gcs.conn.mav.command_long_send, 1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                 MODES["POSHOLD"], 0, 0, 0, 0, 0)
+        assert run.wait_for(lambda: len(run.companion.reports) == 1, 10)
+        assert os.path.exists(state), run.companion.reports[0].reason  # kept at once (a SIGKILL keeps it too)
+        run.stop()
+        again = Running(config)
+        try:
+            assert again.wait_for(lambda: again.companion.reports, 10)
+            assert "an operator stopped it" in again.companion.reports[0].reason
+            time.sleep(1.0)  # 20 s of vehicle time
+            assert again.companion.setpoints_sent == 0 and again.companion.executor is None
+        finally:
+            again.stop()
+        forced = Running(dataclasses.replace(config, fly_again=True))
+        try:
+            assert forced.wait_for(lambda: forced.companion.setpoints_sent > 5, 30), forced.lines[-5:]
+            assert not os.path.exists(state)
+        finally:
+            forced.stop()
+    finally:
+        run.stop()
+        gcs.close()
+
+
 @pytest.fixture
 def slow_emulator():
     """ADRC runs on the vehicle's 50 Hz telemetry: 5x keeps the companion's wall-clock load sane."""

@@ -29,7 +29,9 @@ Autopilot link loss (no HEARTBEAT for --heartbeat-timeout): setpoints/overrides 
 told; when the link is back, auto carries on (the autopilot flew on by itself), guided and adrc resume
 or hold as --on-link-loss says. Restart: a companion started with --mission (auto) while the vehicle is
 already armed in AUTO downloads its mission and, if it is the planned one, follows it without
-uploading again (a different mission is left alone).
+uploading again (a different mission is left alone). A mission stopped by USER_2 or by a mode
+the companion did not ask for (a GCS or a failsafe) is not flown again after a restart
+(--state-file; --fly-again).
 
 Exit codes: 0 (with --once: mission succeeded), 1 (with --once: mission failed), 2 bad input.
 """
@@ -46,6 +48,7 @@ _KEYS: dict[str, tuple[str, type | tuple[type, ...]]] = {
     "gcs_sysid": ("gcs_sysid", int), "any_commander": ("any_commander", bool), "sonar": ("sonar", str),
     "signing_key": ("signing_key", str), "signing_passphrase": ("signing_passphrase", str),
     "signing_state": ("signing_state", str), "signing_allow_unsigned": ("signing_allow_unsigned", bool),
+    "state_file": ("state_file", str), "fly_again": ("fly_again", bool),
 }
 _SIGNING_KEYS = ("signing_key", "signing_passphrase", "signing_state", "signing_allow_unsigned")
 
@@ -76,6 +79,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--log-dir", metavar="DIR", help="MCAP log folder (default logs)")
     p.add_argument("--no-log", action="store_true", default=None, help="do not write an MCAP log")
     p.add_argument("--once", action="store_true", default=None, help="exit when the --mission is done (0 ok, 1 failed)")
+    p.add_argument("--state-file", metavar="FILE",
+                   help="keeps an operator's stop of the --mission across restarts, so a restart does not fly it "
+                        "again (default LOG_DIR/companion-state.json; none with --no-log)")
+    p.add_argument("--fly-again", action="store_true", default=None,
+                   help="fly the --mission even though an operator stopped it before a restart")
     p.add_argument("--set-origin", action="store_true", default=None,
                    help="set the EKF origin to the mission's map origin when the autopilot has none")
     p.add_argument("--sysid", type=int, help="vehicle system id until its heartbeat is heard (default 1)")
@@ -136,7 +144,7 @@ def load_config_file(path: str) -> dict[str, Any]:
             value = [value] if isinstance(value, str) else value
             if not all(isinstance(v, str) for v in value):
                 raise MissionFileError(f"{p}: {raw_key} must be a connection string or a list of them")
-        if key in ("mission", "log_dir", "signing_key", "signing_state"):
+        if key in ("mission", "log_dir", "signing_key", "signing_state", "state_file"):
             value = str((p.parent / value))
         out[key] = value
     return out
@@ -171,6 +179,10 @@ def build_config(args: argparse.Namespace):
             continue
         kw[field_name] = value
     log_dir = None if merged.get("no_log") else merged.get("log_dir", "logs")
+    if "state_file" not in kw and log_dir is not None:
+        from companion.stopped import STATE_NAME
+
+        kw["state_file"] = str(Path(log_dir) / STATE_NAME)
     return CompanionConfig(**kw), log_dir
 
 

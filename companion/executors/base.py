@@ -128,6 +128,9 @@ class Executor:
         self.expected_mode: int | None = None
         self._requested_mode: int | None = None
         self.outcome: Outcome | None = None
+        #: the flight ended because the autopilot showed a mode this executor did not ask for (a
+        #: ground station's change, or a failsafe's); the run loop keeps that across restarts
+        self.mode_taken = False
         self.now = 0.0
         self._script: Generator | None = None
         self._wait: Wait | None = None
@@ -153,6 +156,7 @@ class Executor:
         self.handle(msg, changed)
         if (not self.done and "mode" in changed and self.expected_mode is not None
                 and self.state.custom_mode not in (self.expected_mode, self._requested_mode)):
+            self.mode_taken = True
             said = self.autopilot_said()
             if said:
                 # A failsafe switched the mode (ArduSub says why first): a failure, in its words.
