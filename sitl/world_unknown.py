@@ -127,3 +127,30 @@ def _ray_box(ou: float, ov: float, du: np.ndarray, dv: np.ndarray, hu: float, hv
     t_out = np.minimum(hi_u, hi_v)
     hit = (t_in <= t_out) & (t_out >= 0.0)
     return np.where(hit, np.maximum(t_in, 0.0), np.inf)
+
+
+def rasterise(world: UnknownWorld, rows: int, cols: int, cell_size_m: float, *, samples: int = 4) -> np.ndarray:
+    """bool ``[rows, cols]`` (row 0 = north): cells that ``samples`` x ``samples`` points of theirs
+    find inside an obstacle reaching ``world.depth_m`` at ``world.time_s`` (the true world on the
+    planner's cells, for a reference plan that knows it)."""
+    f = (np.arange(samples) + 0.5) / samples
+    r, c = np.mgrid[0:rows, 0:cols]
+    north0 = (rows - 1 - r) * cell_size_m
+    east0 = c * cell_size_m
+    out = np.zeros((rows, cols), dtype=bool)
+    for o in world.obstacles:
+        if not world._reaches(o, world.depth_m):
+            continue
+        cn, ce = o.centre_at(world.time_s)
+        for a in f:
+            for b in f:
+                dn = north0 + a * cell_size_m - cn
+                de = east0 + b * cell_size_m - ce
+                if o.shape == "cylinder":
+                    inside = dn * dn + de * de <= o.radius_m ** 2
+                else:
+                    cy, sy = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
+                    inside = ((np.abs(dn * cy + de * sy) <= 0.5 * o.size_north_m)
+                              & (np.abs(-dn * sy + de * cy) <= 0.5 * o.size_east_m))
+                out |= inside
+    return out

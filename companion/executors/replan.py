@@ -62,7 +62,7 @@ class ReplanSettings:
     planner: str = "mission"
     lookahead_m: float = 8.0
     stop_distance_m: float = 3.0    # a conflict nearer than this: stop and wait for it to clear first
-    wait_s: float = 10.0            # ... at most this long, then replan round it
+    wait_s: float = 6.0             # ... at most this long, then replan round it
     min_interval_s: float = 1.0
     silence_hold_s: float = 3.0
     warn_every_s: float = 5.0
@@ -202,6 +202,10 @@ class Replanner:
         # The sonar places an echo within a cell of where it came from: echoes of mapped obstacles
         # land on or next to them, and are not news.
         self._known_near = ndimage.binary_dilation(self.known, np.ones((3, 3), dtype=bool))
+        # Sensed cells the current path was planned with (and their neighbours): the plan knew
+        # them and keeps what gap the free space allows (a corridor may pass closer than the
+        # keep distance); only what the sonar finds after it can conflict with it.
+        self.planned_new = np.zeros_like(self.known)
         self.algorithm = mission.algorithm if settings.planner == "mission" else settings.planner
         self._dstar = None
 
@@ -212,7 +216,7 @@ class Replanner:
     def conflict(self, points_ne, north_m: float, east_m: float, sensed: np.ndarray) -> Conflict | None:
         """The first point of the path ahead closer than the keep distance (vehicle radius +
         danger gap) to a sensed obstacle the map lacks, or None."""
-        new = self.sensed_new(sensed)
+        new = self.sensed_new(sensed) & ~self.planned_new
         if not new.any():
             return None
         m = self.mission
@@ -244,7 +248,8 @@ class Replanner:
         m = self.mission
         t0 = time.perf_counter()
         here = ned_to_cell(north_m, east_m, m.rows, m.cell_size_m)
-        occ = self.known | self.sensed_new(sensed)
+        new = self.sensed_new(sensed)
+        occ = self.known | new
         # The vehicle is where it is: a sensed cell under it is the echo's smear, not an obstacle.
         r0, c0 = here
         occ[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2] &= self.known[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2]
@@ -269,6 +274,9 @@ class Replanner:
             raise PlanningError(f"{self.algorithm} found no new path: {result.message or 'planner failed'}")
         wp = make_waypoints(grid, result.path, depth_m=depth_m)
         check_path(grid, result.path, here, goal, list(wp.cells))
+        from scipy import ndimage
+
+        self.planned_new = ndimage.binary_dilation(new, np.ones((3, 3), dtype=bool))
         return result, wp, (time.perf_counter() - t0) * 1000.0
 
 
