@@ -95,6 +95,7 @@ class CompanionConfig:
     override_message: str = "rc"
     control_rate_hz: float = 50.0
     controller: str = "ladrc"
+    vehicle: str = "bluerov2-heavy"  # whose control constants (companion.control.vehicles)
     gcs_loss_action: str = "hold"
     gcs_timeout_s: float = 5.0
     on_link_loss: str = "resume"  # GUIDED/ADRC when the autopilot link is back: resume or hold position
@@ -125,6 +126,10 @@ class CompanionConfig:
         if self.on_link_loss not in LINK_LOSS_ACTIONS:
             raise CompanionError(f"--on-link-loss must be one of {', '.join(LINK_LOSS_ACTIONS)}, "
                                  f"got {self.on_link_loss!r}")
+        from companion.control.vehicles import VEHICLES
+
+        if self.vehicle not in VEHICLES:
+            raise CompanionError(f"--vehicle must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
         if self.gcs_loss_action not in GCS_LOSS_ACTIONS:
             raise CompanionError(f"--gcs-loss-action must be one of {', '.join(GCS_LOSS_ACTIONS)}, "
                                  f"got {self.gcs_loss_action!r}")
@@ -464,7 +469,8 @@ class Companion:
             kw["planned"] = self._planned_items  # a vehicle already flying the mission file's plan: attach
         if self.cfg.execute == "adrc":
             kw["adrc"] = AdrcSettings(rate_hz=self.cfg.control_rate_hz, message=self.cfg.override_message,
-                                      controller=self.cfg.controller, gcs_sysid=self.cfg.pilot_sysid,
+                                      controller=self.cfg.controller, vehicle=self.cfg.vehicle,
+                                      gcs_sysid=self.cfg.pilot_sysid,
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control

@@ -63,6 +63,7 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 _KEYS.update({
     "override_sysid": ("override_sysid", int), "override_message": ("override_message", str),
     "control_rate": ("control_rate_hz", (int, float)), "controller": ("controller", str),
+    "vehicle": ("vehicle", str),
     "gcs_loss_action": ("gcs_loss_action", str), "gcs_timeout": ("gcs_timeout_s", (int, float)),
 })
 
@@ -97,6 +98,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("--execute adrc", "the companion closes yaw, depth, roll and pitch itself in MANUAL")
     g.add_argument("--controller", choices=("ladrc", "nladrc", "pid"),
                    help="linear ADRC, nonlinear ADRC or ArduSub-structured PID (default ladrc)")
+    g.add_argument("--vehicle", help="whose control constants: bluerov2-heavy (default) or paper-auv "
+                                     "(b0, effort limits, speed feed-forward; companion.control.vehicles)")
     g.add_argument("--control-rate", type=float, metavar="HZ", help="control and override rate (default 50)")
     g.add_argument("--override-message", choices=("rc", "manual_control"),
                    help="pilot input as RC_CHANNELS_OVERRIDE (default) or MANUAL_CONTROL")

@@ -3,16 +3,23 @@ input, angle unwrapping, the bumpless reset and the disturbance estimate."""
 
 from __future__ import annotations
 
-from companion.control.controller import ControlSnapshot, clamp, step_snapshot
+import math
+
+from companion.errors import ControlError
+
+from companion.control.controller import ControlSnapshot, StepBase, clamp, step_snapshot
 from companion.control.reference import Unwrapper
 
 
-class AdrcBase:
+class AdrcBase(StepBase):
     """State and protocol members common to :class:`~companion.control.ladrc.LinearADRC` and
     :class:`~companion.control.nladrc.NonlinearADRC` (``gains`` needs ``b0``, ``output_limit``)."""
 
     def __init__(self, gains) -> None:
         self.gains = gains
+        self.b0 = gains.b0
+        """The input gain in use (units / s^2 per effort): ``gains.b0`` unless :meth:`schedule_b0`
+        set another for the present operating point."""
         self._unwrap = Unwrapper()
         self._z = (0.0, 0.0, 0.0)
         self._u = 0.0
@@ -21,6 +28,13 @@ class AdrcBase:
         # The last step's step_snapshot arguments: the snapshot is built only when asked for
         # (a log wants it; the control loop alone does not).
         self._step: tuple | None = None
+
+    def schedule_b0(self, b0: float) -> None:
+        """Use ``b0`` from the next step (the operating point changed the input gain: the yaw
+        gain of the horizontal thrusters doubles from rest to cruise)."""
+        if not (math.isfinite(b0) and b0 != 0.0):
+            raise ControlError(f"ADRC b0 must be a finite non-zero input gain, got {b0!r}")
+        self.b0 = b0
 
     @property
     def disturbance(self) -> float:
@@ -39,7 +53,7 @@ class AdrcBase:
         out = clamp(output, -g.output_limit, g.output_limit)
         self._unwrap.reset(measurement)
         self._reset_reference(measurement)
-        self._z = (measurement, 0.0, -g.b0 * out)
+        self._z = (measurement, 0.0, -self.b0 * out)
         self._u = out
         self._started = True
 

@@ -63,6 +63,21 @@ class Controller(Protocol):
         ...
 
 
+class StepBase:
+    """What every controller's ``update`` starts with (needs ``gains.angle``, ``_started``,
+    ``_unwrap``, ``reset``): :meth:`_begin`."""
+
+    def _begin(self, reference: float, measurement: float, dt: float) -> float | None:
+        """Check the step's inputs (a bad dt raises :class:`ControlError`); None when the reference or
+        the measurement is not finite (neutral output, state untouched); else start the controller
+        at the measurement on its first step and return the measurement, unwrapped for angles."""
+        if not step_inputs_usable(reference, measurement, dt):
+            return None
+        if not self._started:
+            self.reset(measurement)
+        return self._unwrap.update(measurement) if self.gains.angle else measurement
+
+
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi) (rad)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

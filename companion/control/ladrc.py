@@ -32,8 +32,8 @@ import math
 from dataclasses import dataclass
 
 from companion.control.adrc import AdrcBase
-from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable
-from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
+from companion.control.controller import check_axis, check_positive, clamp
+from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import SlewLimiter, near
 from companion.errors import ControlError
 
@@ -52,6 +52,7 @@ class LinearAdrcGains:
     output_limit: float = 1.0
     rate_limit: float | None = None
     accel_limit: float | None = None
+    ref_bandwidth: float | None = None
     angle: bool = False
 
     def __post_init__(self) -> None:
@@ -62,6 +63,7 @@ class LinearAdrcGains:
         check_positive("ADRC wo", self.wo)
         check_positive("ADRC output_limit", self.output_limit)
         check_positive("ADRC rate_limit", self.rate_limit, allow_none=True)
+        check_positive("ADRC ref_bandwidth", self.ref_bandwidth, allow_none=True)
 
     # Cached: the gains are frozen and the control law reads both every step.
     @functools.cached_property
@@ -91,15 +93,13 @@ def eso_step(z: tuple[float, float, float], y: float, u: float, b0: float, h: fl
     return p1 + l1 * e, p2 + l2 * e, z3 + l3 * e
 
 
-# Observer bandwidths for the emulator's BlueROV2 Heavy, controlled at 50 Hz over MAVLink (tuned on
-# a lagged double-integrator scan and in the emulator; wc is plant.DESIGN_BANDWIDTH). A fast
-# observer also shrinks the hunting through the thruster deadband at rest. Roll and pitch are stiff, nearly undamped springs (BG B = 13.2 N m/rad,
-# omega_n ~ 5.5 rad/s) that the observer must cancel through the lag, hence the fast observer.
+# Observer bandwidths at 50 Hz over MAVLink: below the thruster lag's 13 rad/s (1 / 0.076 s), as
+# the tuning rules above ask (docs/control.md has how they were chosen and what they replaced).
 DEFAULTS: dict[str, dict] = {
-    "yaw": dict(wo=25.0, angle=True),
-    "depth": dict(wo=20.0),
-    "roll": dict(wo=40.0, angle=True),
-    "pitch": dict(wo=40.0, angle=True),
+    "yaw": dict(wo=10.0, angle=True),
+    "depth": dict(wo=13.0),
+    "roll": dict(wo=12.0, angle=True),
+    "pitch": dict(wo=12.0, angle=True),
 }
 
 
@@ -112,7 +112,7 @@ class LinearADRC(AdrcBase):
 
     def __init__(self, gains: LinearAdrcGains) -> None:
         super().__init__(gains)
-        self._limiter = SlewLimiter(gains.rate_limit, accel=gains.accel_limit)
+        self._limiter = SlewLimiter(gains.rate_limit, accel=gains.accel_limit, bandwidth=gains.ref_bandwidth)
         self._h = -1.0
         self._l = (0.0, 0.0, 0.0)
 
@@ -123,7 +123,7 @@ class LinearADRC(AdrcBase):
         check_axis(axis, AXES)
         rate, accel = REFERENCE_LIMITS[axis]
         g = dict(DEFAULTS[axis], wc=DESIGN_BANDWIDTH[axis], b0=(plant or default_plant(axis)).b0, rate_limit=rate,
-                 accel_limit=accel)
+                 accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis])
         g.update(overrides)
         return cls(LinearAdrcGains(**g))
 
@@ -131,18 +131,16 @@ class LinearADRC(AdrcBase):
         self._limiter.reset(measurement)
 
     def update(self, reference: float, measurement: float, dt: float) -> float:
-        if not step_inputs_usable(reference, measurement, dt):
+        y = self._begin(reference, measurement, dt)
+        if y is None:
             return 0.0
-        g = self.gains
-        if not self._started:
-            self.reset(measurement)
+        g, b0 = self.gains, self.b0
         if dt != self._h:
             self._h, self._l = dt, eso_gains(g.wo, dt)
-        y = self._unwrap.update(measurement) if g.angle else measurement
-        self._z = z1, z2, z3 = eso_step(self._z, y, self._u, g.b0, dt, self._l)
+        self._z = z1, z2, z3 = eso_step(self._z, y, self._u, b0, dt, self._l)
         lim = self._limiter
         r_t = lim.update(near(reference, lim.value) if g.angle else reference, dt)
-        u = (g.kp * (r_t - z1) + g.kd * (lim.rate_now - z2) + lim.accel_now - z3) / g.b0
+        u = (g.kp * (r_t - z1) + g.kd * (lim.rate_now - z2) + lim.accel_now - z3) / b0
         out = clamp(u, -g.output_limit, g.output_limit)
         self._u = out
         self._record(reference, r_t, measurement, y, out, u, z3)

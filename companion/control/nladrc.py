@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 from companion.control.adrc import AdrcBase
-from companion.control.controller import check_axis, check_positive, clamp, step_inputs_usable
+from companion.control.controller import check_axis, check_positive, clamp
 from companion.control.han import nleso_step, nlsef_fal, nlsef_fhan, td_step
 from companion.control.plant import AXES, DESIGN_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import near
@@ -85,13 +85,14 @@ class NonlinearAdrcGains:
         return 2.0 * self.wc * self.delta2 ** (1.0 - self.alpha2)
 
 
-# Defaults for the emulator's BlueROV2 Heavy at 50 Hz: the linear ADRC's bandwidths; the TD's
-# speed and acceleration bounds are the axis's reference limits; fal zones a few times the noise.
+# The linear ADRC's bandwidths (below the thruster lag; wo h = 0.2..0.24 for the Euler observer,
+# within its <= 0.3); the TD's speed and acceleration bounds are the axis's reference limits; fal
+# zones a few times the noise.
 DEFAULTS: dict[str, dict] = {
-    "yaw": dict(wo=25.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
-    "depth": dict(wo=20.0, delta_eso=0.02, delta1=0.05, delta2=0.1),
-    "roll": dict(wo=25.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
-    "pitch": dict(wo=25.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
+    "yaw": dict(wo=10.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
+    "depth": dict(wo=13.0, delta_eso=0.02, delta1=0.05, delta2=0.1),
+    "roll": dict(wo=12.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
+    "pitch": dict(wo=12.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
 }
 
 
@@ -119,22 +120,20 @@ class NonlinearADRC(AdrcBase):
         self._v = (measurement, 0.0)
 
     def update(self, reference: float, measurement: float, dt: float) -> float:
-        if not step_inputs_usable(reference, measurement, dt):
+        y = self._begin(reference, measurement, dt)
+        if y is None:
             return 0.0
-        g = self.gains
-        if not self._started:
-            self.reset(measurement)
-        y = self._unwrap.update(measurement) if g.angle else measurement
+        g, b0 = self.gains, self.b0
         v1, v2 = self._v
         r = near(reference, v1) if g.angle else reference
         self._v = v1, v2 = td_step(v1, v2, r, g.r0, max(g.td_h0_s, dt), dt, g.rate_limit)
-        self._z = z1, z2, z3 = nleso_step(self._z, y, self._u, g.b0, dt, self._betas, g.delta_eso)
+        self._z = z1, z2, z3 = nleso_step(self._z, y, self._u, b0, dt, self._betas, g.delta_eso)
         e1, e2 = v1 - z1, v2 - z2
         if g.nlsef == "fal":
             u0 = nlsef_fal(e1, e2, g.k1, g.k2, g.alpha1, g.alpha2, g.delta1, g.delta2)
         else:
-            u0 = nlsef_fhan(e1, e2, abs(g.b0) * g.output_limit, g.fhan_c, g.fhan_h1_s)
-        u = (u0 - z3) / g.b0
+            u0 = nlsef_fhan(e1, e2, abs(b0) * g.output_limit, g.fhan_c, g.fhan_h1_s)
+        u = (u0 - z3) / b0
         out = clamp(u, -g.output_limit, g.output_limit)
         self._u = out
         self._record(reference, v1, measurement, y, out, u, z3)

@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.control.controller import ControlSnapshot, check_axis, check_positive, clamp, step_inputs_usable, step_snapshot
-from companion.control.plant import AXES, REFERENCE_LIMITS, AxisPlant, default_plant
+from companion.control.controller import ControlSnapshot, StepBase, check_axis, check_positive, clamp, step_snapshot
+from companion.control.plant import AXES, REFERENCE_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
 from companion.control.reference import SlewLimiter, Unwrapper, near
 from companion.errors import ControlError
 
@@ -47,7 +47,9 @@ class PidGains:
     filt_t_hz / filt_e_hz / filt_d_hz: target, error and derivative low-pass cut-offs (Hz, 0 = off).
     output_limit: |output| <= this (effort). rate_limit, accel_limit: reference shaping before the
     target filter (units/s, units/s^2, None = off), as the ADRC controllers have it.
-    angle: wrap the error to [-pi, pi) and take new references the short way round (yaw).
+    ref_bandwidth: the reference shaping's linear-zone bandwidth (rad/s, see SlewLimiter).
+    b0: the input gain the gains were designed for (units/s^2 per effort; None: not known, no
+    gain scheduling). angle: wrap the error to [-pi, pi) and take new references the short way round (yaw).
 
     Tuning (ArduPilot's wiki order): raise kp until it rings, halve it; add kd with a 5..20 Hz
     derivative filter to damp; ki about kp/10 per s with imax a few times the steady effort.
@@ -64,6 +66,8 @@ class PidGains:
     output_limit: float = 1.0
     rate_limit: float | None = None
     accel_limit: float | None = None
+    ref_bandwidth: float | None = None
+    b0: float | None = None
     angle: bool = False
 
     def __post_init__(self) -> None:
@@ -74,14 +78,15 @@ class PidGains:
                 raise ControlError(f"PID {name} must be a finite number >= 0, got {v!r}")
         check_positive("PID output_limit", self.output_limit)
         check_positive("PID rate_limit", self.rate_limit, allow_none=True)
+        check_positive("PID ref_bandwidth", self.ref_bandwidth, allow_none=True)
 
 
-class PID:
+class PID(StepBase):
     """AC_PID step object (see the module docstring). :attr:`disturbance` is always 0."""
 
     def __init__(self, gains: PidGains) -> None:
         self.gains = gains
-        self._limiter = SlewLimiter(gains.rate_limit, accel=gains.accel_limit)
+        self._limiter = SlewLimiter(gains.rate_limit, accel=gains.accel_limit, bandwidth=gains.ref_bandwidth)
         self._unwrap = Unwrapper()
         self._started = False
         self.integrator = 0.0
@@ -90,6 +95,16 @@ class PID:
         self._derivative = 0.0
         self._limited = False
         self._snap = ControlSnapshot(0.0, 0.0, 0.0, 0.0, 0.0)
+        self.gain_scale = 1.0
+        """kp, ki and kd are multiplied by this: gains.b0 / the scheduled b0 (:meth:`schedule_b0`)."""
+
+    def schedule_b0(self, b0: float) -> None:
+        """Gain scheduling: the gains, designed for ``gains.b0``, scaled for input gain ``b0``."""
+        if self.gains.b0 is None:
+            raise ControlError("this PID's gains name no design b0 to schedule against")
+        if not (math.isfinite(b0) and b0 != 0.0):
+            raise ControlError(f"PID b0 must be a finite non-zero input gain, got {b0!r}")
+        self.gain_scale = self.gains.b0 / b0
 
     @classmethod
     def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides) -> "PID":
@@ -103,8 +118,8 @@ class PID:
         b0 = (plant or default_plant(axis)).b0
         wc = PID_BANDWIDTH[axis]
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0, imax=0.5, filt_d_hz=10.0,
-                 rate_limit=rate, accel_limit=accel, angle=axis != "depth")
+        g = dict(kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0, imax=0.5, filt_d_hz=10.0, b0=b0,
+                 rate_limit=rate, accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis], angle=axis != "depth")
         g.update(overrides)
         return cls(PidGains(**g))
 
@@ -123,7 +138,7 @@ class PID:
         """
         check_axis(axis, AXES)
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(ARDUSUB_EQUIVALENT[axis], rate_limit=rate, accel_limit=accel)
+        g = dict(ARDUSUB_EQUIVALENT[axis], rate_limit=rate, accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis])
         if plant is not None:
             scale = default_plant(axis).b0 / plant.b0
             for k in ("kp", "ki", "kd"):
@@ -151,12 +166,10 @@ class PID:
         self._started = True
 
     def update(self, reference: float, measurement: float, dt: float) -> float:
-        if not step_inputs_usable(reference, measurement, dt):
+        y = self._begin(reference, measurement, dt)
+        if y is None:
             return 0.0
         g = self.gains
-        if not self._started:
-            self.reset(measurement)
-        y = self._unwrap.update(measurement) if g.angle else measurement
         r = near(reference, self._limiter.value) if g.angle else reference
         target_in = self._limiter.update(r, dt)
         if not self._primed:
@@ -169,13 +182,14 @@ class PID:
             self._target += lowpass_alpha(g.filt_t_hz, dt) * (target_in - self._target)
             self._error += lowpass_alpha(g.filt_e_hz, dt) * ((self._target - y) - self._error)
             self._derivative += lowpass_alpha(g.filt_d_hz, dt) * ((self._error - last) / dt - self._derivative)
+        k = self.gain_scale
         if g.ki > 0.0:
             e, i = self._error, self.integrator
             if not self._limited or (i > 0.0 > e) or (i < 0.0 < e):
-                self.integrator = clamp(i + g.ki * e * dt, -g.imax, g.imax)
+                self.integrator = clamp(i + k * g.ki * e * dt, -g.imax, g.imax)
         else:
             self.integrator = 0.0
-        raw = g.kp * self._error + self.integrator + g.kd * self._derivative + g.ff * self._target
+        raw = k * (g.kp * self._error + g.kd * self._derivative) + self.integrator + g.ff * self._target
         out = clamp(raw, -g.output_limit, g.output_limit)
         self._limited = out != raw
         self._snap = step_snapshot(reference, self._target, measurement, y, out, raw, angle=g.angle)

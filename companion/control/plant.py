@@ -45,9 +45,11 @@ REFERENCE_LIMITS: dict[str, tuple[float, float]] = {
     "roll": (math.radians(90.0), math.radians(180.0)),
     "pitch": (math.radians(90.0), math.radians(180.0)),
 }
-#: axis -> controller bandwidth wc (rad/s) of the two ADRCs' defaults: below the thruster lag pole
-#: (1 / 0.076 s) with margin for the 50 Hz MAVLink loop and the steeper thrust curve in cruise.
-DESIGN_BANDWIDTH: dict[str, float] = {"yaw": 1.5, "depth": 2.0, "roll": 2.0, "pitch": 2.0}
+#: axis -> bandwidth (rad/s) of the linear zone of the reference shaping (SlewLimiter's
+#: ``bandwidth``): what a jittering reference (a line-of-sight heading) is filtered with.
+REFERENCE_BANDWIDTH: dict[str, float] = {"yaw": 2.0, "depth": 2.0, "roll": 3.0, "pitch": 3.0}
+#: axis -> controller bandwidth wc (rad/s) of the two ADRCs' defaults (docs/control.md: how).
+DESIGN_BANDWIDTH: dict[str, float] = {"yaw": 2.0, "depth": 4.0, "roll": 1.5, "pitch": 1.5}
 #: the effort at which the force per unit effort is taken (secant).
 SECANT_EFFORT = 0.5
 

@@ -42,13 +42,22 @@ class SlewLimiter:
     overshoot), reached with at most ``accel``. With only ``rate`` it is a plain slew-rate limit;
     with neither, steps pass. :attr:`value`, :attr:`rate_now` and :attr:`accel_now` are the
     tracked reference and its first two derivatives (the ADRC laws use them as feed-forward).
+
+    With ``bandwidth`` (rad/s, and ``accel``) small errors are shaped linearly instead: a
+    critically damped second-order filter with both poles at -bandwidth (r'' = bw^2 (target - r)
+    - 2 bw r'), its speed and acceleration still limited, braking still by sqrt(2 accel |error|).
+    Without it, the time-optimal profile's acceleration is +-accel at every step for a target
+    that jitters by millimetres (a line-of-sight heading on a noisy position fix does): the
+    feed-forward then chatters at the loop rate (it did: +-0.026 yaw effort, step after step).
     """
 
-    __slots__ = ("rate", "accel", "value", "rate_now", "accel_now")
+    __slots__ = ("rate", "accel", "value", "rate_now", "accel_now", "bandwidth")
 
-    def __init__(self, rate: float | None, start: float = 0.0, accel: float | None = None) -> None:
+    def __init__(self, rate: float | None, start: float = 0.0, accel: float | None = None,
+                 bandwidth: float | None = None) -> None:
         self.rate = rate
         self.accel = accel
+        self.bandwidth = bandwidth
         self.value = start
         self.rate_now = 0.0
         self.accel_now = 0.0
@@ -72,6 +81,8 @@ class SlewLimiter:
             self.value += step
             return self.value
         a = self.accel
+        if self.bandwidth is not None:
+            return self._linear(error, a, dt)
         # The speed from which braking at ``a`` in whole steps of dt stops exactly on the target:
         # n steps cover a dt^2 n (n + 1) / 2, so n = sqrt(1/4 + 2 |e| / (a dt^2)) - 1/2.
         n = math.sqrt(0.25 + 2.0 * abs(error) / (a * dt * dt)) - 0.5
@@ -88,6 +99,21 @@ class SlewLimiter:
         self.accel_now = dv / dt
         self.rate_now = v
         self.value += step
+        return self.value
+
+
+    def _linear(self, error: float, a: float, dt: float) -> float:
+        bw = self.bandwidth
+        v_want = 0.5 * bw * error
+        brake = math.sqrt(2.0 * a * abs(error))
+        if abs(v_want) > brake:
+            v_want = math.copysign(brake, error)
+        if self.rate is not None:
+            v_want = max(-self.rate, min(self.rate, v_want))
+        acc = max(-a, min(a, 2.0 * bw * (v_want - self.rate_now)))
+        self.accel_now = acc
+        self.rate_now += acc * dt
+        self.value += self.rate_now * dt
         return self.value
 
 

@@ -36,7 +36,8 @@ from typing import Callable
 
 from companion.control.controller import clamp, wrap_pi
 from companion.control.deadband import deadband_inverse
-from companion.control.plant import AXIS_EFFORT
+from companion.control.plant import AXIS_EFFORT, AxisPlant
+from companion.control.vehicles import VehicleControl, vehicle_control
 from companion.control.rc_override import effort_channels
 from companion.executors.base import ExecutorError, FlightExecutor, Route
 from companion.mavlink.link import mavlink
@@ -47,16 +48,20 @@ OVERRIDE_MESSAGES = ("rc", "manual_control")
 GCS_LOSS_ACTIONS = ("stop", "hold", "surface")
 CONTROLLERS = ("ladrc", "nladrc", "pid")
 AXES = ("yaw", "depth", "roll", "pitch")
+DEADBAND_INPUTS = ("yaw", "forward", "lateral", "roll", "pitch", "throttle")
 
 
 @dataclass(frozen=True, kw_only=True)
 class AdrcSettings:
     """How the ADRC executor flies (Hz, s, m/s; efforts are ArduSub's normalised -1..1 sticks).
 
-    surge_full_m_s: the steady speed at full forward effort, for the feed-forward (thrust and
-    quadratic drag both grow with the square, so speed is about linear in effort); speed_kp:
-    effort per m/s of speed error; approach_gain_1_s: the speed reference near the goal is this
-    times the distance to it (m/s per m), so the vehicle slows into the acceptance circle.
+    vehicle: whose constants the controllers use (:mod:`companion.control.vehicles`: b0 per
+    axis, the yaw b0's schedule over the forward effort, the surge feed-forward, the horizontal
+    effort limit). b0_scale: every b0 times this (1: as identified; the robustness checks fly
+    0.5 and 2). speed_kp, speed_ki: the surge PI loop on top of the feed-forward (effort per m/s,
+    per m); the lateral loop is the feed-forward and P. approach_gain_1_s: the speed reference
+    near the goal is this times the distance to it (m/s per m), so the vehicle slows into the
+    acceptance circle. max_horizontal_effort: None = the vehicle's.
     """
 
     rate_hz: float = 50.0
@@ -65,22 +70,28 @@ class AdrcSettings:
     gcs_sysid: int = 255
     gcs_timeout_s: float = 5.0
     gcs_loss_action: str = "hold"
-    surge_full_m_s: float = 1.0
+    vehicle: str = "bluerov2-heavy"
+    b0_scale: float = 1.0
     speed_kp: float = 1.0
+    speed_ki: float = 0.5
+    speed_imax: float = 0.3
     approach_gain_1_s: float = 0.5
     min_speed_m_s: float = 0.1
-    max_horizontal_effort: float = 0.8
+    max_horizontal_effort: float | None = None
     # Thruster deadband inverse on the horizontal group (yaw, forward, lateral), as control's bench:
     # the T200's +-28 us at a full pack = 0.07 effort, ramped in over 0.01 (0 turns it off).
     deadband_effort: float = 0.07
     deadband_ramp: float = 0.01
 
 
-def make_controller(kind: str, axis: str):
-    """The default controller of ``kind`` (ladrc, nladrc, pid) for ``axis`` (companion.control)."""
+def make_controller(kind: str, axis: str, vehicle: VehicleControl | None = None, b0_scale: float = 1.0):
+    """The default controller of ``kind`` (ladrc, nladrc, pid) for ``axis`` with ``vehicle``'s b0
+    (default: the BlueROV2 Heavy's) times ``b0_scale`` (companion.control)."""
     from companion.control import make_controller as make
 
-    return make(kind, axis)
+    v = vehicle or vehicle_control("bluerov2-heavy")
+    p = v.plant(axis)
+    return make(kind, axis, AxisPlant(axis=axis, inertia=p.inertia, force_per_effort=p.force_per_effort * b0_scale))
 
 
 class AdrcExecutor(FlightExecutor):
@@ -101,7 +112,12 @@ class AdrcExecutor(FlightExecutor):
         for mid in (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.streams_hz[mid] = hz
-        self.controllers = controllers or {axis: make_controller(adrc.controller, axis) for axis in AXES}
+        self.vehicle = vehicle_control(adrc.vehicle)
+        self.controllers = controllers or {axis: make_controller(adrc.controller, axis, self.vehicle, adrc.b0_scale)
+                                           for axis in AXES}
+        # b0 follows the operating point where the input gain does (yaw: the forward effort)
+        self._schedule_yaw = controllers is None
+        self._speed_integral = 0.0
         self.period_s = 1.0 / hz
         self.overriding = False
         self.guidance: LosGuidance | None = None
@@ -116,6 +132,8 @@ class AdrcExecutor(FlightExecutor):
         self._fresh = False
         self._yaw_unwrapped = 0.0
         self.efforts: dict[str, float] = {}
+        self.speed_ref_m_s = 0.0
+        """The last step's horizontal speed reference (m/s, towards the line-of-sight target)."""
 
     # -- inputs --------------------------------------------------------------------------------------
     def on_gcs_heartbeat(self, sysid: int, now: float) -> None:
@@ -167,6 +185,8 @@ class AdrcExecutor(FlightExecutor):
         meas = self._measurements()
         for axis, c in self.controllers.items():
             c.reset(meas[axis])
+        self._speed_integral = 0.0
+        self.efforts = {}
         self._last_t = None
         self._fresh = False
         self.overriding = True
@@ -191,6 +211,8 @@ class AdrcExecutor(FlightExecutor):
         yaw_ref = self._yaw_unwrapped + wrap_pi(sp.yaw_rad - self._yaw_unwrapped)
         refs = {"yaw": yaw_ref, "depth": self.depth_ref_m, "roll": 0.0, "pitch": 0.0}
         measured = self._measurements()
+        if self._schedule_yaw:
+            self.controllers["yaw"].schedule_b0(self.vehicle.yaw_b0(self.efforts.get("forward", 0.0)) * a.b0_scale)
         out: dict[str, float] = {}
         for axis, c in self.controllers.items():
             meas = measured[axis]
@@ -208,12 +230,19 @@ class AdrcExecutor(FlightExecutor):
         speed *= max(0.0, math.cos(heading_err))  # turn first, then go
         rel = bearing - st.yaw_rad
         u_ref, v_ref = speed * math.cos(rel), speed * math.sin(rel)
+        self.speed_ref_m_s = speed
         c, s = math.cos(st.yaw_rad), math.sin(st.yaw_rad)
         u = st.vn_m_s * c + st.ve_m_s * s
         v = -st.vn_m_s * s + st.ve_m_s * c
-        lim = a.max_horizontal_effort
-        forward = clamp(u_ref / a.surge_full_m_s + a.speed_kp * (u_ref - u), -lim, lim)
-        lateral = clamp(v_ref / a.surge_full_m_s + a.speed_kp * (v_ref - v), -lim, lim)
+        lim = a.max_horizontal_effort if a.max_horizontal_effort is not None else self.vehicle.max_horizontal_effort
+        ff = self.vehicle.forward_effort_for
+        e_u = u_ref - u
+        raw = ff(u_ref) + a.speed_kp * e_u + self._speed_integral
+        forward = clamp(raw, -lim, lim)
+        if forward == raw or (self._speed_integral > 0.0 > e_u) or (self._speed_integral < 0.0 < e_u):
+            # anti-windup: the integral only grows while the effort is not limited
+            self._speed_integral = clamp(self._speed_integral + a.speed_ki * e_u * dt, -a.speed_imax, a.speed_imax)
+        lateral = clamp(ff(v_ref) + a.speed_kp * (v_ref - v), -lim, lim)
         self.steps += 1
         efforts = {"forward": forward, "lateral": lateral}
         for axis, u in out.items():

@@ -122,7 +122,7 @@ def run_trial_processes(spec: TrialSpec, *, speedup: float = DEFAULT_SPEEDUP,
     lines: list[str] = []
     emulator: list[EmulatorProcess] = []
     companion = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(), execute=spec.executor,
-                                          mission_timeout_s=spec.max_s, statustext=False),
+                                          mission_timeout_s=spec.max_s, statustext=False, vehicle=spec.vehicle),
                           clock=clock, log=lines.append,
                           autopilot_exit=lambda: emulator[0].exit_reason() if emulator else None)
     clock.state = companion.state

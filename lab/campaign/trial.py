@@ -253,8 +253,13 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     ls = Lockstep(emu, on_step=on_step)
     ls.origin = mission.origin
     cls = EXECUTORS[spec.executor]
+    kw = {}
+    if spec.executor == "adrc":
+        from companion.executors.adrc import AdrcSettings
+
+        kw["adrc"] = AdrcSettings(vehicle=spec.vehicle)  # the vehicle's b0, limits and speed feed-forward
     ex = cls(ls.state, plan=lambda st: route, mission_origin=mission.origin, link_alive=ls.link_alive,
-             settings=ExecutorSettings(mission_timeout_s=spec.max_s))
+             settings=ExecutorSettings(mission_timeout_s=spec.max_s), **kw)
     cpu0 = time.process_time()
     ls.start(ex)
     ls.run(spec.max_s + 60.0)
