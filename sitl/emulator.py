@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.mission.spec import DEFAULT_DANGER_CLEARANCE_M
 from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
 from sitl.autopilot.interface import MavlinkInterface
 from sitl.autopilot.params import Params, read_param_file, write_param_file
@@ -34,7 +35,6 @@ from sitl.world_unknown import UnknownWorld
 #: ArduSub autotest home (Tools/autotest/ardusub.py): lat, lon (deg), altitude 0 m, heading 185 deg.
 DEFAULT_HOME = GeoOrigin(lat_deg=33.810313, lon_deg=-118.393867, alt_m=0.0)
 DEFAULT_HEADING_DEG = 185.0
-DEFAULT_DANGER_CLEARANCE_M = 0.5  # as companion.mission.spec's default for a mission without the key
 FRAME_CONFIG = {"vectored": 1, "vectored_6dof": 2}
 
 
@@ -67,7 +67,7 @@ class EmulatorConfig:
     heading_deg: float | None = None
     physics_hz: float = 400.0
     control_hz: float = 100.0
-    danger_clearance_m: float | None = None  # None: the mission's [vehicle] danger_clearance_m, else 0.5 m
+    danger_clearance_m: float | None = None  # None: the mission's [vehicle] danger_clearance_m, else the missions' default
     unix_time_at_boot_s: float = 0.0
     param_overrides: dict[str, float] = field(default_factory=dict)
     #: set from boot (on top of the mission file's ``[disturbances]``; its fields win where set)

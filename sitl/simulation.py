@@ -26,6 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from companion.mission.spec import DEFAULT_DANGER_CLEARANCE_M
 from sitl import battery as battery_model
 from sitl import kernel as K
 from sitl.battery import BatteryState
@@ -64,7 +65,7 @@ class Simulation:
     def __init__(self, vehicle: VehicleParams, env: EnvironmentParams, rng: np.random.Generator, *,
                  world: World | None = None, north_m: float = 0.0, east_m: float = 0.0,
                  depth_m: float = 0.0, yaw_rad: float = 0.0, dt_s: float = 1.0 / 400.0,
-                 sensors: SensorParams | None = None, danger_clearance_m: float = 0.5,
+                 sensors: SensorParams | None = None, danger_clearance_m: float = DEFAULT_DANGER_CLEARANCE_M,
                  slow_update_steps: int = 10) -> None:
         if not (0.0 < dt_s <= 1.0 / 200.0):
             raise SimulationError(f"physics step must be within 0..1/200 s (>= 200 Hz), got {dt_s}")

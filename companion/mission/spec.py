@@ -16,9 +16,8 @@ from typing import Any
 from companion.errors import CompanionError, MissionFileError
 from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
 from companion.planning.grid import Cell, GridMap, load_occupancy, make_grid
+from companion.planning.registry import ALGORITHMS
 from companion.mission.world import WorldSpec, hidden_cells, parse_world
-
-ALGORITHMS = ("astar", "apf", "aco", "iaco", "apf-ac", "apf-ac-geodesic")
 
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
