@@ -1,6 +1,7 @@
-"""Shared argparse ``type=`` validators for every CLI (``companion ...`` and ``companion-sitl``).
+"""Shared argparse ``type=`` validators and the one-line parser for every CLI (``companion ...``
+and ``companion-sitl``): part of the layer both programs share (tests/test_layers.py SHARED_LAYER).
 
-Each raises :class:`argparse.ArgumentTypeError`, so argparse prints its usage line and
+Each validator raises :class:`argparse.ArgumentTypeError`, so argparse prints its usage line and
 ``error: argument --NAME: ...`` and exits with code 2 (bad input), never a traceback.
 """
 
@@ -8,64 +9,36 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any, Callable
 
 
-def _int(text: str, what: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+def _number(convert: Callable[[str], float], what: str, ok: Callable[[float], bool]) -> Callable[[str], Any]:
+    """A validator: ``convert(text)``, finite and ``ok``, else "expected WHAT, got TEXT"."""
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not (math.isfinite(value) and ok(value)):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
+        return value
+    return parse
 
 
-def _float(text: str, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    value = _int(text, "a positive integer")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    value = _int(text, "a non-negative integer")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    value = _float(text, "a positive number")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
-
-
-def non_negative_float(text: str) -> float:
-    value = _float(text, "a non-negative number")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text}")
-    return value
+positive_int: Callable[[str], int] = _number(int, "a positive integer", lambda v: v >= 1)
+non_negative_int: Callable[[str], int] = _number(int, "a non-negative integer", lambda v: v >= 0)
+positive_float: Callable[[str], float] = _number(float, "a positive number", lambda v: v > 0)
+non_negative_float: Callable[[str], float] = _number(float, "a non-negative number", lambda v: v >= 0)
 
 
 def speedup(text: str) -> float:
     """``N`` (> 0) times real time, or ``max`` (returned as ``inf``: as fast as possible)."""
     if text.strip().lower() == "max":
         return math.inf
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a positive number or 'max', got {text!r}")
-    return value
+    return _SPEEDUP(text)
+
+
+_SPEEDUP: Callable[[str], float] = _number(float, "a positive number or 'max'", lambda v: v > 0)
 
 
 def speedup_text(value: float) -> str:
@@ -86,7 +59,8 @@ def current_ne(text: str) -> tuple[float, float]:
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line ``companion: error: ...`` and exit code 2.
+    """An ``ArgumentParser`` whose errors are one line ``PROGRAM: error: ...`` and exit code 2, PROGRAM
+    the first word of ``prog`` (``companion`` for ``companion plan``, or ``companion-sitl``).
 
     The same shape as every other bad input (README), instead of argparse's usage block and its
     ``companion plan: error:`` prefix; the line ends with where to read the usage.
@@ -100,4 +74,4 @@ class OneLineParser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"companion: error: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"{self.prog.split()[0]}: error: {message} (see '{self.prog} --help')\n")

@@ -28,6 +28,7 @@ from typing import IO, Any, Callable
 
 from companion.errors import CompanionError, ParameterError
 from lab import forked
+from lab.processes import stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 _PR_SET_PDEATHSIG = 1
@@ -218,13 +219,7 @@ class EmulatorProcess:
 
     def stop(self, timeout_s: float = 10.0) -> EmulatorSummary | None:
         """SIGTERM (SIGKILL after ``timeout_s``), wait, and return the summary (None without one)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc, timeout_s=timeout_s)
         return self._finish()
 
     def _finish(self) -> EmulatorSummary | None:

@@ -14,62 +14,10 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Callable
 
+from companion.argtypes import OneLineParser, current_ne, non_negative_float, non_negative_int, positive_float, speedup
 from companion.errors import CompanionError
 from companion.mavlink.signing_args import add_signing_arguments
-
-
-# argparse ``type=`` validators (the emulator keeps its own: it shares only file formats and the
-# error root with the companion). argparse turns ArgumentTypeError into usage + exit 2.
-def _number(convert: Callable[[str], float], what: str, ok: Callable[[float], bool]) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not (math.isfinite(value) and ok(value)):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-        return value
-    return parse
-
-
-non_negative_int = _number(int, "a non-negative integer", lambda v: v >= 0)
-non_negative_float = _number(float, "a non-negative number", lambda v: v >= 0)
-positive_float = _number(float, "a positive number", lambda v: v > 0)
-
-
-def speedup(text: str) -> float:
-    """``N`` (> 0) times real time, or ``max`` (``inf``: as fast as possible)."""
-    return math.inf if text.strip().lower() == "max" else _number(float, "a positive number or 'max'",
-                                                                   lambda v: v > 0)(text)
-
-
-def current_ne(text: str) -> tuple[float, float]:
-    """``N,E``: a mean water current, m/s north and east."""
-    parts = text.split(",")
-    try:
-        n, e = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--current must be N,E in m/s (e.g. 0.2,-0.1), got {text!r}") from None
-    if not (math.isfinite(n) and math.isfinite(e)):
-        raise argparse.ArgumentTypeError(f"--current must be finite, got {text!r}")
-    return n, e
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """Argument errors as one line ``companion-sitl: error: ... (see 'companion-sitl --help')``,
-    exit 2: the shape of every other bad input (the companion's own parser looks the same)."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        # No prefix abbreviations: `--connect udp:...` must be named as unknown, not be taken for
-        # `--connect-timeout` and fail as "invalid float value" (abbreviations also break when an
-        # option is added later).
-        kwargs.setdefault("allow_abbrev", False)
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

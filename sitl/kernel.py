@@ -25,17 +25,8 @@ import math
 
 import numpy as np
 
-try:  # numba is a dependency, but a broken or missing install must not stop the emulator
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    AVAILABLE = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from companion.planning.jit import AVAILABLE as AVAILABLE  # re-exported: kernels.AVAILABLE
+from companion.planning.jit import njit
 
 # -- model parameters P (float64): see sitl.dynamics.model_array
 P_M = 0          # mass matrix M, 36 values row-major

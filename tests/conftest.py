@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -25,16 +26,27 @@ def shared_dir() -> Path:
 
 
 # --- SITL emulator fixtures (tests/test_sitl_*.py) -------------------------------------------------
-def _start_sitl(args, speedup):
+def _marked(request) -> tuple[tuple[str, ...], float]:
+    """The test's ``sitl_args`` flags and ``sitl_speedup`` (default 20x)."""
+    marker = request.node.get_closest_marker("sitl_args")
+    speed = request.node.get_closest_marker("sitl_speedup")
+    return (marker.args if marker else ()), (speed.args[0] if speed else 20.0)
+
+
+@contextlib.contextmanager
+def _running_sitl(args, speedup):
+    """An emulator process and a pymavlink GCS that has heard it; both stopped afterwards."""
     from sitl_harness import Gcs, SitlProcess
 
     proc = SitlProcess(*args, speedup=speedup)
     gcs = Gcs(proc.port, speedup=speedup)
-    if gcs.wait_heartbeat(timeout_s=30.0) is None:
+    try:
+        if gcs.wait_heartbeat(timeout_s=30.0) is None:
+            pytest.fail(f"emulator sent no HEARTBEAT; stderr: {proc.stderr[-2000:]}")
+        yield proc, gcs
+    finally:
         gcs.close()
         proc.stop()
-        pytest.fail(f"emulator sent no HEARTBEAT; stderr: {proc.stderr[-2000:]}")
-    return proc, gcs
 
 
 @pytest.fixture
@@ -43,14 +55,8 @@ def sitl(request):
 
     Extra flags: ``@pytest.mark.sitl_args("--no-position", ...)``; speed-up (default 20x):
     ``@pytest.mark.sitl_speedup(20)``."""
-    marker = request.node.get_closest_marker("sitl_args")
-    speed = request.node.get_closest_marker("sitl_speedup")
-    proc, gcs = _start_sitl(marker.args if marker else (), speed.args[0] if speed else 20.0)
-    try:
-        yield proc, gcs
-    finally:
-        gcs.close()
-        proc.stop()
+    with _running_sitl(*_marked(request)) as pair:
+        yield pair
 
 
 @pytest.fixture
@@ -60,10 +66,9 @@ def sitl_local(request):
     the process boundary proves nothing and wall-clock pacing only adds time and load-flakiness."""
     from sitl_harness import LocalGcs, LocalVehicle
 
-    marker = request.node.get_closest_marker("sitl_args")
-    speed = request.node.get_closest_marker("sitl_speedup")
-    vehicle = LocalVehicle(*(marker.args if marker else ()))
-    gcs = LocalGcs(vehicle, speedup=speed.args[0] if speed else 20.0)
+    args, speedup = _marked(request)
+    vehicle = LocalVehicle(*args)
+    gcs = LocalGcs(vehicle, speedup=speedup)
     assert gcs.wait_heartbeat(timeout_s=5.0) is not None, "the in-process emulator sent no HEARTBEAT"
     yield vehicle, gcs
     gcs.close()
@@ -71,12 +76,8 @@ def sitl_local(request):
 
 @pytest.fixture(scope="module")
 def _sitl_module():
-    proc, gcs = _start_sitl((), 20.0)
-    try:
-        yield proc, gcs
-    finally:
-        gcs.close()
-        proc.stop()
+    with _running_sitl((), 20.0) as pair:
+        yield pair
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ from sitl_harness import REPO, SitlProcess, free_udp_port
 
 from companion.runtime import MODES, Companion, CompanionConfig
 from lab.testing.wait import first_match, request_until_answered, wait_until
+from lab.processes import stop_process
 
 M = mavutil.mavlink
 MISSION = str(REPO / "missions" / "scene-2.toml")
@@ -552,12 +553,7 @@ def test_mavproxy_and_a_script_share_the_companion(emulator, tmp_path):
                                   lambda m: m.param_id == "WPNAV_RADIUS"), tries=10)
         assert pv is not None and pv.param_value == pytest.approx(200.0)
     finally:
-        proxy.terminate()
-        try:
-            proxy.wait(10)
-        except subprocess.TimeoutExpired:
-            proxy.kill()
-            proxy.wait(5)
+        stop_process(proxy)
         script.close()
         direct.close()
         run.stop()

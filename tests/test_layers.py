@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: may import of the companion: the error root, the file formats (mission and map files, the log
 #: format's Foxglove messages, JSON Schemas and file names) and the MAVLink transport (one link
 #: interface with parsing, counters, sequence numbers and signing; the signing key/state files).
-SHARED_LAYER = ("companion.errors", "companion.mission.spec", "companion.mission.world", "companion.planning.grid",
+SHARED_LAYER = ("companion.errors", "companion.argtypes", "companion.planning.jit", "companion.mission.spec", "companion.mission.world", "companion.planning.grid",
                 "companion.recording.foxglove", "companion.recording.schemas", "companion.recording.naming",
                 "companion.mavlink.link", "companion.mavlink.signing", "companion.mavlink.signing_args")
 SITL_MAY_USE = SHARED_LAYER
@@ -166,7 +166,7 @@ def test_every_import_keeps_to_the_layers():
 @pytest.mark.parametrize("module, imported", [
     ("sitl.emulator", "companion.planning.geo.ned_to_geodetic"),
     ("sitl.truth_log", "companion.recording.recorder.Recorder"),
-    ("sitl.__main__", "companion.argtypes.speedup"),
+    ("sitl.__main__", "companion.commands.run.build_config"),
     ("companion.runtime", "sitl.emulator"),
     ("companion.planning.astar", "companion.mavlink.link"),
     ("companion.mission.spec", "companion.commands.run"),
@@ -183,6 +183,7 @@ def test_the_rule_catches_a_crossing(module, imported):
 @pytest.mark.parametrize("module, imported", [
     ("sitl.emulator", "companion.mission.spec.load_mission"),
     ("sitl.server", "companion.errors.LinkError"),
+    ("sitl.__main__", "companion.argtypes.speedup"),
     ("lab.commands.demo", "lab.launch"),
     ("lab.bench.sitl", "sitl.emulator.Emulator"),
     ("companion.recording.foxglove", "companion.planning.geo.cell_to_ned"),

@@ -13,6 +13,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from lab.bench.recording import synthetic_frames
+from lab.processes import stop_process
 from companion.recording.process import ProcessRecorder
 from companion.errors import LogFileError
 from companion.recording.reader import open_log, vehicle_mission, vehicle_params
@@ -80,9 +81,7 @@ def test_sigkilled_companion_leaves_a_complete_file(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop_process(proc, sig=signal.SIGKILL)
         proc.stdout.close()
     deadline = time.monotonic() + 10
     log = None

@@ -14,6 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from lab.bench.recording import synthetic_frames
+from lab.processes import stop_process
 from companion.errors import LogFileError
 from companion.recording.reader import open_log, repair, vehicle_mission, vehicle_params
 from companion.recording.recorder import Recorder
@@ -169,9 +170,7 @@ def _record_then_kill(tmp_path, active_s: float, kill_after_s: float):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop_process(proc, sig=signal.SIGKILL)
         proc.stdout.close()
     log = open_log(path)
     counters = [d["time_boot_ms"] for _, _, d in log.mavlink_messages(["SYSTEM_TIME"])]

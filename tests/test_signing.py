@@ -15,6 +15,7 @@ from companion.mavlink.router import Router
 from companion.mavlink.signing import (Signing, SigningKey, SigningState, log_safe, signing_from_options,
                                        signing_timestamp, strip_signature)
 from companion.mavlink.heartbeat import companion_heartbeat
+from lab.processes import stop_process
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -410,12 +411,7 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
         assert _param(gcs) is not None
     finally:
         if mavproxy is not None:
-            mavproxy.terminate()
-            try:
-                mavproxy.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                mavproxy.kill()
-                mavproxy.communicate()
+            stop_process(mavproxy)
         gcs.close()
         proc.stop()
 

@@ -12,6 +12,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from lab.processes import stop_process
 from test_sitl_missions import download
 
 M = mavlink
@@ -74,9 +75,4 @@ def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
         assert [(i.command, i.frame) for i in items[1:]] == [(16, 3), (16, 3), (178, 3)]
         assert items[1].x == 338104000 and items[2].y == -1183938000 and items[2].z == pytest.approx(-2.0)
     finally:
-        mp.terminate()
-        try:
-            mp.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            mp.kill()
-            mp.communicate()
+        stop_process(mp)

@@ -21,17 +21,8 @@ from collections import namedtuple
 
 import numpy as np
 
-try:  # numba is a dependency, but a broken or missing install must not stop A* and APF
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    AVAILABLE = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from companion.planning.jit import AVAILABLE as AVAILABLE  # re-exported: kernels.AVAILABLE
+from companion.planning.jit import njit
 
 STOP = 8
 #: keeps u * total strictly below total despite rounding (same factor in the numpy walk)

@@ -29,6 +29,7 @@ from pathlib import Path
 from companion.argtypes import positive_float, positive_int
 from companion.mavlink.link import mavlink
 from lab.errors import HarnessError
+from lab.processes import stop_process
 
 REPO = Path(__file__).resolve().parents[2]
 ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
@@ -199,13 +200,7 @@ def _start(cmd: list[str], cwd: str | None = None) -> subprocess.Popen:
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+    stop_process(proc)
 
 
 def _cpu_s(pid: int) -> float:

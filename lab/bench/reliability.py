@@ -34,6 +34,7 @@ import math
 import os
 import queue
 import select
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Callable
 
 from companion.argtypes import non_negative_int, positive_float, positive_int
+from lab.processes import stop_process
 
 SCENE = "scene-2"
 
@@ -577,13 +579,10 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
         gcs.close()
         companion_code = comp.poll()
         if companion_code is None:
-            comp.send_signal(2)  # SIGINT, as Ctrl-C: a clean shutdown writes the counters
-            try:
-                companion_code = comp.wait(30)
-            except subprocess.TimeoutExpired:
-                comp.kill()
-                companion_code = comp.wait(5)
+            # SIGINT, as Ctrl-C: a clean shutdown writes the counters
+            if not stop_process(comp, sig=signal.SIGINT, timeout_s=30):
                 notes.append("the companion did not stop within 30 s of SIGINT")
+            companion_code = comp.returncode
         err.close()
         proxy.stop()
         summary, emu_crashed = _stop_emulator(proc)
