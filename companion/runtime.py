@@ -105,6 +105,7 @@ class CompanionConfig:
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
@@ -197,6 +198,7 @@ class Companion:
 
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
+        self._sonar = self._sonar_setup(config)
         links: list[Link] = []
         try:
             master = Link("master", config.master, signing=config.signing)
@@ -211,6 +213,7 @@ class Companion:
             raise
         self.router = Router(master, links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
         self.router.on_message = self._on_message
+        self.router.on_setup_signing = self._setup_signing_allowed
         self.router.report_refusals(lambda text: self.log(text, level="warning"))
         if recorder is not None:
             self.attach_recorder(recorder)
@@ -245,6 +248,21 @@ class Companion:
             except CompanionError:
                 self.router.close()
                 raise
+
+    def _sonar_setup(self, config: CompanionConfig):
+        """(client, replan settings) for ``--sonar``, checked before anything moves; None without it."""
+        if config.sonar is None:
+            return None
+        from companion.errors import UsageError
+        from companion.executors.replan import replan_settings
+        from companion.perception.ping360_client import Ping360Client, parse_sonar_address, scan_settings
+
+        if self.mission is None or config.execute not in ("guided", "auto"):
+            raise UsageError("--sonar needs --mission and --execute guided or auto (it replans the mission's path)")
+        where = str(self.mission.path)
+        scan = scan_settings(self.mission.sonar, f"{where}: [sonar]")
+        replan = replan_settings(self.mission.replan, self.mission.sonar, where)
+        return Ping360Client(parse_sonar_address(config.sonar), scan), replan
 
     # -- logging ---------------------------------------------------------------------------------
     def log(self, text: str, *, level: str = "info", gcs: bool = False) -> None:
@@ -314,6 +332,48 @@ class Companion:
         self._mode_probe_s = now
         self.send(mavlink.MAVLink_command_long_message(st.sysid, st.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
                                                        mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+    def _setup_signing_allowed(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes) -> bool:
+        """Forward a ground station's SETUP_SIGNING to the autopilot (and take the key ourselves)?
+
+        ArduPilot (GCS_Signing.cpp) takes SETUP_SIGNING while disarmed from any link whose signing
+        check the frame passed, and applies the key to all its links. Through the companion it is
+        forwarded only when: the companion signs (it must take the key too, or be locked out), the
+        frame was signed with the current key, it comes from the commanding ground station
+        (``gcs_sysid``), it is aimed at the vehicle (not broadcast), the vehicle is known disarmed,
+        the key is not all zeros (signing off is done on the vehicle's own link) and it can be saved
+        in the companion's key file (a passphrase key could not outlive a restart). Then every link of
+        ours signs with the new key. Otherwise refused, said to the ground station."""
+        from companion.mavlink.signing import SigningKey, signed_frame
+
+        st, signing, src = self.state, self.cfg.signing, msg.get_srcSystem()
+        why = None
+        if signing is None:
+            why = "the companion does not sign (start it with --signing-key FILE, see docs/security.md)"
+        elif not signed_frame(raw):
+            why = "it is not signed with the current key"
+        elif self.cfg.gcs_sysid is not None and src != self.cfg.gcs_sysid:
+            why = f"only the ground station system {self.cfg.gcs_sysid} may change the key"
+        elif st.sysid is None or msg.target_system != st.sysid:
+            why = f"it must be aimed at the vehicle (system {st.sysid if st.sysid is not None else '?'})"
+        elif st.armed or st.custom_mode is None:
+            why = "the vehicle is armed" if st.armed else "the vehicle's arming state is not known yet"
+        elif not any(msg.secret_key):
+            why = "an all-zero key turns signing off: do that on the vehicle's own link"
+        elif signing.key_file is None:
+            why = "the companion's key comes from a passphrase and a new key could not outlive a restart"
+        if why is None:
+            previous = signing.key
+            signing.set_key(SigningKey(bytes(msg.secret_key)))
+            if not signing.save_key():
+                signing.set_key(previous)
+                why = f"cannot save the new key to {signing.key_file}"
+        if why is not None:
+            self.log(f"SETUP_SIGNING from {src} refused: {why}", level="warning", gcs=True)
+            return False
+        self.log(f"SETUP_SIGNING from {src}: forwarded to the autopilot; the companion signs with the new key "
+                 f"(saved to {signing.key_file})", level="warning", gcs=True)
+        return True
 
     def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us
@@ -480,6 +540,11 @@ class Companion:
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control
+        if self._sonar is not None:
+            from companion.executors.replan import ReplanningAuto, ReplanningGuided
+
+            cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
+            kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -574,6 +639,9 @@ class Companion:
                 self._send(ex.stop("shutting down", neutral=True))
                 self._finish_executor()
             self.router.shutdown(self.log, self.recorder)
+            if self._sonar is not None:
+                self._sonar[0].stop()
+                self._sonar[0].close()
         if self.cfg.once:
             return 0 if self.reports and self.reports[-1].success else 1
         return 0
