@@ -60,7 +60,8 @@ class DStarLite:
     @staticmethod
     def _move_codes(mask: np.ndarray) -> list[int]:
         rows, cols, _ = mask.shape
-        return (mask.reshape(rows * cols, 8) * (1 << np.arange(8))).sum(axis=1).tolist()
+        codes: list[int] = (mask.reshape(rows * cols, 8) * (1 << np.arange(8))).sum(axis=1).tolist()
+        return codes
 
     def _idx(self, cell: Cell) -> int:
         return cell[0] * self.cols + cell[1]
