@@ -12,7 +12,9 @@ autopilot link watchdog, stream requests, the log's parameter download
         guided: GUIDED, arm, SET_POSITION_TARGET_LOCAL_NED look-ahead stream until at the goal
         adrc:   MANUAL, arm, ADRC on yaw/depth/roll/pitch + LOS surge/sway as RC_CHANNELS_OVERRIDE
 
-The GCS always wins: a mode change by a ground station stops the executor at once;
+The GCS always wins: a mode the executor did not ask for, as the autopilot's HEARTBEAT reports it,
+stops the executor (a ground station's mode request only makes the companion ask for that
+HEARTBEAT at once; the request itself may be aimed elsewhere, refused or forged);
 MAV_CMD_USER_2 (to component 191) aborts and holds position (POSHOLD, else GUIDED hold).
 
 Frames: the mission's local NED frame (metres from the map's south-west corner at the surface) is
@@ -38,7 +40,7 @@ from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
 from companion.executors.base import (BASE_STREAMS_HZ, GCS_TOOK_CONTROL, LINK_LOSS_ACTIONS, Executor,
                                      ExecutorSettings)
 from companion.executors.hold import HoldExecutor
-from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic, check_own_sysid,
+from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
 from companion.mavlink.link import Link, Peer, mavlink
 from companion.mavlink.param_fetch import ParamFetch, param_name
@@ -53,6 +55,8 @@ EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
+#: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
+MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
 #: Record the link counters this often (companion clock, s): a killed companion's log still has them.
 COUNTERS_PERIOD_S = 1.0
@@ -102,6 +106,7 @@ class CompanionConfig:
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
@@ -198,6 +203,7 @@ class Companion:
 
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
+        self._sonar = self._sonar_setup(config)
         links: list[Link] = []
         try:
             master = Link("master", config.master, signing=config.signing)
@@ -212,6 +218,7 @@ class Companion:
             raise
         self.router = Router(master, links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
         self.router.on_message = self._on_message
+        self.router.on_setup_signing = self._setup_signing_allowed
         self.router.report_refusals(lambda text: self.log(text, level="warning"))
         if recorder is not None:
             self.attach_recorder(recorder)
@@ -231,6 +238,7 @@ class Companion:
         self._streams_hz: dict[int, float] = dict(STREAMS_HZ)
         self._streams_sent_s: float | None = None
         self._hb_refused = False
+        self._mode_probe_s = -math.inf
         self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
         self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
@@ -245,6 +253,21 @@ class Companion:
             except CompanionError:
                 self.router.close()
                 raise
+
+    def _sonar_setup(self, config: CompanionConfig):
+        """(client, replan settings) for ``--sonar``, checked before anything moves; None without it."""
+        if config.sonar is None:
+            return None
+        from companion.errors import UsageError
+        from companion.executors.replan import replan_settings
+        from companion.perception.ping360_client import Ping360Client, parse_sonar_address, scan_settings
+
+        if self.mission is None or config.execute not in ("guided", "auto"):
+            raise UsageError("--sonar needs --mission and --execute guided or auto (it replans the mission's path)")
+        where = str(self.mission.path)
+        scan = scan_settings(self.mission.sonar, f"{where}: [sonar]")
+        replan = replan_settings(self.mission.replan, self.mission.sonar, where)
+        return Ping360Client(parse_sonar_address(config.sonar), scan), replan
 
     # -- logging ---------------------------------------------------------------------------------
     def log(self, text: str, *, level: str = "info", gcs: bool = False) -> None:
@@ -297,13 +320,65 @@ class Companion:
             return
         if is_gcs_heartbeat(msg) and hasattr(ex, "on_gcs_heartbeat"):
             ex.on_gcs_heartbeat(msg.get_srcSystem(), now)
-        is_mode_cmd = mtype in ("COMMAND_LONG", "COMMAND_INT") and msg.command == mavlink.MAV_CMD_DO_SET_MODE
-        if mtype == "SET_MODE" or is_mode_cmd:
-            # Stop before the autopilot even switched: nothing more of ours may reach it.
-            self.log(f"ground station {msg.get_srcSystem()} changed the mode: stopping, the GCS has control",
-                     level="warning")
-            ex.stop(GCS_TOOK_CONTROL)
-            self._finish_executor()
+        if mtype == "SET_MODE" or (mtype in ("COMMAND_LONG", "COMMAND_INT")
+                                   and msg.command == mavlink.MAV_CMD_DO_SET_MODE):
+            self._mode_requested(msg, now)
+
+    def _mode_requested(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        """A ground station asked our autopilot for a mode: ask the autopilot for its HEARTBEAT now.
+
+        The request itself stops nothing (it may be aimed at another system, come from anyone, or be
+        refused): the mode the autopilot reports decides (the executor stops when its HEARTBEAT shows
+        a mode it did not ask for). Asking at once spares waiting up to a second for the 1 Hz one.
+        """
+        st = self.state
+        if st.sysid is None or target_of(msg)[0] != st.sysid or now - self._mode_probe_s < MODE_PROBE_MIN_S:
+            return
+        self._mode_probe_s = now
+        self.send(mavlink.MAVLink_command_long_message(st.sysid, st.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                       mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+    def _setup_signing_allowed(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes) -> bool:
+        """Forward a ground station's SETUP_SIGNING to the autopilot (and take the key ourselves)?
+
+        ArduPilot (GCS_Signing.cpp) takes SETUP_SIGNING while disarmed from any link whose signing
+        check the frame passed, and applies the key to all its links. Through the companion it is
+        forwarded only when: the companion signs (it must take the key too, or be locked out), the
+        frame was signed with the current key, it comes from the commanding ground station
+        (``gcs_sysid``), it is aimed at the vehicle (not broadcast), the vehicle is known disarmed,
+        the key is not all zeros (signing off is done on the vehicle's own link) and it can be saved
+        in the companion's key file (a passphrase key could not outlive a restart). Then every link of
+        ours signs with the new key. Otherwise refused, said to the ground station."""
+        from companion.mavlink.signing import SigningKey, signed_frame
+
+        st, signing, src = self.state, self.cfg.signing, msg.get_srcSystem()
+        why = None
+        if signing is None:
+            why = "the companion does not sign (start it with --signing-key FILE, see docs/security.md)"
+        elif not signed_frame(raw):
+            why = "it is not signed with the current key"
+        elif self.cfg.gcs_sysid is not None and src != self.cfg.gcs_sysid:
+            why = f"only the ground station system {self.cfg.gcs_sysid} may change the key"
+        elif st.sysid is None or msg.target_system != st.sysid:
+            why = f"it must be aimed at the vehicle (system {st.sysid if st.sysid is not None else '?'})"
+        elif st.armed or st.custom_mode is None:
+            why = "the vehicle is armed" if st.armed else "the vehicle's arming state is not known yet"
+        elif not any(msg.secret_key):
+            why = "an all-zero key turns signing off: do that on the vehicle's own link"
+        elif signing.key_file is None:
+            why = "the companion's key comes from a passphrase and a new key could not outlive a restart"
+        if why is None:
+            previous = signing.key
+            signing.set_key(SigningKey(bytes(msg.secret_key)))
+            if not signing.save_key():
+                signing.set_key(previous)
+                why = f"cannot save the new key to {signing.key_file}"
+        if why is not None:
+            self.log(f"SETUP_SIGNING from {src} refused: {why}", level="warning", gcs=True)
+            return False
+        self.log(f"SETUP_SIGNING from {src}: forwarded to the autopilot; the companion signs with the new key "
+                 f"(saved to {signing.key_file})", level="warning", gcs=True)
+        return True
 
     def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us
@@ -313,12 +388,9 @@ class Companion:
             if not is_autopilot_heartbeat(msg):
                 return
             if st.sysid is None:
+                # Heard on the autopilot link: this is the vehicle, whatever a GCS-side frame said
+                # about its system id (the heartbeat check in tick() keeps us from masking a GCS).
                 sysid = msg.get_srcSystem()
-                try:
-                    check_own_sysid(sysid, self.router.gcs_sysids)
-                except LinkError as exc:
-                    self.log(f"not adopting autopilot system id {sysid}: {exc}", level="error")
-                    return
                 st.sysid, st.compid = sysid, msg.get_srcComponent()
                 self.router.set_sysid(sysid)
             if msg.get_srcSystem() != st.sysid:
@@ -387,15 +459,15 @@ class Companion:
                 self.log("USER_1 goal refused: no mission/map loaded (start with --mission FILE)", level="warning",
                          gcs=True)
                 return
+            why = self.routes.goal_refusal(lat, lon, depth)  # a bad goal is refused whatever is running
+            if why is not None:
+                self._ack(msg, mavlink.MAV_RESULT_DENIED)
+                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
+                return
             if self.flying:
                 self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
                 self.log("USER_1 goal refused: a mission is running (send USER_2 to abort first)", level="warning",
                          gcs=True)
-                return
-            why = self.routes.goal_refusal(lat, lon, depth)
-            if why is not None:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
-                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
                 return
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log(f"USER_1 goal {lat:.7f},{lon:.7f} depth {depth:g} m: planning", gcs=True)
@@ -474,6 +546,11 @@ class Companion:
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control
+        if self._sonar is not None:
+            from companion.executors.replan import ReplanningAuto, ReplanningGuided
+
+            cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
+            kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -568,6 +645,9 @@ class Companion:
                 self._send(ex.stop("shutting down", neutral=True))
                 self._finish_executor()
             self.router.shutdown(self.log, self.recorder)
+            if self._sonar is not None:
+                self._sonar[0].stop()
+                self._sonar[0].close()
         if self.cfg.once:
             return 0 if self.reports and self.reports[-1].success else 1
         return 0
@@ -602,6 +682,10 @@ class Companion:
                     self.log(f"not sending HEARTBEAT: system id {self.router.sysid} is used by a ground station",
                              level="error")
             else:
+                if self._hb_refused:
+                    self._hb_refused = False
+                    self.log(f"sending HEARTBEAT again: no ground station heartbeats as system {self.router.sysid}",
+                             level="warning")
                 self.router.send_own(companion_heartbeat(), to="both")
         if self.monitor.check(now) == "lost":
             ex = self.executor

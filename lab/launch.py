@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable
 
-from companion.errors import CompanionError
+from companion.errors import CompanionError, ParameterError
 from lab import forked
+from lab.processes import stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 _PR_SET_PDEATHSIG = 1
@@ -130,7 +131,7 @@ class EmulatorProcess:
                  launch: str | None = None) -> None:
         launch = launch or DEFAULT_LAUNCH
         if launch not in LAUNCHES:
-            raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
+            raise ParameterError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
         self.port = port
         self._summary_dir = tempfile.TemporaryDirectory(prefix="sitl-summary-")
         self._summary_path = Path(self._summary_dir.name) / "summary.json"
@@ -218,13 +219,7 @@ class EmulatorProcess:
 
     def stop(self, timeout_s: float = 10.0) -> EmulatorSummary | None:
         """SIGTERM (SIGKILL after ``timeout_s``), wait, and return the summary (None without one)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc, timeout_s=timeout_s)
         return self._finish()
 
     def _finish(self) -> EmulatorSummary | None:

@@ -14,62 +14,10 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Callable
 
+from companion.argtypes import OneLineParser, current_ne, non_negative_float, non_negative_int, positive_float, speedup
 from companion.errors import CompanionError
 from companion.mavlink.signing_args import add_signing_arguments
-
-
-# argparse ``type=`` validators (the emulator keeps its own: it shares only file formats and the
-# error root with the companion). argparse turns ArgumentTypeError into usage + exit 2.
-def _number(convert: Callable[[str], float], what: str, ok: Callable[[float], bool]) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not (math.isfinite(value) and ok(value)):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-        return value
-    return parse
-
-
-non_negative_int = _number(int, "a non-negative integer", lambda v: v >= 0)
-non_negative_float = _number(float, "a non-negative number", lambda v: v >= 0)
-positive_float = _number(float, "a positive number", lambda v: v > 0)
-
-
-def speedup(text: str) -> float:
-    """``N`` (> 0) times real time, or ``max`` (``inf``: as fast as possible)."""
-    return math.inf if text.strip().lower() == "max" else _number(float, "a positive number or 'max'",
-                                                                   lambda v: v > 0)(text)
-
-
-def current_ne(text: str) -> tuple[float, float]:
-    """``N,E``: a mean water current, m/s north and east."""
-    parts = text.split(",")
-    try:
-        n, e = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--current must be N,E in m/s (e.g. 0.2,-0.1), got {text!r}") from None
-    if not (math.isfinite(n) and math.isfinite(e)):
-        raise argparse.ArgumentTypeError(f"--current must be finite, got {text!r}")
-    return n, e
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """Argument errors as one line ``companion-sitl: error: ... (see 'companion-sitl --help')``,
-    exit 2: the shape of every other bad input (the companion's own parser looks the same)."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        # No prefix abbreviations: `--connect udp:...` must be named as unknown, not be taken for
-        # `--connect-timeout` and fail as "invalid float value" (abbreviations also break when an
-        # option is added later).
-        kwargs.setdefault("allow_abbrev", False)
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -107,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-connection", action="store_true",
                    help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
                         "waits for its first connection), so a companion that starts late finds it unmoved")
+    p.add_argument("--sonar", default=None, metavar="[HOST:]PORT",
+                   help="serve an emulated Ping360 (Ping protocol over UDP) there, e.g. 12345 or "
+                        "127.0.0.1:12345 (docs/sonar.md)")
     add_signing_arguments(p)
     return p
 
@@ -175,6 +126,13 @@ def main(argv: list[str] | None = None) -> int:
         listen = parse_address(args.listen, what="--listen")
         outs = tuple(parse_address(o, what="--out") for o in args.out)
         emulator = Emulator(emulator_config(args))
+        sonar = None
+        if args.sonar is not None:
+            from sitl.sonar.udp import SonarUdp
+
+            text = args.sonar if ":" in args.sonar else f"127.0.0.1:{args.sonar}"
+            sonar = SonarUdp(emulator, parse_address(text, what="--sonar"), seed=args.seed)
+            emulator.devices.append(sonar)
         if args.log_dir is not None:
             emulator.recorder = _open_recorder(args.log_dir)
         server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,
@@ -196,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{home.lat_deg:.7f},{home.lon_deg:.7f}{', no position' if args.no_position else ''}"
           f"{', signing required' if signing is not None and signing.require else ''}"
           f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}"
-          f"{', waiting for a connection' if args.wait_for_connection else ''}",
+          f"{', waiting for a connection' if args.wait_for_connection else ''}"
+          f"{f', Ping360 on udp {sonar.address[0]}:{sonar.address[1]}' if sonar is not None else ''}",
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
@@ -214,7 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         server.close()
+        if sonar is not None:
+            sonar.close()
     summary = emulator.summary()
+    if sonar is not None:
+        summary["sonar"] = sonar.summary()
     summary["wall_s"] = round(server.wall_s, 3)
     summary["cpu_s"] = round(server.cpu_s, 3)
     summary["messages_sent"] = server.sent

@@ -17,17 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
-import sys
 import time
 from pathlib import Path
 
 from companion.argtypes import current_ne, speedup, speedup_text
 from companion.errors import CompanionError
+from companion.mission.shipped import resolve_mission, shipped_dir
 
-REPO = Path(__file__).resolve().parents[2]
-MISSIONS = REPO / "missions"
 GUIDED_SPEEDUP = 5.0
 AUTO_SPEEDUP = 5.0  # the emulator re-requests a mission item after 1 s of its time: 0.2 s of wall here
 VEHICLE_SETPOINT_HZ = 10.0
@@ -45,7 +42,7 @@ def _seeds(text: str) -> list[int]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("missions", help="fly the shipped missions (AUTO, GUIDED) and count dangerous passes")
-    p.add_argument("missions", nargs="*", metavar="MISSION", help="mission TOML files (default: missions/*.toml)")
+    p.add_argument("missions", nargs="*", metavar="MISSION", help="mission TOML files or shipped names (default: every shipped mission)")
     p.add_argument("--modes", default="auto,guided", help="comma-separated: auto, guided (default both)")
     p.add_argument("--seeds", type=_seeds, default=[1, 2, 3], help="emulator seeds (default 1,2,3)")
     p.add_argument("--current", type=current_ne, default=(0.1, 0.0), metavar="N,E",
@@ -67,13 +64,22 @@ def fly(mission: str, mode: str, seed: int, current_ne: tuple[float, float], *, 
     rate = speedup_text(GUIDED_SPEEDUP if mode == "guided" else auto_speedup)
     lines: list[str] = []
     extra = {"setpoint_rate_hz": VEHICLE_SETPOINT_HZ * GUIDED_SPEEDUP} if mode == "guided" else {}
+    sonar: tuple[str, ...] = ()
+    from companion.mission.spec import load_mission
+
+    if load_mission(mission).world.differs_from_map:
+        # The map lacks obstacles ([world], docs/sonar.md): flown with the emulated Ping360 and
+        # replanning, as `companion bench replanning` does.
+        sonar_port = free_udp_port()
+        sonar = ("--sonar", str(sonar_port))
+        extra["sonar"] = f"127.0.0.1:{sonar_port}"
     config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(), mission=mission, execute=mode, once=True,
                              mission_timeout_s=timeout_s, statustext=False, **extra)
     companion = Companion(config, log=lines.append)  # ready before the vehicle starts drifting
     t0 = time.monotonic()
     emulator = EmulatorProcess("--mission", str(mission), "--seed", str(seed),
                                f"--current={current_ne[0]:g},{current_ne[1]:g}",  # '=': N may be negative
-                               port=port, speedup=rate)
+                               *sonar, port=port, speedup=rate)
     try:
         code = companion.run()
     finally:
@@ -103,12 +109,20 @@ def _f(v, digits: int = 2) -> str:
     return "n/a" if v is None else f"{v:.{digits}f}"
 
 
+def chosen_missions(given: list[str]) -> list[str]:
+    """The mission files to fly: ``given`` (paths or shipped names), else every shipped mission."""
+    missions = [str(resolve_mission(m)) for m in given] or [str(p) for p in sorted(shipped_dir().glob("*.toml"))]
+    if not missions:
+        raise CompanionError(f"no missions to fly: none given and none shipped in {shipped_dir()}")
+    return missions
+
+
 def run(args: argparse.Namespace) -> int:
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     bad = [m for m in modes if m not in ("auto", "guided")]
     if bad or not modes:
         raise CompanionError(f"--modes takes auto and/or guided, got {args.modes!r}")
-    missions = args.missions or [str(p) for p in sorted(MISSIONS.glob("*.toml"))]
+    missions = chosen_missions(args.missions)
     from companion.mission.spec import load_mission
 
     for m in missions:
@@ -138,4 +152,4 @@ def run(args: argparse.Namespace) -> int:
     good = sum(ok(r) for r in rows)
     if not args.json:
         print(f"{good}/{len(rows)} flights with 0 collisions and 0 dangerous passes; load {os.getloadavg()[0]:.2f}")
-    return 0 if good == len(rows) else 1
+    return 0 if rows and good == len(rows) else 1  # no flight proves nothing

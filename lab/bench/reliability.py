@@ -18,7 +18,7 @@ speed-up) and :class:`~lab.testing.faults.FaultProxy` threads in the links. Scen
   the last quarter of the soak against the first. Log: the MCAP reads back, holds every mission
   and every frame the companion's links counted.
 
-``--table link-cuts`` is helper linkloss's own table (:mod:`lab.bench.link_cuts`: the
+``--table link-cuts`` is :mod:`lab.bench.link_cuts`'s table (also ``companion bench link_cuts``: the
 autopilot link cut for 5 s, a GCS link for 8 s, mid-mission, and a SIGKILLed companion restarted).
 
 One table row per scenario and rate: fault, rate, completed/attempted, datagrams the proxies
@@ -34,6 +34,7 @@ import math
 import os
 import queue
 import select
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Callable
 
 from companion.argtypes import non_negative_int, positive_float, positive_int
+from lab.processes import stop_process
 
 SCENE = "scene-2"
 
@@ -577,13 +579,10 @@ def soak(*, vehicle_s: float, speedup: float = 10.0, loss: float = 0.02, seed: i
         gcs.close()
         companion_code = comp.poll()
         if companion_code is None:
-            comp.send_signal(2)  # SIGINT, as Ctrl-C: a clean shutdown writes the counters
-            try:
-                companion_code = comp.wait(30)
-            except subprocess.TimeoutExpired:
-                comp.kill()
-                companion_code = comp.wait(5)
+            # SIGINT, as Ctrl-C: a clean shutdown writes the counters
+            if not stop_process(comp, sig=signal.SIGINT, timeout_s=30):
                 notes.append("the companion did not stop within 30 s of SIGINT")
+            companion_code = comp.returncode
         err.close()
         proxy.stop()
         summary, emu_crashed = _stop_emulator(proc)
@@ -704,7 +703,7 @@ def format_row(r: Row) -> str:
             f"{r.crashes:>7} {r.memory:<40} {r.log:<10} {r.seconds:>7.1f}")
 
 
-# -- link cuts (helper linkloss: lab/bench/link_cuts.py) -----------------------------------------
+# -- link cuts (lab/bench/link_cuts.py, also `companion bench link_cuts`) -----------------------
 def _link_cut_table(args: argparse.Namespace) -> int:
     from lab.bench.link_cuts import link_cut_rows, print_link_cut_table, print_restart_row
 
