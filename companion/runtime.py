@@ -84,7 +84,6 @@ class CompanionConfig:
     gcs_listen: tuple[str, ...] = ()
     mission: str | None = None
     execute: str = "auto"
-    log_dir: str | None = None
     once: bool = False
     set_origin: bool = False
     sysid: int = 1  # used until the vehicle's heartbeat tells its system id

@@ -34,85 +34,96 @@ uploading again (a different mission is left alone).
 Exit codes: 0 (with --once: mission succeeded), 1 (with --once: mission failed), 2 bad input.
 """
 
-#: flag dest -> (CompanionConfig field, type) for --config TOML files.
+#: Every ``companion run`` option once: flag, TOML type(s) of its ``--config`` key (the flag's name
+#: with ``_`` or ``-``), the CompanionConfig field it sets ("" where build_config turns it into
+#: something else), its argparse keywords and its help group ("" the main one).
+_FLAG = {"action": "store_true", "default": None}  # a switch; None, not False: absent, the config file decides
+_NUM = (int, float)
+_ADRC = "--execute adrc"
+OPTIONS: tuple[tuple[str, type | tuple[type, ...], str, dict[str, Any], str], ...] = (
+    ("--master", str, "master", {"metavar": "CONN", "help": "autopilot link (default udpout:127.0.0.1:14551)"}, ""),
+    ("--gcs", (str, list), "gcs", {"metavar": "CONN", "action": "append",
+                                   "help": "ground station link, repeatable (default udpout:127.0.0.1:14550)"}, ""),
+    ("--gcs-listen", (str, list), "gcs_listen", {
+        "metavar": "CONN", "action": "append",
+        "help": "listen for ground stations that connect to us, repeatable: udpin:PORT listens on loopback only; "
+                "name a host to listen wider (udpin:0.0.0.0:14560 = every interface)"}, ""),
+    ("--mission", str, "mission", {"metavar": "FILE", "help": "mission TOML: plan and execute it at start"}, ""),
+    ("--execute", str, "execute", {"choices": ("auto", "guided", "adrc"), "help": "how to fly the path (default auto)"},
+     ""),
+    ("--log-dir", str, "", {"metavar": "DIR", "help": "MCAP log folder (default logs)"}, ""),
+    ("--no-log", bool, "", {**_FLAG, "help": "do not write an MCAP log"}, ""),
+    ("--once", bool, "once", {**_FLAG, "help": "exit when the --mission is done (0 ok, 1 failed)"}, ""),
+    ("--set-origin", bool, "set_origin", {
+        **_FLAG, "help": "set the EKF origin to the mission's map origin when the autopilot has none"}, ""),
+    ("--sysid", int, "sysid", {"type": int, "help": "vehicle system id until its heartbeat is heard (default 1)"}, ""),
+    ("--heartbeat-timeout", _NUM, "heartbeat_timeout_s", {
+        "type": float, "metavar": "S", "help": "autopilot heartbeat loss after S s (default 3)"}, ""),
+    ("--setpoint-rate", _NUM, "setpoint_rate_hz", {
+        "type": float, "metavar": "HZ", "help": "GUIDED setpoint rate (default 10)"}, ""),
+    ("--lookahead", _NUM, "lookahead_m", {
+        "type": float, "metavar": "M", "help": "GUIDED look-ahead distance (default 2 m)"}, ""),
+    ("--position-timeout", _NUM, "position_timeout_s", {
+        "type": float, "metavar": "S", "help": "wait for a position estimate (default 8 s)"}, ""),
+    ("--connect-timeout", _NUM, "connect_timeout_s", {
+        "type": float, "metavar": "S", "help": "wait for the autopilot (default 20 s)"}, ""),
+    ("--mission-timeout", _NUM, "mission_timeout_s", {
+        "type": float, "metavar": "S", "help": "give up a mission after S s (default 900)"}, ""),
+    ("--on-link-loss", str, "on_link_loss", {
+        "choices": ("resume", "hold"),
+        "help": "guided/adrc, when the autopilot link is back after a heartbeat loss: resume the mission (default) "
+                "or hold position (POSHOLD); auto always carries on"}, ""),
+    ("--gcs-sysid", int, "", {
+        "type": int, "metavar": "ID",
+        "help": "only this ground station system may command the companion (USER_1/USER_2 ...; default 255)"}, ""),
+    ("--any-commander", bool, "", {**_FLAG, "help": "accept commands to component 191 from any system id"}, ""),
+    ("--sonar", str, "sonar", {
+        "metavar": "HOST:PORT",
+        "help": "a Ping360 on UDP (companion-sitl --sonar; 9092 on BlueOS): guided/auto see with it and replan round "
+                "what the map lacks (the mission's [sonar] and [replan] tables; docs/sonar.md)"}, ""),
+    *((flag, typ, "", {}, "signing") for flag, typ in (  # add_signing_arguments adds them
+        ("--signing-key", str), ("--signing-passphrase", str), ("--signing-state", str),
+        ("--signing-allow-unsigned", bool))),
+    ("--controller", str, "controller", {
+        "choices": ("ladrc", "nladrc", "pid"),
+        "help": "linear ADRC, nonlinear ADRC or ArduSub-structured PID (default ladrc)"}, _ADRC),
+    ("--vehicle", str, "vehicle", {
+        "help": "whose control constants: bluerov2-heavy (default) or paper-auv (b0, effort limits, speed "
+                "feed-forward; companion.control.vehicles)"}, _ADRC),
+    ("--control-rate", _NUM, "control_rate_hz", {
+        "type": float, "metavar": "HZ", "help": "control and override rate (default 50)"}, _ADRC),
+    ("--override-message", str, "override_message", {
+        "choices": ("rc", "manual_control"),
+        "help": "pilot input as RC_CHANNELS_OVERRIDE (default) or MANUAL_CONTROL"}, _ADRC),
+    ("--override-sysid", int, "override_sysid", {
+        "type": int, "metavar": "ID",
+        "help": "system id for pilot input and the watched GCS: the autopilot's SYSID_MYGCS (default: --gcs-sysid, "
+                "255)"}, _ADRC),
+    ("--gcs-loss-action", str, "gcs_loss_action", {
+        "choices": ("stop", "hold", "surface"),
+        "help": "when the GCS's heartbeat stops while overriding: stop overriding, hold depth (ALT_HOLD) or SURFACE "
+                "(default hold)"}, _ADRC),
+    ("--gcs-timeout", _NUM, "gcs_timeout_s", {
+        "type": float, "metavar": "S", "help": "GCS heartbeat loss after S s (default 5)"}, _ADRC),
+)
+#: flag dest -> (CompanionConfig field, TOML types), from OPTIONS.
 _KEYS: dict[str, tuple[str, type | tuple[type, ...]]] = {
-    "master": ("master", str), "gcs": ("gcs", (str, list)), "gcs_listen": ("gcs_listen", (str, list)),
-    "mission": ("mission", str), "execute": ("execute", str), "log_dir": ("log_dir", str),
-    "no_log": ("no_log", bool), "once": ("once", bool), "set_origin": ("set_origin", bool),
-    "sysid": ("sysid", int), "heartbeat_timeout": ("heartbeat_timeout_s", (int, float)),
-    "setpoint_rate": ("setpoint_rate_hz", (int, float)), "lookahead": ("lookahead_m", (int, float)),
-    "position_timeout": ("position_timeout_s", (int, float)), "mission_timeout": ("mission_timeout_s", (int, float)),
-    "connect_timeout": ("connect_timeout_s", (int, float)), "on_link_loss": ("on_link_loss", str),
-    "gcs_sysid": ("gcs_sysid", int), "any_commander": ("any_commander", bool), "sonar": ("sonar", str),
-    "signing_key": ("signing_key", str), "signing_passphrase": ("signing_passphrase", str),
-    "signing_state": ("signing_state", str), "signing_allow_unsigned": ("signing_allow_unsigned", bool),
-}
-_SIGNING_KEYS = ("signing_key", "signing_passphrase", "signing_state", "signing_allow_unsigned")
-
-
-def add_link_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--master", metavar="CONN", help="autopilot link (default udpout:127.0.0.1:14551)")
-    parser.add_argument("--gcs", metavar="CONN", action="append",
-                        help="ground station link, repeatable (default udpout:127.0.0.1:14550)")
-    parser.add_argument("--gcs-listen", metavar="CONN", action="append",
-                        help="listen for ground stations that connect to us, repeatable: udpin:PORT listens on "
-                             "loopback only; name a host to listen wider (udpin:0.0.0.0:14560 = every interface)")
-
-
-#: the same for ``--execute adrc``.
-_KEYS.update({
-    "override_sysid": ("override_sysid", int), "override_message": ("override_message", str),
-    "control_rate": ("control_rate_hz", (int, float)), "controller": ("controller", str),
-    "vehicle": ("vehicle", str),
-    "gcs_loss_action": ("gcs_loss_action", str), "gcs_timeout": ("gcs_timeout_s", (int, float)),
-})
+    flag[2:].replace("-", "_"): (field, typ) for flag, typ, field, _, _ in OPTIONS}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the companion: MAVLink router, planner and mission executor",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_link_arguments(p)
-    p.add_argument("--mission", metavar="FILE", help="mission TOML: plan and execute it at start")
-    p.add_argument("--execute", choices=("auto", "guided", "adrc"), help="how to fly the path (default auto)")
-    p.add_argument("--log-dir", metavar="DIR", help="MCAP log folder (default logs)")
-    p.add_argument("--no-log", action="store_true", default=None, help="do not write an MCAP log")
-    p.add_argument("--once", action="store_true", default=None, help="exit when the --mission is done (0 ok, 1 failed)")
-    p.add_argument("--set-origin", action="store_true", default=None,
-                   help="set the EKF origin to the mission's map origin when the autopilot has none")
-    p.add_argument("--sysid", type=int, help="vehicle system id until its heartbeat is heard (default 1)")
-    p.add_argument("--heartbeat-timeout", type=float, metavar="S", help="autopilot heartbeat loss after S s (default 3)")
-    p.add_argument("--setpoint-rate", type=float, metavar="HZ", help="GUIDED setpoint rate (default 10)")
-    p.add_argument("--lookahead", type=float, metavar="M", help="GUIDED look-ahead distance (default 2 m)")
-    p.add_argument("--position-timeout", type=float, metavar="S", help="wait for a position estimate (default 8 s)")
-    p.add_argument("--connect-timeout", type=float, metavar="S", help="wait for the autopilot (default 20 s)")
-    p.add_argument("--mission-timeout", type=float, metavar="S", help="give up a mission after S s (default 900)")
-    p.add_argument("--on-link-loss", choices=("resume", "hold"),
-                   help="guided/adrc, when the autopilot link is back after a heartbeat loss: resume the "
-                        "mission (default) or hold position (POSHOLD); auto always carries on")
-    p.add_argument("--gcs-sysid", type=int, metavar="ID",
-                   help="only this ground station system may command the companion (USER_1/USER_2 ...; default 255)")
-    p.add_argument("--any-commander", action="store_true", default=None,
-                   help="accept commands to component 191 from any system id")
-    p.add_argument("--sonar", metavar="HOST:PORT",
-                   help="a Ping360 on UDP (companion-sitl --sonar; 9092 on BlueOS): guided/auto see with it and "
-                        "replan round what the map lacks (the mission's [sonar] and [replan] tables; docs/sonar.md)")
-    add_signing_arguments(p)
-    p.add_argument("--config", metavar="FILE", help="TOML file with the same keys as the flags")
-    g = p.add_argument_group("--execute adrc", "the companion closes yaw, depth, roll and pitch itself in MANUAL")
-    g.add_argument("--controller", choices=("ladrc", "nladrc", "pid"),
-                   help="linear ADRC, nonlinear ADRC or ArduSub-structured PID (default ladrc)")
-    g.add_argument("--vehicle", help="whose control constants: bluerov2-heavy (default) or paper-auv "
-                                     "(b0, effort limits, speed feed-forward; companion.control.vehicles)")
-    g.add_argument("--control-rate", type=float, metavar="HZ", help="control and override rate (default 50)")
-    g.add_argument("--override-message", choices=("rc", "manual_control"),
-                   help="pilot input as RC_CHANNELS_OVERRIDE (default) or MANUAL_CONTROL")
-    g.add_argument("--override-sysid", type=int, metavar="ID",
-                   help="system id for pilot input and the watched GCS: the autopilot's SYSID_MYGCS "
-                        "(default: --gcs-sysid, 255)")
-    g.add_argument("--gcs-loss-action", choices=("stop", "hold", "surface"),
-                   help="when the GCS's heartbeat stops while overriding: stop overriding, hold depth "
-                        "(ALT_HOLD) or SURFACE (default hold)")
-    g.add_argument("--gcs-timeout", type=float, metavar="S", help="GCS heartbeat loss after S s (default 5)")
+    adrc = None
+    for flag, _, _, kwargs, group in OPTIONS:
+        if flag == "--signing-key":  # the signing group (companion-sitl's too), then --config
+            add_signing_arguments(p)
+            p.add_argument("--config", metavar="FILE", help="TOML file with the same keys as the flags")
+        elif group == _ADRC:
+            adrc = adrc or p.add_argument_group(_ADRC, "the companion closes yaw, depth, roll and pitch itself in MANUAL")
+            adrc.add_argument(flag, **kwargs)
+        elif group != "signing":
+            p.add_argument(flag, **kwargs)
     p.set_defaults(func=run)
 
 
@@ -168,11 +179,8 @@ def build_config(args: argparse.Namespace):
         field_name = _KEYS[key][0]
         if field_name in ("gcs", "gcs_listen"):
             value = tuple(value)
-        if field_name in ("no_log",):
-            continue
-        if field_name == "log_dir":
-            continue
-        kw[field_name] = value
+        if field_name:  # log_dir and no_log choose the recorder below
+            kw[field_name] = value
     log_dir = None if merged.get("no_log") else merged.get("log_dir", "logs")
     return CompanionConfig(**kw), log_dir
 
