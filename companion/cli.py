@@ -17,7 +17,6 @@ import importlib
 import os
 import pkgutil
 import sys
-from importlib.metadata import entry_points
 
 from companion import __version__
 from companion.argtypes import OneLineParser
@@ -28,6 +27,8 @@ COMMAND_GROUP = "companion.commands"
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from importlib.metadata import entry_points  # ~40 ms of imports: here, inside main's Ctrl-C handling
+
     from companion.mission.shipped import mission_names
 
     parser = OneLineParser(prog="companion", description="Companion computer for ArduSub-style underwater vehicles.",
@@ -53,12 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
-        return 2
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help(sys.stderr)
+            return 2
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe (`companion plan ... | head`) surfaces here, not at exit
         return code

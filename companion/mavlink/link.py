@@ -33,6 +33,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import numpy  # noqa: F401 - before pymavlink, whose mavextra imports it under a bare `except:` that swallowed a Ctrl-C
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 

@@ -10,8 +10,9 @@ gives back-pressure: if the writer cannot keep up, ``record_frame`` waits instea
 
 Crash safety is better than in-process: if the companion is killed (even SIGKILL) the writer sees
 the pipe close, writes what it has and the summary, and exits, so only the last <= 20 ms are lost.
-The writer ignores SIGINT/SIGTERM (a Ctrl-C or ``systemctl stop`` reaches the whole process group)
-and stops when its input closes.
+The writer is started with SIGINT/SIGTERM blocked and ignores them (a Ctrl-C or ``systemctl stop``
+reaches the whole process group, even while the writer is still importing) and stops when its input
+closes.
 
 Log times are stamped in the parent with its injected clock; the child never reads a clock for
 log times.
@@ -70,10 +71,12 @@ class ProcessRecorder:
         root = str(Path(companion.__file__).resolve().parents[1])
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         try:
-            self._proc = subprocess.Popen([sys.executable, "-m", "companion.recording.process", json.dumps(config)],
-                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
-        except OSError as exc:
-            raise LogFileError(f"cannot start the log writer process: {exc.strerror or exc}") from None
+            self._proc = _spawn_writer([sys.executable, "-m", "companion.recording.process", json.dumps(config)], env)
+        except BaseException as exc:
+            _remove_if_empty(self.path)  # reserved above; no writer will ever fill it
+            if isinstance(exc, OSError):
+                raise LogFileError(f"cannot start the log writer process: {exc.strerror or exc}") from None
+            raise
         self._fd = self._proc.stdin.fileno()
         try:
             import fcntl
@@ -252,6 +255,33 @@ class ProcessRecorder:
         self.close()
 
 
+def _spawn_writer(argv: list[str], env: dict[str, str]) -> subprocess.Popen:
+    """Start the writer with SIGINT and SIGTERM blocked from its first instruction on.
+
+    A Ctrl-C reaches the whole process group; one that arrived while the writer was still
+    importing (its first ~0.5 s) killed it with a KeyboardInterrupt traceback and left the log
+    empty. Blocked here, the mask passes through fork and exec, and the writer stops only when
+    its input closes. The parent blocks them just for the fork (a signal that comes meanwhile
+    waits and is delivered after, not lost)."""
+    kw: dict[str, Any] = dict(stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
+    if not hasattr(signal, "pthread_sigmask"):
+        return subprocess.Popen(argv, **kw)
+    stop = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    try:
+        return subprocess.Popen(argv, **kw)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _remove_if_empty(path: Path) -> None:
+    try:
+        if path.stat().st_size == 0:
+            path.unlink()
+    except OSError:
+        pass
+
+
 # --- the writer process -------------------------------------------------------------------------
 def _serve(rec: Recorder, config: dict[str, Any], fd: int, last_t: list[int]) -> None:
     """Decode records from ``fd`` into ``rec`` until the pipe closes."""
@@ -331,7 +361,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion: log writer error: {type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
     rec.close()
-    print(json.dumps({"frames": rec.frames_recorded, "messages": rec.messages_written}), flush=True)
+    try:
+        print(json.dumps({"frames": rec.frames_recorded, "messages": rec.messages_written}), flush=True)
+    except BrokenPipeError:
+        # The companion is gone (kill -9): nobody reads the figures; the file is finished all the same.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush must not raise again
     return code
 
 

@@ -20,8 +20,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lab.testing.link_cut import DEFAULT_MISSION, REPO
+from lab.testing.link_cut import DEFAULT_MISSION
 from lab.testing.wait import wait_until
+
+#: Where ``python -m companion`` runs: the folder holding this ``companion`` package (a checkout or site-packages).
+REPO = Path(__file__).resolve().parents[2]
 
 COUNTERS = "/companion/link_counters"
 
