@@ -13,6 +13,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from lab.bench.recording import synthetic_frames
+from lab.processes import stop_process
 from companion.recording.process import ProcessRecorder
 from companion.errors import LogFileError
 from companion.recording.reader import open_log, vehicle_mission, vehicle_params
@@ -33,7 +34,7 @@ def test_process_recorder_writes_the_same_messages_as_the_in_process_one(tmp_pat
     for kind, cls in (("proc", ProcessRecorder), ("inproc", Recorder)):
         t = [T0]
         kwargs = {} if cls is ProcessRecorder else {"background_flush": False}
-        with cls(tmp_path / kind, clock=lambda: t[0], **kwargs) as rec:
+        with cls(tmp_path / kind, clock=lambda: t[0], **kwargs) as rec:  # noqa: B023 (used within this iteration)
             for i, (msg, raw) in enumerate(frames):
                 t[0] += 1_000_000
                 rec.record_frame("master", "in", raw, None if cls is ProcessRecorder else msg)
@@ -80,9 +81,7 @@ def test_sigkilled_companion_leaves_a_complete_file(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop_process(proc, sig=signal.SIGKILL)
         proc.stdout.close()
     deadline = time.monotonic() + 10
     log = None

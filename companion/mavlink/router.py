@@ -177,6 +177,10 @@ class Router:
         self.dropped = 0
         self.gcs_sysid = gcs_sysid
         self.refused_commands = 0
+        self._expire_next_s = -float("inf")
+        #: ``on_setup_signing(peer, msg, raw) -> bool``: forward a SETUP_SIGNING from the GCS side?
+        #: (None: never.) Called before anything else sees the frame.
+        self.on_setup_signing: Callable[[Peer, object, bytes], bool] | None = None
         #: ``on_refused_command(peer, msg)``: a command refused by :func:`command_allowed`.
         self.on_refused_command: Callable[[Peer, object], None] | None = None
 
@@ -251,7 +255,7 @@ class Router:
                 pass
         for link in self.links:
             if link.signing is not None:
-                link.signing.state.save()
+                link.signing.state.close()
         self.close()
 
     def _record(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes, t: float, direction: str) -> None:
@@ -279,6 +283,14 @@ class Router:
                 heard[src] = self.clock()
         if self.on_frame is not None:
             self._record(peer, msg, raw, t, "in")
+        if not from_master and msg.get_msgId() == mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:
+            # A new key for the vehicle: forwarded only when the companion's policy says so (it is
+            # then also the companion's key); by default never, as a key set on the autopilot alone
+            # would lock the companion (and every other ground station) out.
+            gate = self.on_setup_signing
+            if gate is None or not gate(peer, msg, raw):
+                self.dropped += 1
+                return Decision()
         candidates = self.gcs_peers() if from_master else self.master.peers
         decision = decide(target=target_of(msg), candidates=(p for p in candidates if p != peer),
                           table=self.table, own=self.own, unknown_to_all=not from_master)
@@ -325,7 +337,18 @@ class Router:
         for link in self.links:
             if link.signing is not None:
                 link.signing.state.maybe_save()
+        now = self.clock()
+        if now >= self._expire_next_s:
+            self._expire_next_s = now + 1.0
+            self.expire_peers()
         return n
+
+    def expire_peers(self) -> list[Peer]:
+        """Forget the peers each link forgot (silent for its ``peer_timeout_s``), routes included."""
+        gone = [p for link in self.links for p in link.expire(link.clock())]
+        for peer in gone:
+            self.table.forget_peer(peer)
+        return gone
 
     # -- our own frames ----------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:
@@ -340,7 +363,7 @@ class Router:
         by_link: dict[str, list[Peer]] = {}
         for dest in dests:
             by_link.setdefault(dest.link, []).append(dest)
-        for name, peers in by_link.items():
+        for peers in by_link.values():
             link = self._link_of(peers[0])
             with self._lock:
                 raw = link.pack(msg, encoder=encoder)

@@ -15,13 +15,14 @@ from typing import Any
 
 from companion.errors import CompanionError, MissionFileError
 from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
-from companion.planning.grid import Cell, GridMap, load_map
-
-ALGORITHMS = ("astar", "apf", "aco", "iaco", "apf-ac", "apf-ac-geodesic")
+from companion.planning.grid import Cell, GridMap, load_occupancy, make_grid
+from companion.planning.registry import ALGORITHMS
+from companion.mission.world import WorldSpec, hidden_cells, parse_world
 
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
 DEFAULT_DANGER_CLEARANCE_M = 0.5
+DEFAULT_MAX_DEPTH_M = 100.0  # a BlueROV2's depth rating
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,6 +41,8 @@ class MissionSpec:
     vehicle_radius_m: float
     safety_margin_m: float
     danger_clearance_m: float = DEFAULT_DANGER_CLEARANCE_M
+    #: deepest the vehicle may be sent (m; ``[vehicle] max_depth_m``, default a BlueROV2's 100 m rating)
+    max_depth_m: float = DEFAULT_MAX_DEPTH_M
     acceptance_radius_m: float = 0.5
     algorithm: str = "apf-ac"
     planner: dict[str, Any] = field(default_factory=dict)
@@ -48,6 +51,13 @@ class MissionSpec:
     disturbances: dict[str, Any] = field(default_factory=dict)
     rows: int = 0
     cols: int = 0
+    world: WorldSpec = field(default_factory=WorldSpec)
+    #: the ``[sonar]`` and ``[replan]`` tables as written: the companion's scan and replanning
+    #: settings, checked where they are used (companion.perception.ping360_client.scan_settings,
+    #: companion.executors.replan.replan_settings)
+    sonar: dict[str, Any] = field(default_factory=dict)
+    replan: dict[str, Any] = field(default_factory=dict)
+    """What the emulator knows beyond the map (``[world]``); the companion plans without it."""
 
     @property
     def keep_clearance_m(self) -> float:
@@ -59,21 +69,34 @@ class MissionSpec:
         """Planner inflation (m): vehicle radius + danger gap + safety margin (tracking allowance)."""
         return self.keep_clearance_m + self.safety_margin_m
 
+    def known_occupancy(self):
+        """The obstacles the companion knows: the map file's, less the ``[world] unknown_share``
+        hidden ones (bool ``[rows, cols]``, row 0 = north)."""
+        occ = load_occupancy(self.map_path)
+        if self.world.unknown_share > 0.0:
+            occ = occ & ~hidden_cells(occ, self.world.unknown_share, self.world.unknown_seed)
+        return occ
+
     def load_grid(self) -> GridMap:
-        """The raw map with obstacles inflated by :attr:`inflation_m` (may disconnect start and goal:
-        :func:`companion.planning.clearance.safe_grid` falls back to a narrower inflation)."""
-        grid = load_map(self.map_path, cell_size_m=self.cell_size_m, inflation_m=self.inflation_m,
-                        origin=self.origin)
-        return grid
+        """The companion's map (:meth:`known_occupancy`) with obstacles inflated by
+        :attr:`inflation_m` (may disconnect start and goal: :func:`companion.planning.clearance.safe_grid`
+        falls back to a narrower inflation)."""
+        return make_grid(self.known_occupancy(), cell_size_m=self.cell_size_m, inflation_m=self.inflation_m,
+                         origin=self.origin, name=self.map_path.stem)
+
+    def true_grid(self) -> GridMap:
+        """The map file's obstacles, hidden ones included (the emulator's world; the ``[world]``
+        unknown obstacles come on top, :mod:`sitl.world_unknown`)."""
+        return make_grid(load_occupancy(self.map_path), cell_size_m=self.cell_size_m,
+                         inflation_m=self.inflation_m, origin=self.origin, name=self.map_path.stem)
 
     def safe_grid(self, start: Cell | None = None, goal: Cell | None = None):
         """The planner grid for start -> goal (default: the mission's) keeping :attr:`inflation_m`
         where the free space allows, else the narrowest corridor, never below the vehicle radius
         (:func:`companion.planning.clearance.safe_grid`)."""
         from companion.planning.clearance import safe_grid
-        from companion.planning.grid import load_occupancy
 
-        return safe_grid(load_occupancy(self.map_path), self.start if start is None else start,
+        return safe_grid(self.known_occupancy(), self.start if start is None else start,
                          self.goal if goal is None else goal, cell_size_m=self.cell_size_m,
                          inflation_m=self.inflation_m, min_inflation_m=self.vehicle_radius_m,
                          keep_m=self.keep_clearance_m,
@@ -98,11 +121,12 @@ class MissionSpec:
 #: planner registry.
 KNOWN_KEYS: dict[str, frozenset[str]] = {
     "": frozenset({"name", "map", "cell_size_m", "cruise_depth_m", "cruise_speed_m_s", "acceptance_radius_m",
-                   "origin", "start", "goal", "vehicle", "planner", "disturbances"}),
+                   "origin", "start", "goal", "vehicle", "planner", "disturbances", "world",
+                   "sonar", "replan"}),
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
-    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m"}),
+    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m"}),
 }
 
 
@@ -161,6 +185,13 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     return cell
 
 
+def _table(data: dict, name: str, where: str) -> dict[str, Any]:
+    value = data.get(name, {})
+    if not isinstance(value, dict):
+        raise MissionFileError(f"{where}: [{name}] must be a table")
+    return dict(value)
+
+
 def load_mission(path: str | Path) -> MissionSpec:
     """Parse and check a mission TOML file, given by path or as a shipped mission's name.
 
@@ -195,8 +226,6 @@ def load_mission(path: str | Path) -> MissionSpec:
                            lon_deg=_number(origin_t, "lon", f"{where}: [origin]"))
     except ValueError as exc:
         raise MissionFileError(f"{where}: {exc}") from None
-    from companion.planning.grid import load_occupancy
-
     try:
         occ = load_occupancy(map_path)
     except CompanionError as exc:
@@ -216,6 +245,11 @@ def load_mission(path: str | Path) -> MissionSpec:
     algorithm = planner.get("algorithm", "apf-ac")
     if algorithm not in ALGORITHMS:
         raise MissionFileError(f"{where}: planner.algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    max_depth = _number(vehicle, "max_depth_m", f"{where}: [vehicle]", default=DEFAULT_MAX_DEPTH_M, positive=True)
+    cruise_depth = _number(data, "cruise_depth_m", where, minimum=0.0)
+    if cruise_depth > max_depth:
+        raise MissionFileError(f"{where}: cruise_depth_m {cruise_depth:g} is below the vehicle's depth limit "
+                               f"([vehicle] max_depth_m = {max_depth:g})")
     return MissionSpec(
         name=str(data.get("name", p.stem)),
         path=p,
@@ -224,7 +258,8 @@ def load_mission(path: str | Path) -> MissionSpec:
         origin=origin,
         start=start,
         goal=goal,
-        cruise_depth_m=_number(data, "cruise_depth_m", where, minimum=0.0),
+        cruise_depth_m=cruise_depth,
+        max_depth_m=max_depth,
         cruise_speed_m_s=_number(data, "cruise_speed_m_s", where, positive=True),
         vehicle_radius_m=_number(vehicle, "radius_m", f"{where}: [vehicle]", minimum=0.0),
         safety_margin_m=_number(vehicle, "safety_margin_m", f"{where}: [vehicle]", default=0.0, minimum=0.0),
@@ -236,4 +271,7 @@ def load_mission(path: str | Path) -> MissionSpec:
         disturbances=disturbances,
         rows=rows,
         cols=cols,
+        sonar=_table(data, "sonar", where),
+        replan=_table(data, "replan", where),
+        world=parse_world(data.get("world"), where, base=p.parent, extent_ne_m=(rows * cell_size, cols * cell_size)),
     )
