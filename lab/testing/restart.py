@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lab.errors import HarnessError
-from lab.testing.link_cut import DEFAULT_MISSION, REPO
+from lab.testing.link_cut import DEFAULT_MISSION
 from lab.testing.wait import wait_until
 
 COUNTERS = "/companion/link_counters"
@@ -59,7 +59,7 @@ def _start(port: int, log_dir: Path, mission: str) -> tuple[subprocess.Popen, qu
     proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--master", f"udpout:127.0.0.1:{port}",
                              "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--mission", mission,
                              "--execute", "auto", "--once", "--log-dir", str(log_dir)],
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=log_dir.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # its own process group: the log writer is in it too
     err: queue.Queue = queue.Queue()
     threading.Thread(target=_pump, args=(proc.stderr, err), daemon=True).start()
@@ -133,7 +133,7 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
             _kill_group(proc)  # the companion and its log writer, mid-mission
         out.killed_log = next(first.glob("*.mcap"))
         info = subprocess.run([sys.executable, "-m", "companion", "log", "info", str(out.killed_log), "--json"],
-                              cwd=REPO, capture_output=True, text=True, timeout=60)
+                              cwd=out.killed_log.parent, capture_output=True, text=True, timeout=60)
         out.info_code = info.returncode
         out.info = json.loads(info.stdout) if info.returncode == 0 else {"error": info.stderr.strip()}
 
