@@ -35,6 +35,18 @@ def test_unknown_vehicle_is_a_one_line_error(capsys):
     assert len(err) == 1 and "nope" in err[0]
 
 
-def test_a_deadband_of_a_whole_effort_is_refused(capsys):
-    assert main(["bench", "control", "--deadband", "1.5"]) == 2
-    assert "--deadband" in capsys.readouterr().err
+def test_a_peak_sensitivity_of_one_or_less_is_refused(capsys):
+    assert main(["bench", "control", "--ms", "0.9"]) == 2
+    assert "--ms" in capsys.readouterr().err
+
+
+def test_the_benchs_disturbance_reaches_the_plant():
+    from companion.control import AXES, make_controller
+    from companion.control.vehicles import vehicle_control
+    from lab.bench.control import fly, window_iae
+
+    plants = vehicle_control("bluerov2-heavy").plants()
+    f = fly("yaw", "pid", "cop_moment", {a: make_controller("pid", a, plants[a]) for a in AXES}, seed=0,
+            vehicle="bluerov2-heavy")
+    assert f.trace.t[-1] > f.disturbed_s + 19.0
+    assert window_iae(f, "yaw", f.disturbed_s) > 3.0 * window_iae(f, "yaw", f.hold_s)

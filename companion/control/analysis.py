@@ -52,11 +52,9 @@ class LoopModel:
 def _state_space_response(phi: np.ndarray, inject: np.ndarray, out: np.ndarray, z: np.ndarray) -> np.ndarray:
     """u/y for x_k = phi x_(k-1) + inject y_k, u_k = out . x_k, at the points z = e^(jwh)."""
     n = phi.shape[0]
-    eye = np.eye(n)
-    res = np.empty(z.shape, dtype=complex)
-    for i, zi in enumerate(z):
-        res[i] = out @ np.linalg.solve(zi * eye - phi, inject) * zi
-    return res
+    mats = z[:, None, None] * np.eye(n)[None, :, :] - phi[None, :, :]
+    rhs = np.broadcast_to(inject.astype(complex), (len(z), n))[:, :, None]
+    return (np.linalg.solve(mats, rhs)[:, :, 0] @ out) * z
 
 
 def ladrc_matrices(c: LinearADRC, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -179,3 +177,89 @@ def noise_gain(c, h: float, w: np.ndarray | None = None) -> float:
     w = frequency_grid(h) if w is None else w
     band = w >= 0.25 * math.pi / h
     return float(np.max(np.abs(controller_response(c, w[band], h))))
+
+
+# -- design at equal robustness --------------------------------------------------------------------
+#: the ratio wo / wc of the linear ADRC that sets the common noise-to-effort gain
+REFERENCE_RATIO = 5.0
+
+
+def make_designed(kind: str, axis: str, b0: float, bandwidth: float, shape: float):
+    """One member of ``kind``'s design family on input gain ``b0``: ``bandwidth`` (rad/s) is the
+    PID's pole-placement bandwidth (three poles at -bandwidth on y'' = b0 u) or the ADRCs' wc;
+    ``shape`` is the PID's error and derivative filter cut-off (Hz) or the ADRCs' wo / wc."""
+    from companion.control import make_controller
+
+    if kind == "pid":
+        wc = bandwidth
+        return make_controller("pid", axis, None, kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0,
+                               filt_e_hz=shape, filt_d_hz=shape, b0=b0, imax=1.0)
+    return make_controller(kind, axis, None, b0=b0, wc=bandwidth, wo=shape * bandwidth)
+
+
+def bandwidth_for_ms(kind: str, axis: str, model: LoopModel, h: float, ms: float, shape: float,
+                     w: np.ndarray | None = None) -> float:
+    """The largest bandwidth (rad/s, bisection) at which ``kind`` with ``shape`` on ``model`` keeps
+    a stable loop with peak sensitivity <= ``ms``."""
+    w = frequency_grid(h, n=600) if w is None else w
+
+    def ok(bw: float) -> bool:
+        m = margins(make_designed(kind, axis, model.k, bw, shape), model, h, w)
+        return m.ms <= ms and m.phase_margin_deg > 0.0 and m.gain_margin_db > 0.0
+
+    # the first bandwidth on a coarse log scan that breaks the bound, then bisection below it
+    grid = np.logspace(-1.0, math.log10(0.5 * math.pi / h), 24)
+    good = [bool(ok(float(b))) for b in grid]
+    if not any(good):
+        return math.nan
+    i = good.index(True)
+    while i + 1 < len(grid) and good[i + 1]:
+        i += 1
+    if i + 1 == len(grid):
+        return float(grid[-1])
+    lo, hi = float(grid[i]), float(grid[i + 1])
+    for _ in range(16):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+@dataclass(frozen=True)
+class Design:
+    """kind, bandwidth (rad/s), shape (see :func:`make_designed`), margins and noise gain."""
+
+    kind: str
+    bandwidth: float
+    shape: float
+    margins: Margins
+    noise_gain: float
+
+
+def design_equal(kind: str, axis: str, model: LoopModel, h: float, ms: float, noise_target: float | None) -> Design:
+    """``kind`` tuned to peak sensitivity ``ms`` on ``model`` and (``noise_target`` not None) to the
+    noise-to-effort gain ``noise_target``: for each shape the bandwidth for ``ms``, the shape by
+    bisection (in log) on the noise gain. None: the linear ADRC's :data:`REFERENCE_RATIO`."""
+    w = frequency_grid(h, n=600)
+
+    def at(shape: float) -> Design:
+        bw = bandwidth_for_ms(kind, axis, model, h, ms, shape, w)
+        c = make_designed(kind, axis, model.k, bw, shape)
+        return Design(kind, bw, shape, margins(c, model, h), noise_gain(c, h, w))
+
+    if noise_target is None:
+        return at(REFERENCE_RATIO)
+    # PID: more filter (lower cut-off) = less noise; ADRC: larger wo / wc = more noise.
+    lo, hi = (0.2, 0.45 / h) if kind == "pid" else (1.5, 40.0)
+    d_lo, d_hi = at(lo), at(hi)
+    if not (min(d_lo.noise_gain, d_hi.noise_gain) <= noise_target <= max(d_lo.noise_gain, d_hi.noise_gain)):
+        return min((d_lo, d_hi), key=lambda d: abs(math.log(d.noise_gain / noise_target)))
+    best = d_lo
+    for _ in range(22):
+        mid = math.sqrt(lo * hi)
+        d = at(mid)
+        best = min((best, d), key=lambda x: abs(math.log(x.noise_gain / noise_target)))
+        if (d.noise_gain < noise_target) == (d_lo.noise_gain < noise_target):
+            lo, d_lo = mid, d
+        else:
+            hi = mid
+    return best

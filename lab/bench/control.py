@@ -1,23 +1,35 @@
-"""``companion bench control``: PID vs linear ADRC vs nonlinear ADRC on depth and yaw, in the emulator.
+"""``companion bench control``: PID, linear ADRC and nonlinear ADRC designed at equal robustness
+on depth and yaw, flown in the emulator under real disturbances, beside ArduSub's own controllers.
 
-Each run: the in-process :class:`sitl.emulator.Emulator` (BlueROV2 Heavy, same seed for every
-controller) in MANUAL, armed; the controllers under test close yaw, depth, roll and pitch at
-50 Hz from the emulator's own ATTITUDE and VFR_HUD telemetry (requested at 50 Hz) and send
-RC_CHANNELS_OVERRIDE as ArduSub's MANUAL mode reads it, under system id 255 (SYSID_MYGCS); both
-directions go through MAVLink bytes. The same controller kind runs on all four axes.
+1. **Identify** each axis's loop from the emulator (:mod:`lab.bench.control_id`: a chirp in MANUAL
+   at 50 Hz over MAVLink at the scenario's operating point, forward effort ``CRUISE_EFFORT``), the
+   model k e^(-s T) / ((s^2 + a s + c)(tau s + 1)).
+2. **Design** PID, LADRC and NLADRC on that model to the same peak sensitivity Ms (``--ms``,
+   default 1.6) and the same noise-to-effort gain (the linear ADRC's at wo = 5 wc), b0 = k for all
+   (:func:`companion.control.analysis.design_equal`): each one's bandwidth for the Ms, its shape
+   (PID: error and derivative filter cut-off; ADRCs: wo / wc) for the noise gain. Gain margin,
+   phase margin and Ms are printed for each.
+3. **Fly** each (all four axes, the designed one on the axis under test, the flown defaults on the
+   others) in the in-process emulator (BlueROV2 Heavy, seed ``--seed`` for all), MANUAL + RC
+   overrides at 50 Hz, in cruise at ``CRUISE_EFFORT`` forward: settle, then a hold window of
+   ``WINDOW_S`` (``iae_before_disturbance``), then one disturbance switched on
+   (:mod:`sitl.disturbances`) and the next window (``iae[disturbance]``), one flight per
+   disturbance: depth: ``current`` (0.3 m/s head current step), ``tether`` (a 50 m tether from a
+   boat above the start, in a 0.2 m/s beam current flowing from the start), ``buoyancy`` (a 0.5
+   kg payload); yaw: ``current`` (0.3 m/s beam current step), ``tether`` (as for depth),
+   ``cop_moment`` (the hull's drag centre 3 cm to starboard: a yaw moment of the surge drag).
+   ``ardusub``: the emulator's own ALT_HOLD (depth and heading hold) from the same point on,
+   sticks neutral but the same forward; its reference is the depth and heading it took over at;
+   its margins and effort are not the companion's to compute (null).
+4. Figures per axis and controller: ``ms``, ``gain_margin_db``, ``phase_margin_deg``,
+   ``iae_before_disturbance`` and ``iae`` (m s or rad s over ``WINDOW_S``), ``effort_std`` (the
+   axis effort's std in the hold window: what noise costs), ``saturated_pct`` (steps at the
+   output limit, all windows), ``loop_us`` (controller cost per 4-axis step, median).
 
-Scenario per axis (``depth``, ``yaw``): settle at 2 m depth on the start heading; at
-``STEP_AT_S`` a step (1 m deeper, or 30 degrees to starboard) measured for ``WINDOW_S``; then a
-hold window (for yaw: ``WINDOW_S`` into a cruise at ``CRUISE_EFFORT`` forward, then the window);
-then a 0.3 m/s water current switched on (down for depth, from the beam for yaw), measured for
-``WINDOW_S``.
-Efforts pass a deadband inverse on the horizontal thrusters (``DEADBAND_EFFORT``) for all alike.
-Figures: 10-90 % rise time, overshoot (% of the step), 2 % settling time, IAE (integral of |reference - measurement|, the
-commanded step as reference) over each window and over the window before the current (the loop's
-own noise and hunting), and the controllers' cost (us per 4-axis step, median; includes the deadband
-inverse and building the override). ``pid`` is designed on the ADRCs' model and bandwidth
-(:meth:`PID.for_axis`); ``pid_ardusub`` (ArduSub's default gains in the same loop) is shown beside.
-Targets: ADRC's IAE under the current step >= 30 % below PID's on depth and on yaw, < 100 us/step.
+Targets: the better ADRC's IAE >= 30 % below the equal-robustness PID's under every disturbance,
+each disturbance at least doubling the PID's IAE; loop cost <= 100 us per 4-axis step. What is
+not reached is printed "unmet" with its figures. ``--bode DIR`` writes a Bode plot per axis
+(model and chirp-measured).
 """
 
 from __future__ import annotations
@@ -29,8 +41,11 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from companion.argtypes import non_negative_float
-from companion.control import AXES, PID, AxisPlant, make_controller, plant_from_vehicle
+from pathlib import Path
+
+from companion.argtypes import positive_float
+from companion.control import AXES, AxisPlant, make_controller, plant_from_vehicle
+from companion.control.vehicles import vehicle_control
 from companion.control.controller import Controller, wrap_pi
 from companion.control.deadband import deadband_inverse
 from companion.control.plant import AXIS_EFFORT
@@ -40,13 +55,16 @@ from lab.errors import HarnessError
 from sitl.disturbances import Disturbances
 
 CONTROL_HZ = 50.0
-SETTLE_DEPTH_M = 2.0
-STEP_AT_S = 20.0
+DEPTH_M = 3.0
+SETTLE_S = 30.0
 WINDOW_S = 20.0
-DEPTH_STEP_M = 1.0
-YAW_STEP_RAD = math.radians(30.0)
 CURRENT_M_S = 0.3
+TETHER_CURRENT_M_S = 0.2
+TETHER_LENGTH_M = 50.0
+COP_OFFSET_M = (0.0, 0.03, 0.0)
+PAYLOAD_KG = 0.5
 CRUISE_EFFORT = 0.4
+MS_TARGET = 1.6
 GCS_SYSID, GCS_COMPID = 255, 190
 # Deadband inverse on the horizontal thrusters (yaw, forward, lateral) for every controller alike:
 # the T200 deadband at the full 16.8 V pack is +-28 us = 0.07 effort. Without it every loop with
@@ -55,11 +73,13 @@ GCS_SYSID, GCS_COMPID = 255, 190
 DEADBAND_EFFORT = 0.07
 DEADBAND_RAMP = 0.01
 TARGET_IAE_REDUCTION = 0.30
+TARGET_DISTURBANCE_FACTOR = 2.0
 TARGET_LOOP_US = 100.0
 KINDS = ("pid", "ladrc", "nladrc")
-#: shown beside them: ArduSub's own default gains in the same loop (PID.ardusub)
-EXTRA_KINDS = ("pid_ardusub",)
+BASELINE = "ardusub"
 BENCH_AXES = ("depth", "yaw")
+DISTURBANCES = {"depth": ("current", "tether", "buoyancy"), "yaw": ("current", "tether", "cop_moment")}
+ALT_HOLD = 2  # ArduSub's custom mode number
 
 
 def emulator_plants(vehicle: str = "bluerov2-heavy", voltage_v: float = 14.8) -> dict[str, AxisPlant]:
@@ -87,6 +107,9 @@ class Trace:
     measurement: dict[str, list[float]] = field(default_factory=lambda: {a: [] for a in AXES})
     output: dict[str, list[float]] = field(default_factory=lambda: {a: [] for a in AXES})
     disturbance: dict[str, list[float]] = field(default_factory=lambda: {a: [] for a in AXES})
+    saturated: dict[str, list[bool]] = field(default_factory=lambda: {a: [] for a in AXES})
+    #: the noise-free measurement: the true attitude, the true depth plus the depth sensor's offset
+    truth: dict[str, list[float]] = field(default_factory=lambda: {a: [] for a in AXES})
     loop_s: list[float] = field(default_factory=list)
 
 
@@ -156,6 +179,14 @@ class EmulatorLoop:
         for axis, c in self.controllers.items():
             c.reset(self.measurements()[axis])
 
+    def set_mode(self, custom_mode: int) -> None:
+        """Switch the autopilot's mode (SET_MODE over MAVLink); the controllers stop driving (neutral
+        sticks but ``forward``), the autopilot's own loops take over."""
+        self.send(self.mavlink.MAVLink_set_mode_message(self.emu.ap.sysid, 1, custom_mode))
+        if self.emu.ap.mode.number != custom_mode:
+            raise HarnessError(f"emulator refused mode {custom_mode}")
+        self.controllers = {}
+
     def disturb(self, change) -> None:
         """Change the emulator's disturbances now (:class:`sitl.disturbances.Disturbances`)."""
         self.emu.disturb(change)
@@ -166,7 +197,8 @@ class EmulatorLoop:
             if self._steps % self.every == 0:
                 meas = self.measurements()
                 t0 = time.perf_counter()
-                efforts = {"forward": self.forward}
+                efforts = {"forward": self.forward, "lateral": 0.0, "yaw": 0.0, "throttle": 0.0, "roll": 0.0,
+                           "pitch": 0.0}
                 outs = {}
                 for axis, c in self.controllers.items():
                     outs[axis] = u = c.update(references[axis], meas[axis], self.dt)
@@ -179,12 +211,19 @@ class EmulatorLoop:
                 tr.loop_s.append(time.perf_counter() - t0)
                 self.send(self.mavlink.MAVLink_rc_channels_override_message(self.emu.ap.sysid, 1, *channels))
                 tr.t.append(self.emu.time_s)
+                eta = self.emu.sim.eta
+                offset = self.emu.sim.sensor_params.depth_offset_m
+                true = {"depth": float(eta[2]) + offset, "roll": float(eta[3]), "pitch": float(eta[4]),
+                        "yaw": float(eta[5])}
                 for axis in AXES:
+                    tr.truth[axis].append(true[axis])
                     tr.reference[axis].append(references[axis])
                     tr.measurement[axis].append(meas[axis])
                     c = self.controllers.get(axis)
                     tr.output[axis].append(outs.get(axis, 0.0))
                     tr.disturbance[axis].append(c.disturbance if c is not None else 0.0)
+                    snap = c.snapshot() if c is not None and hasattr(c, "snapshot") else None
+                    tr.saturated[axis].append(bool(snap is not None and snap.saturated))
             self._step_vehicle()
             self._steps += 1
 
@@ -214,73 +253,215 @@ def iae(t, y, target: float, t0: float, window_s: float, *, angle: bool = False)
     return sum(abs(wrap_pi(target - yi) if angle else target - yi) for _, yi in sel) * dt
 
 
-def controller(kind: str, axis: str, plant: AxisPlant, **overrides) -> Controller:
-    if kind == "pid_ardusub":
-        return PID.ardusub(axis, plant, **overrides)
-    return make_controller(kind, axis, plant, **overrides)
 
 
-def run_axis(axis: str, kind: str, *, seed: int = 0, vehicle: str = "bluerov2-heavy",
-             plants: dict[str, AxisPlant] | None = None, deadband: float = DEADBAND_EFFORT,
-             current_m_s: float = CURRENT_M_S, **overrides) -> tuple[dict, Trace]:
-    """One scenario (see the module docstring) for ``axis`` with controller ``kind`` on all axes;
-    ``overrides`` maps an axis to gain fields replacing the defaults (for tuning)."""
-    plants = plants or emulator_plants(vehicle)
-    loop = EmulatorLoop({a: controller(kind, a, plants[a], **overrides.get(a, {})) for a in AXES}, seed=seed,
-                        vehicle=vehicle, deadband=deadband)
+@dataclass(frozen=True)
+class Flight:
+    """One bench flight's trace and its windows: the hold window starts at ``hold_s``, the
+    disturbance at ``disturbed_s`` (vehicle s); ``references`` per axis."""
+
+    trace: Trace
+    hold_s: float
+    disturbed_s: float
+    references: dict[str, float]
+
+
+def disturbance_for(axis: str, name: str, heading_rad: float) -> tuple[Disturbances | None, Disturbances]:
+    """(what flows from the start, the change at the disturbance) for disturbance ``name`` of the
+    ``axis`` scenario (module docstring); ``heading_rad`` the vehicle's heading."""
+    from sitl.disturbances import Tether
+
+    if name == "current":  # a head current for depth, a beam current (to starboard) for yaw
+        d = heading_rad + (math.pi if axis == "depth" else math.pi / 2.0)
+        return None, Disturbances(current_ne_m_s=(CURRENT_M_S * math.cos(d), CURRENT_M_S * math.sin(d)))
+    if name == "tether":
+        beam = heading_rad + math.pi / 2.0
+        base = Disturbances(current_ne_m_s=(TETHER_CURRENT_M_S * math.cos(beam), TETHER_CURRENT_M_S * math.sin(beam)))
+        return base, Disturbances(tether=Tether(length_m=TETHER_LENGTH_M))
+    if name == "buoyancy":
+        return None, Disturbances(payload_kg=PAYLOAD_KG)
+    if name == "cop_moment":
+        return None, Disturbances(cop_offset_m=COP_OFFSET_M)
+    raise ValueError(f"unknown disturbance {name!r}")
+
+
+def fly(axis: str, kind: str, name: str, controllers: dict[str, Controller] | None, *, seed: int,
+        vehicle: str) -> Flight:
+    """One flight: settle in cruise, hold window, disturbance ``name`` and its window. ``kind``
+    ardusub: the flown defaults (PID) until 5 s before the hold window, then ALT_HOLD."""
+    plants = vehicle_control(vehicle).plants()
+    ctl = controllers if controllers is not None else {a: make_controller("pid", a, plants[a]) for a in AXES}
+    loop = EmulatorLoop(ctl, seed=seed, vehicle=vehicle)
     loop.reset_controllers()
     heading = loop.measurements()["yaw"]
-    refs = {"depth": SETTLE_DEPTH_M, "yaw": heading, "roll": 0.0, "pitch": 0.0}
-    loop.run_until(STEP_AT_S, refs)
-    if axis == "depth":
-        start, target = SETTLE_DEPTH_M, SETTLE_DEPTH_M + DEPTH_STEP_M
-        refs["depth"] = target
-    else:
-        start, target = heading, wrap_pi(heading + YAW_STEP_RAD)
-        refs["yaw"] = target
-    loop.run_until(STEP_AT_S + WINDOW_S, refs)
-    if axis == "depth":
-        loop.run_until(STEP_AT_S + 2 * WINDOW_S, refs)  # the hold window before the current
-        loop.emu.sim.set_current(0.0, 0.0, current_m_s)
-    else:
-        loop.forward = CRUISE_EFFORT
-        loop.run_until(STEP_AT_S + 3 * WINDOW_S, refs)  # into the cruise, then its window before the current
-        beam = target + math.pi / 2.0
-        loop.disturb(Disturbances(current_ne_m_s=(current_m_s * math.cos(beam), current_m_s * math.sin(beam))))
-    t_current = loop.time_s
-    loop.run_until(t_current + WINDOW_S, refs)
-    tr = loop.trace
-    angle = axis == "yaw"
-    m = step_metrics(tr.t, tr.measurement[axis], start, target, STEP_AT_S, WINDOW_S, angle=angle)
-    m["iae_current_step"] = iae(tr.t, tr.measurement[axis], target, t_current, WINDOW_S, angle=angle)
-    # the same-length window just before the current: what the loop's noise and hunting alone cost
-    m["iae_before_current"] = iae(tr.t, tr.measurement[axis], target, t_current - WINDOW_S, WINDOW_S, angle=angle)
-    loops = sorted(tr.loop_s)
-    m["loop_us"] = loops[len(loops) // 2] * 1e6
-    return m, tr
+    base, change = disturbance_for(axis, name, heading)
+    if base is not None:
+        loop.disturb(base)
+    refs = {"depth": DEPTH_M, "yaw": heading, "roll": 0.0, "pitch": 0.0}
+    loop.forward = CRUISE_EFFORT
+    if kind == BASELINE:
+        loop.run_until(SETTLE_S - 5.0, refs)
+        m = loop.measurements()
+        refs = dict(refs, depth=m["depth"], yaw=m["yaw"])  # what ALT_HOLD takes over and holds
+        loop.set_mode(ALT_HOLD)
+    loop.run_until(SETTLE_S + WINDOW_S, refs)
+    loop.disturb(change)
+    t_d = loop.time_s
+    loop.run_until(t_d + WINDOW_S, refs)
+    return Flight(trace=loop.trace, hold_s=SETTLE_S, disturbed_s=t_d, references=refs)
 
 
-def measure(seed: int = 0, vehicle: str = "bluerov2-heavy", *, deadband: float = DEADBAND_EFFORT,
-            current_m_s: float = CURRENT_M_S) -> dict:
-    plants = emulator_plants(vehicle)
-    out: dict = {}
+def window_iae(f: Flight, axis: str, start_s: float) -> float:
+    """IAE of the noise-free measurement (``Trace.truth``) over the window from ``start_s``: the
+    sensor noise is not tracking error (3 mm of depth noise alone made 0.05 m s of 'IAE')."""
+    tr = f.trace
+    return iae(tr.t, tr.truth[axis], f.references[axis], start_s, WINDOW_S, angle=axis != "depth")
+
+
+def designs(vehicle: str, seed: int, ms: float) -> dict:
+    """Per bench axis: the identified model, the chirp record and the equal-robustness designs."""
+    from companion.control.analysis import design_equal
+    from lab.bench.control_id import identify
+
+    out = {}
     for axis in BENCH_AXES:
-        out[axis] = {}
-        for kind in KINDS + EXTRA_KINDS:
-            m, _ = run_axis(axis, kind, seed=seed, vehicle=vehicle, plants=plants, deadband=deadband,
-                            current_m_s=current_m_s)
-            out[axis][kind] = {k: (round(v, 4) if math.isfinite(v) else None) for k, v in m.items()}
+        ident = identify(axis, vehicle=vehicle, seed=seed, forward=CRUISE_EFFORT)
+        h = 1.0 / CONTROL_HZ
+        ref = design_equal("ladrc", axis, ident.model, h, ms, None)
+        d = {"ladrc": ref}
+        for kind in ("pid", "nladrc"):
+            d[kind] = design_equal(kind, axis, ident.model, h, ms, ref.noise_gain)
+        out[axis] = {"ident": ident, "designs": d}
     return out
 
 
+def measure(seed: int = 0, vehicle: str = "bluerov2-heavy", *, ms: float = MS_TARGET) -> tuple[dict, dict]:
+    """(figures per axis and controller as in the module docstring, the designs)."""
+    from companion.control.analysis import make_designed
+
+    plan = designs(vehicle, seed, ms)
+    plants = vehicle_control(vehicle).plants()
+    out: dict = {}
+    for axis in BENCH_AXES:
+        out[axis] = {}
+        model = plan[axis]["ident"].model
+        for kind in KINDS + (BASELINE,):
+            flights = {}
+            for name in DISTURBANCES[axis]:
+                if kind == BASELINE:
+                    ctl = None
+                else:
+                    d = plan[axis]["designs"][kind]
+                    ctl = {a: make_controller(kind, a, plants[a]) for a in AXES}
+                    ctl[axis] = make_designed(kind, axis, model.k, d.bandwidth, d.shape)
+                flights[name] = fly(axis, kind, name, ctl, seed=seed, vehicle=vehicle)
+            out[axis][kind] = figures(axis, kind, flights, plan[axis]["designs"].get(kind))
+    return out, plan
+
+
+def figures(axis: str, kind: str, flights: dict[str, Flight], design) -> dict:
+    first = flights[DISTURBANCES[axis][0]]
+    tr = first.trace
+    hold = [i for i, t in enumerate(tr.t) if first.hold_s <= t < first.hold_s + WINDOW_S]
+    outs = [tr.output[axis][i] for i in hold]
+    mean = sum(outs) / len(outs)
+    sat, steps, loops = 0, 0, []
+    for f in flights.values():
+        for i, t in enumerate(f.trace.t):
+            if t >= f.hold_s:
+                steps += 1
+                sat += f.trace.saturated[axis][i]
+        loops += f.trace.loop_s
+    loops.sort()
+    ours = kind != BASELINE
+    m = design.margins if design is not None else None
+    return {
+        "ms": _r(m.ms) if m else None,
+        "gain_margin_db": _r(m.gain_margin_db) if m else None,
+        "phase_margin_deg": _r(m.phase_margin_deg) if m else None,
+        "iae_before_disturbance": _r(window_iae(first, axis, first.hold_s)),
+        "iae": {name: _r(window_iae(f, axis, f.disturbed_s)) for name, f in flights.items()},
+        "iae_before_each": {name: _r(window_iae(f, axis, f.hold_s)) for name, f in flights.items()},
+        "effort_std": _r(math.sqrt(sum((u - mean) ** 2 for u in outs) / len(outs))) if ours else None,
+        "saturated_pct": _r(100.0 * sat / steps) if ours else None,
+        "loop_us": _r(loops[len(loops) // 2] * 1e6) if ours and loops else None,
+        "design": {"bandwidth_rad_s": _r(design.bandwidth), "shape": _r(design.shape),
+                   "noise_gain": _r(design.noise_gain)} if design is not None else None,
+    }
+
+
+def _r(v: float) -> float | None:
+    return round(float(v), 4) if math.isfinite(v) else None
+
+
+def verdicts(r: dict) -> list[str]:
+    """The targets, one line each: "ok" or "unmet" with the figures."""
+    lines = []
+    for axis in BENCH_AXES:
+        pid = r[axis]["pid"]
+        for name in DISTURBANCES[axis]:
+            before, after = pid["iae_before_each"][name], pid["iae"][name]
+            factor = after / before if before else math.inf
+            ok = factor >= TARGET_DISTURBANCE_FACTOR
+            lines.append(f"{axis} {name}: PID's IAE x{factor:.2f} under the disturbance (target >= "
+                         f"{TARGET_DISTURBANCE_FACTOR:g}: {'ok' if ok else 'unmet'})")
+            best = min(("ladrc", "nladrc"), key=lambda k: r[axis][k]["iae"][name])
+            red = 1.0 - r[axis][best]["iae"][name] / after if after else math.nan
+            ok = red >= TARGET_IAE_REDUCTION
+            lines.append(f"{axis} {name}: {best} IAE {abs(red) * 100:.0f} % {'below' if red >= 0 else 'ABOVE'} "
+                         f"the equal-robustness PID's ({r[axis][best]['iae'][name]:.4f} vs {after:.4f}; target >= "
+                         f"{TARGET_IAE_REDUCTION * 100:.0f} % below: {'ok' if ok else 'unmet'})")
+    worst = max(r[a][k]["loop_us"] for a in BENCH_AXES for k in KINDS)
+    lines.append(f"controller cost: worst median {worst:.1f} us per 4-axis step (target <= {TARGET_LOOP_US:.0f} us: "
+                 f"{'ok' if worst <= TARGET_LOOP_US else 'unmet'})")
+    return lines
+
+
+def write_bode(plan: dict, directory, h: float = 1.0 / CONTROL_HZ) -> list:
+    """One PNG per axis: the identified model's and the chirp-measured frequency response."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from companion.control.analysis import frequency_grid
+    from lab.bench.control_id import CHIRP_HI, CHIRP_LO, measured_response
+
+    paths = []
+    for axis, p in plan.items():
+        ident = p["ident"]
+        w = frequency_grid(h, lo=CHIRP_LO * 0.5)
+        w = w[w <= CHIRP_HI * 1.5]
+        model = ident.model.response(w, h)
+        wm, meas = measured_response(ident)
+        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+        a1.semilogx(w, 20 * np.log10(np.abs(model)), label="identified model")
+        a1.semilogx(wm, 20 * np.log10(np.abs(meas)), "o", ms=3, label="chirp-measured")
+        a1.set_ylabel("gain (dB, per unit effort)")
+        a1.legend()
+        a2.semilogx(w, np.degrees(np.unwrap(np.angle(model))), label="identified model")
+        a2.semilogx(wm, np.degrees(np.unwrap(np.angle(meas))), "o", ms=3, label="chirp-measured")
+        a2.set_ylabel("phase (deg)")
+        a2.set_xlabel("rad/s")
+        m = ident.model
+        fig.suptitle(f"{axis}: k={m.k:.3g} a={m.a:.3g} c={m.c:.3g} tau={m.tau:.3g} s delay={m.delay:.3g} s "
+                     f"(fit {ident.fit:.3f})", fontsize=9)
+        path = Path(directory) / f"control-bode-{axis}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("control", help="PID vs linear/nonlinear ADRC on depth and yaw in the emulator")
-    p.add_argument("--seed", type=int, default=0, help="emulator seed, the same for every controller (default 0)")
+    p = sub.add_parser("control", help="PID vs linear/nonlinear ADRC at equal robustness under disturbances, "
+                                       "beside ArduSub's own ALT_HOLD")
+    p.add_argument("--seed", type=int, default=0, help="emulator seed, the same for every flight (default 0)")
     p.add_argument("--vehicle", default="bluerov2-heavy")
-    p.add_argument("--current", type=non_negative_float, default=CURRENT_M_S,
-                   help=f"current step (m/s, default {CURRENT_M_S:g})")
-    p.add_argument("--deadband", type=non_negative_float, default=DEADBAND_EFFORT,
-                   help=f"horizontal thruster deadband inverse (effort, default {DEADBAND_EFFORT:g}; 0 = off)")
+    p.add_argument("--ms", type=positive_float, default=MS_TARGET,
+                   help=f"the peak sensitivity every controller is designed to (default {MS_TARGET:g})")
+    p.add_argument("--bode", type=Path, default=None, metavar="DIR", help="write a Bode plot per axis into DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(func=run)
 
@@ -289,36 +470,39 @@ def run(args: argparse.Namespace) -> int:
     from sitl.vehicle import preset
 
     preset(args.vehicle)  # an unknown preset: one-line error before anything runs
-    if args.deadband >= 1.0:
-        raise UsageError(f"--deadband is an effort below 1, got {args.deadband:g}")
-    r = measure(args.seed, args.vehicle, deadband=args.deadband, current_m_s=args.current)
+    vehicle_control(args.vehicle)
+    if args.ms <= 1.0:
+        raise UsageError(f"--ms is a peak sensitivity above 1, got {args.ms:g}")
+    if args.bode is not None and not args.bode.is_dir():
+        raise UsageError(f"--bode {args.bode}: not a directory")
+    r, plan = measure(args.seed, args.vehicle, ms=args.ms)
+    lines = verdicts(r)
+    if args.bode is not None:
+        for path in write_bode(plan, args.bode):
+            lines.append(f"bode plot: {path}")
     if args.json:
+        r["verdicts"] = lines
+        r["models"] = {a: vars(plan[a]["ident"].model) | {"fit": round(plan[a]["ident"].fit, 4)} for a in plan}
         print(json.dumps(r))
         return 0
     load = os.getloadavg()[0]
-    print(f"control bench ({args.vehicle}, seed {args.seed}, {CONTROL_HZ:g} Hz over MAVLink, MANUAL + "
-          f"RC_CHANNELS_OVERRIDE, deadband inverse {args.deadband:g}; 1-min load average {load:.1f} on "
-          f"{os.cpu_count()} CPUs)")
-    fmt = "  {:<12}{:>8}{:>11}{:>11}{:>10}{:>20}{:>13}{:>9}"
+    print(f"control bench ({args.vehicle}, seed {args.seed}, {CONTROL_HZ:g} Hz over MAVLink, MANUAL + RC overrides, "
+          f"cruise at forward effort {CRUISE_EFFORT:g}; every controller at Ms {args.ms:g} and the same noise gain; "
+          f"1-min load average {load:.1f} on {os.cpu_count()} CPUs)")
     for axis in BENCH_AXES:
+        m = plan[axis]["ident"].model
         unit = "m s" if axis == "depth" else "rad s"
-        step = f"{DEPTH_STEP_M:g} m" if axis == "depth" else f"{math.degrees(YAW_STEP_RAD):g} deg"
-        print(f"{axis}: step {step}, then a {args.current:g} m/s current step; IAE in {unit}")
-        print(fmt.format("", "rise_s", "overshoot%", "settling_s", "iae_step", "iae_before_current",
-                         "iae_current", "loop_us"))
-        for kind in KINDS + EXTRA_KINDS:
-            m = r[axis][kind]
-            cells = ["-" if m[k] is None else f"{m[k]:.3f}" for k in
-                     ("rise_s", "overshoot_pct", "settling_s", "iae_step", "iae_before_current", "iae_current_step")]
-            print(fmt.format(kind, *cells, f"{m['loop_us']:.1f}"))
-        pid = r[axis]["pid"]["iae_current_step"]
-        for kind in ("ladrc", "nladrc"):
-            red = 1.0 - r[axis][kind]["iae_current_step"] / pid if pid else math.nan
-            ok = "ok" if red >= TARGET_IAE_REDUCTION else "BELOW TARGET"
-            word = "lower" if red >= 0 else "HIGHER"
-            print(f"  {kind} vs pid under the current: IAE {abs(red) * 100:.0f} % {word} (target >= "
-                  f"{TARGET_IAE_REDUCTION * 100:.0f} %: {ok})")
-    worst = max(r[a][k]["loop_us"] for a in BENCH_AXES for k in KINDS)
-    print(f"  controller cost: worst median {worst:.1f} us per 4-axis step (target < {TARGET_LOOP_US:.0f} us: "
-          f"{'ok' if worst < TARGET_LOOP_US else 'ABOVE TARGET'})")
+        print(f"{axis}: identified k={m.k:.3g} a={m.a:.3g} tau={m.tau:.3g} s delay={m.delay:.3g} s "
+              f"(fit {plan[axis]['ident'].fit:.3f}); IAE in {unit} over {WINDOW_S:g} s")
+        names = DISTURBANCES[axis]
+        fmt = "  {:<8}{:>6}{:>8}{:>8}{:>10}" + "{:>11}" * len(names) + "{:>11}{:>8}{:>9}"
+        print(fmt.format("", "Ms", "GM dB", "PM deg", "iae_hold", *names, "effort_sd", "sat %", "loop_us"))
+        for kind in KINDS + (BASELINE,):
+            f = r[axis][kind]
+            cell = lambda v, p=3: "-" if v is None else f"{v:.{p}f}"  # noqa: E731
+            print(fmt.format(kind, cell(f["ms"], 2), cell(f["gain_margin_db"], 1), cell(f["phase_margin_deg"], 1),
+                             cell(f["iae_before_disturbance"], 4), *(cell(f["iae"][n], 4) for n in names),
+                             cell(f["effort_std"], 4), cell(f["saturated_pct"], 1), cell(f["loop_us"], 1)))
+    for line in lines:
+        print("  " + line)
     return 0
