@@ -55,6 +55,8 @@ EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
+#: With no autopilot heard yet, say what we wait for after this long, then this often (companion clock, s).
+WAIT_REPORT_S, WAIT_REPEAT_S = 5.0, 30.0
 #: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
 MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
@@ -243,6 +245,8 @@ class Companion:
         self._streams_sent_s: float | None = None
         self._hb_refused = False
         self._mode_probe_s = -math.inf
+        self._waiting_since_s: float | None = None
+        self._wait_report_s = math.inf
         self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
         self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
@@ -710,7 +714,23 @@ class Companion:
             self.log(f"autopilot process gone: {why}", level="error", gcs=True)
         return True
 
+    def _say_what_we_wait_for(self, now: float) -> None:
+        """While no autopilot heartbeat was ever heard: after WAIT_REPORT_S, and then every
+        WAIT_REPEAT_S, say what the companion waits for and what to check."""
+        if self.monitor.last_s is not None:
+            return
+        if self._waiting_since_s is None:
+            self._waiting_since_s = now
+            self._wait_report_s = now + WAIT_REPORT_S
+        if now < self._wait_report_s:
+            return
+        self._wait_report_s = now + WAIT_REPEAT_S
+        self.log(f"waiting for the autopilot: no HEARTBEAT on --master {self.cfg.master} for "
+                 f"{now - self._waiting_since_s:.0f} s; check that the autopilot (or companion-sitl) runs, that "
+                 "--master names its port or device, and that nothing else holds that port", level="warning")
+
     def tick(self, now: float) -> None:
+        self._say_what_we_wait_for(now)
         while not self._planner_lines.empty():
             text, level, gcs = self._planner_lines.get_nowait()
             self.log(text, level=level, gcs=gcs)

@@ -209,3 +209,32 @@ def test_bench_link_zero_window_is_a_usage_error():
 def test_bench_sitl_reports_the_emulators_error_in_one_line():
     _one_line_error(_cli("bench", "sitl", "--vehicle", "submarine", "--duration", "1"), "companion",
                     "emulator exited with 2", "--vehicle")
+
+
+@pytest.mark.parametrize("argv", [
+    ["-m", "companion", "run", "--no-log", "--master", "udpout:127.0.0.1:9", "--gcs-listen", "udpin:127.0.0.1:{port}"],
+    ["-m", "sitl", "--listen", "127.0.0.1:{port}"],
+])
+def test_a_port_in_use_is_one_line_naming_it_and_exit_2(argv):
+    """Held by a socket with SO_REUSEADDR (as pymavlink's udpin sets it): on Linux a second such
+    socket would silently share the port; ours set no SO_REUSEADDR, so the bind fails, said once."""
+    import socket
+    import subprocess
+    import sys
+
+    from sitl_harness import REPO
+
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    holder.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    holder.bind(("127.0.0.1", 0))
+    port = holder.getsockname()[1]
+    try:
+        done = subprocess.run([sys.executable, *(a.format(port=port) for a in argv)], cwd=REPO, capture_output=True,
+                              text=True, timeout=20)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"still running with port {port} taken")
+    finally:
+        holder.close()
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert f"127.0.0.1:{port}" in lines[0] and "in use" in lines[0]

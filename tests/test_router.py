@@ -337,3 +337,14 @@ def test_setup_signing_from_a_gcs_is_not_forwarded_without_a_policy():
         router.close()
         autopilot.close()
         station.close()
+
+
+def test_with_no_autopilot_the_companion_says_what_it_waits_for():
+    c, t, lines = _companion_thread(free_udp_port(), free_udp_port())
+    try:
+        assert wait_until(lambda: any("waiting for the autopilot" in line for line in lines), 8.0), lines
+        line = next(line for line in lines if "waiting for the autopilot" in line)
+        assert "--master udpout:127.0.0.1:" in line and "check that" in line
+    finally:
+        c.stop()
+        t.join(5)

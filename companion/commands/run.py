@@ -219,6 +219,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if recorder is not None:
             companion.attach_recorder(recorder)
+            print(f"companion: logging to {recorder.path}", file=sys.stderr, flush=True)
         # Ctrl-C stops the loop where it is safe, as SIGTERM does: an exception raised at any
         # bytecode could fall between sending a frame and logging it. A second Ctrl-C stops at once.
         interrupted: list[int] = []

@@ -126,6 +126,14 @@ def parse_endpoint(conn: str) -> Endpoint:
     raise LinkError(f"bad connection string {conn!r}: use {CONNECTION_FORMS} (e.g. /dev/ttyACM0:115200)")
 
 
+def port_in_use_message(what: str, addr: tuple, exc: OSError) -> str:
+    """One line for a failed bind of ``addr`` (host, port), naming the port."""
+    if exc.errno == errno.EADDRINUSE:
+        return (f"cannot listen on {addr[0]}:{addr[1]} ({what}): the port is in use by another program "
+                "(another companion or companion-sitl?); choose another port or stop that program")
+    return f"cannot listen on {addr[0]}:{addr[1]} ({what}): {exc.strerror or exc}"
+
+
 def open_connection(name: str, conn: str | Endpoint, **kwargs: Any):
     """Check ``conn`` (see :func:`parse_endpoint`) and open it with ``mavutil.mavlink_connection``.
 
@@ -438,8 +446,27 @@ class Link(BaseLink):
         self.peer_address: tuple | None = None  # udpout: the one address it talks to and hears
         if ep.kind == "udpout":
             self._connect_udpout()
+        elif ep.kind == "udpin":
+            self._bind_udpin()
         if not self._udp_server:
             self.add_fixed_peer(None)
+
+    def _bind_udpin(self) -> None:
+        """Listen on a socket of our own without SO_REUSEADDR: pymavlink sets it, and on Linux two
+        UDP sockets that both set it share the port (a second companion or emulator would take half
+        the datagrams). A port in use is then one error naming it."""
+        host, port = self.endpoint.address.rsplit(":", 1)
+        addr = (host.strip("[]"), int(port))
+        self.conn.port.close()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            sock.close()
+            raise LinkError(port_in_use_message(f"{self.name} link {self.endpoint}", addr, exc)) from None
+        sock.setblocking(False)
+        self.conn.port = sock
+        self.conn.fd = sock.fileno()
 
     def _connect_udpout(self) -> None:
         """Connect the ``udpout`` socket to its peer: the kernel then binds it to the local address
@@ -540,13 +567,14 @@ class DatagramLink(BaseLink):
     @classmethod
     def udp(cls, name: str, listen: tuple[str, int], **kwargs: Any) -> DatagramLink:
         """A UDP socket bound to ``listen``; raises :class:`LinkError` naming the address."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            sock.bind(listen)
+            sock.bind(listen)  # no SO_REUSEADDR: on Linux it lets two UDP sockets share the port
         except OSError as exc:
-            raise LinkError(f"cannot listen on {listen[0]}:{listen[1]}: {exc.strerror or exc}") from None
-        except (socket.gaierror, OverflowError, TypeError) as exc:
+            sock.close()
+            raise LinkError(port_in_use_message(name, listen, exc)) from None
+        except (OverflowError, TypeError) as exc:
+            sock.close()
             raise LinkError(f"cannot listen on {listen[0]}:{listen[1]}: {exc}") from None
         return cls(name, sock, **kwargs)
 
