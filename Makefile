@@ -6,7 +6,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 INSTALL := $(PYTHON) tools/install.py $(VENV)
 WARM_UP := $(BIN)/python -m lab.warm_up
-# Most tests wait on emulator processes and sockets: three workers keep two cores busy.
+# Most tests wait on emulator processes and sockets: three workers keep two cores busy. The suite
+# includes ruff and mypy (tests/test_static_checks.py).
 TEST_WORKERS ?= 3
 PYTEST_ARGS ?=
 # Our own sources and pytest's rewritten tests keep their bytecode even where the environment says not to.
@@ -28,7 +29,6 @@ demo: $(VENV)/.demo
 	$(BIN)/companion demo
 install: $(VENV)/.test
 test: $(VENV)/.test
-	$(BIN)/ruff check --quiet . && $(BIN)/mypy
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 bench: $(VENV)/.test

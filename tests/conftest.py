@@ -131,6 +131,7 @@ LONG_FIRST = {
     "test_link_cuts.py": {"test_an_autopilot_link_cut": 8, "test_a_gcs_link_cut": 5},
     "test_sitl_mavproxy.py": {"test_mavproxy_sets_mode": 5},
     "test_recording_run.py": {"": 4},
+    "test_static_checks.py": {"test_mypy": 12},
 }
 
 
