@@ -33,7 +33,7 @@ import time
 from concurrent.futures import Future
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 from companion.errors import CompanionError, LinkError
 from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
@@ -581,8 +581,9 @@ class Companion:
 
         return tuple(items_for_mission(self.routes.startup[1], self.mission))
 
-    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float) -> None:
-        self.recorder.record_control(axis, reference, measurement, eso, output)
+    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float,
+                        detail: Mapping[str, Any] | None = None) -> None:
+        self.recorder.record_control(axis, reference, measurement, eso, output, detail=detail)
 
     def _start(self, ex: Executor) -> None:
         self.executor = ex

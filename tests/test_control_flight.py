@@ -34,7 +34,7 @@ def fly(adrc: AdrcSettings, seed: int) -> tuple[bool, dict[str, list[tuple[float
     ls.origin = spec.origin
     rows: dict[str, list] = {"yaw": [], "roll": [], "depth": []}
 
-    def record(axis, reference, measurement, eso, output):
+    def record(axis, reference, measurement, eso, output, detail=None):
         if axis in EULER:
             true = float(ls.emu.sim.eta[EULER[axis]])
             measurement += (true - measurement + math.pi) % (2.0 * math.pi) - math.pi  # the same branch

@@ -58,7 +58,7 @@ def _fly(vehicle: str, mission: str = "missions/simple-20.toml"):
     ls.origin = spec.origin
     rows = []
 
-    def record(axis, *_):
+    def record(axis, *_, **detail):
         if axis == "yaw":
             vn, ve, _ = ls.emu.sim.velocity_ned
             rows.append((ex.speed_ref_m_s, math.hypot(vn, ve)))

@@ -22,7 +22,7 @@ def _flight(adrc: AdrcSettings = AdrcSettings(), mission: str = SIMPLE, **kw):
     controls: list = []
     ex = AdrcExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
                       settings=ExecutorSettings(mission_timeout_s=200.0), adrc=adrc,
-                      on_control=lambda *a: controls.append(a))
+                      on_control=lambda *a, **detail: controls.append(a))
     ls.start(ex)
     return ls, ex, route, controls
 

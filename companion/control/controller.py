@@ -24,7 +24,7 @@ class ControlSnapshot:
     differentiator; measurement; error = tracked_reference - measurement (wrapped for angles);
     output: the (saturated) effort sent; eso: observer states (z1, z2, z3) for ADRC, () for PID;
     disturbance: estimated total disturbance in measurement units / s^2 (0 for PID);
-    saturated: the output hit its limit.
+    saturated: the output hit its limit. raw_output: the effort before that limit (NaN: unknown).
     """
 
     reference: float
@@ -35,6 +35,7 @@ class ControlSnapshot:
     eso: tuple[float, ...] = ()
     disturbance: float = 0.0
     saturated: bool = False
+    raw_output: float = math.nan
 
 
 @runtime_checkable
@@ -99,7 +100,7 @@ def step_snapshot(reference: float, tracked: float, measurement: float, y: float
     err = tracked - y
     return ControlSnapshot(reference=reference, tracked_reference=wrap_pi(tracked) if angle else tracked,
                            measurement=measurement, error=wrap_pi(err) if angle else err, output=output, eso=eso,
-                           disturbance=disturbance, saturated=output != raw)
+                           disturbance=disturbance, saturated=output != raw, raw_output=raw)
 
 
 def check_dt(dt: float) -> None:

@@ -104,7 +104,8 @@ class AdrcExecutor(FlightExecutor):
     def __init__(self, *args, adrc: AdrcSettings = AdrcSettings(), on_control: Callable | None = None,
                  controllers: dict | None = None, **kw) -> None:
         """``controllers`` (axis -> object with update/reset/disturbance) replaces the defaults;
-        ``on_control(axis, reference, measurement, eso, output)`` is told every step (the log)."""
+        ``on_control(axis, reference, measurement, eso, output, detail=...)`` is told every step
+        (the log; ``detail``: :func:`control_detail`)."""
         super().__init__(*args, **kw)
         self.adrc = adrc
         self.on_control = on_control
@@ -219,8 +220,9 @@ class AdrcExecutor(FlightExecutor):
             u = clamp(float(c.update(refs[axis], meas, dt)), -1.0, 1.0)
             out[axis] = u
             if self.on_control is not None:
-                eso = tuple(getattr(c.snapshot(), "eso", ())) if hasattr(c, "snapshot") else ()
-                self.on_control(axis, refs[axis], meas, eso, u)
+                snap = c.snapshot() if hasattr(c, "snapshot") else None
+                eso = tuple(getattr(snap, "eso", ()))
+                self.on_control(axis, refs[axis], meas, eso, u, detail=control_detail(c, snap))
         # Horizontal: speed towards the LOS target, slowing into the goal, in body axes.
         speed = clamp(a.approach_gain_1_s * to_goal, a.min_speed_m_s, self.route.cruise_speed_m_s)
         if sp.done:
@@ -310,6 +312,20 @@ class AdrcExecutor(FlightExecutor):
             yield from self.set_mode("SURFACE")
             raise ExecutorError(f"{lost}: surfacing (SURFACE)")
         raise ExecutorError(f"{lost}: stopped overriding (the autopilot's failsafes decide)")
+
+
+def control_detail(controller, snap) -> dict:
+    """What explains a controller's step in the log: the shaped reference (``tracked_reference``),
+    the disturbance estimate (``disturbance``, axis units / s^2: the ESO's z3, 0 for a PID) and its
+    effort (``disturbance_effort`` = -z3 / b0: what the law spends against it), the effort before
+    (``raw_output``) and after (``output``) the controller's limit, ``saturated``, and the ``b0`` in
+    use (scheduled)."""
+    if snap is None:
+        return {}
+    b0 = getattr(controller, "b0", None)
+    return {"tracked_reference": snap.tracked_reference, "disturbance": snap.disturbance,
+            "disturbance_effort": -snap.disturbance / b0 if b0 else 0.0, "raw_output": snap.raw_output,
+            "saturated": bool(snap.saturated), "b0": b0 if b0 is not None else math.nan}
 
 
 # -- pilot-input messages (pure) ---------------------------------------------------------------------

@@ -59,8 +59,8 @@ class LogRecorder(Protocol):
         ...
 
     def record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float],
-                       output: float, t_ns: int | None = None) -> None:
-        """One controller step of ``axis``."""
+                       output: float, t_ns: int | None = None, *, detail: Mapping[str, Any] | None = None) -> None:
+        """One controller step of ``axis`` (``detail``: shaped reference, disturbance estimate, ...)."""
         ...
 
     def record_planner(self, *, result: Any = None, algorithm: str = "", grid: Any = None,

@@ -3,7 +3,8 @@
 :func:`collect_series` reads the log into plain arrays (time in seconds from the log start);
 :func:`plot_all` draws them. Plots: ``track.png`` (planned path, waypoints and obstacles vs the
 flown LOCAL_POSITION_NED track, east right / north up), ``depth.png``, ``attitude.png`` (with the
-controller and autopilot references), ``control_error.png``, ``battery.png`` (voltage, current,
+controller and autopilot references), ``control_error.png``, ``control.png`` (efforts before and
+after the limit, disturbance estimate, saturation), ``battery.png`` (voltage, current,
 power) and ``thrust.png`` (servo outputs and controller outputs).
 """
 
@@ -21,6 +22,11 @@ from companion.recording.reader import LogReader
 
 _TELEMETRY = ["LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "NAV_CONTROLLER_OUTPUT", "SYS_STATUS",
               "BATTERY_STATUS", "SERVO_OUTPUT_RAW", "SCALED_PRESSURE2", "SET_POSITION_TARGET_LOCAL_NED"]
+
+
+#: the /control/{axis} fields read (the ones a log lacks read NaN: logs from before they existed)
+_CONTROL_FIELDS = ("reference", "measurement", "error", "output", "tracked_reference", "disturbance_effort",
+                   "raw_output", "saturated")
 
 
 @dataclass
@@ -69,10 +75,9 @@ def collect_series(log: LogReader) -> Series:
     ctl: dict[str, dict[str, list[float]]] = {}
     for m in log.iter_messages(control_topics):
         d = m.json()
-        c = ctl.setdefault(m.topic[len("/control/"):], {"t": [], "reference": [], "measurement": [], "error": [],
-                                                        "output": []})
+        c = ctl.setdefault(m.topic[len("/control/"):], {"t": [], **{k: [] for k in _CONTROL_FIELDS}})
         c["t"].append((m.log_time_ns - t0) / 1e9)
-        for k in ("reference", "measurement", "error", "output"):
+        for k in _CONTROL_FIELDS:
             c[k].append(_num(d.get(k)))
     s.control = {axis: {k: np.asarray(v) for k, v in c.items()} for axis, c in ctl.items()}
     for m in log.iter_messages(["/planner/result"]):
@@ -175,6 +180,27 @@ def _track_figure(plt, s: Series):
     return fig
 
 
+def _control_efforts_figure(plt, s: Series, save) -> None:
+    """``control.png``: per axis, the effort before and after the controller's limit, the share
+    spent against the estimated disturbance (-z3 / b0) and the saturated steps."""
+    axes_ = sorted(s.control)
+    fig, axs = plt.subplots(len(axes_), 1, figsize=(9, 2.2 * len(axes_) + 0.6), sharex=True, squeeze=False)
+    for ax, axis in zip(axs[:, 0], axes_):
+        c = s.control[axis]
+        ax.plot(c["t"], c["raw_output"], lw=0.8, label="effort before limit")
+        ax.plot(c["t"], c["output"], lw=0.8, label="effort sent")
+        if np.any(np.isfinite(c["disturbance_effort"])):
+            ax.plot(c["t"], c["disturbance_effort"], lw=0.8, label="against the disturbance (-z3/b0)")
+        sat = np.nan_to_num(c["saturated"]) > 0.5
+        if sat.any():
+            ax.plot(c["t"][sat], c["output"][sat], "r.", ms=2, label="saturated")
+        ax.set_ylabel(f"{axis} effort")
+        ax.legend(fontsize=7, loc="upper right")
+    axs[-1, 0].set_xlabel("time (s)")
+    axs[0, 0].set_title("Controller efforts and disturbance estimates")
+    save(fig, "control.png")
+
+
 def plot_all(s: Series, out_dir: Path) -> list[Path]:
     """Write every plot the data allows into ``out_dir``; returns the files written."""
     import matplotlib
@@ -256,6 +282,7 @@ def plot_all(s: Series, out_dir: Path) -> list[Path]:
         ax.set_title("Controller error per axis")
         ax.legend(fontsize=8)
         save(fig, "control_error.png")
+        _control_efforts_figure(plt, s, save)
 
     sys_status = s.msgs.get("SYS_STATUS")
     batt = s.msgs.get("BATTERY_STATUS")

@@ -206,9 +206,9 @@ class ProcessRecorder:
         self._call("record_mission", rows, t_ns=t_ns, mission_type=mission_type)
 
     def record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float],
-                       output: float, t_ns: int | None = None) -> None:
+                       output: float, t_ns: int | None = None, *, detail: Mapping[str, Any] | None = None) -> None:
         self._call("record_control", axis, float(reference), float(measurement), [float(x) for x in eso],
-                   float(output), t_ns=t_ns)
+                   float(output), t_ns=t_ns, detail=dict(detail) if detail else None)
 
     def record_planner(self, *, result: Any = None, algorithm: str = "", grid: Any = None,
                        path_cells: Sequence[Sequence[int]] | None = None,

@@ -395,12 +395,14 @@ class Recorder:
                          schema=schemas.MISSION_SCHEMA)
 
     def record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float],
-                       output: float, t_ns: int | None = None) -> None:
+                       output: float, t_ns: int | None = None, *, detail: Mapping[str, Any] | None = None) -> None:
         """Log one controller step of ``axis`` (e.g. depth, yaw): reference, measurement, error
-        (reference - measurement), ESO estimates (z1, z2, z3 ...) and output on ``/control/{axis}``."""
+        (reference - measurement), ESO estimates (z1, z2, z3 ...) and output on ``/control/{axis}``,
+        plus ``detail`` (companion.executors.adrc.control_detail: shaped reference, disturbance
+        estimate, effort before the limit, saturated flag, b0)."""
         self.record_json(f"/control/{axis}", {
             "axis": axis, "reference": reference, "measurement": measurement,
-            "error": reference - measurement, "eso": list(eso), "output": output,
+            "error": reference - measurement, "eso": list(eso), "output": output, **(detail or {}),
         }, schema_name="companion.ControlState", t_ns=t_ns, schema=schemas.CONTROL_SCHEMA)
 
     def record_planner(self, *, result: Any = None, algorithm: str = "", grid: Any = None,

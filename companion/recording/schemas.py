@@ -290,7 +290,13 @@ CONTROL_SCHEMA = generic_schema("companion.ControlState", "one controller step o
     "axis": {"type": "string"}, "reference": _NUM, "measurement": _NUM,
     "error": {"type": "number", "description": "reference - measurement"},
     "eso": {"type": "array", "items": {"type": "number"}, "description": "ESO estimates z1, z2, z3, ..."},
-    "output": _NUM})
+    "output": _NUM,
+    "tracked_reference": {**_NUM, "description": "the shaped reference the law tracks"},
+    "disturbance": {**_NUM, "description": "disturbance estimate (ESO z3, axis units / s^2; 0 for a PID)"},
+    "disturbance_effort": {**_NUM, "description": "-z3 / b0: the effort spent against the disturbance"},
+    "raw_output": {**_NUM, "description": "effort before the output limit"},
+    "saturated": {"type": "boolean", "description": "the output was at its limit"},
+    "b0": {**_NUM, "description": "the input gain in use (scheduled)"}})
 _NED_POINT = {"type": "object", "properties": {"north_m": {"type": "number"}, "east_m": {"type": "number"},
                                                "down_m": {"type": "number"}}}
 PLANNER_SCHEMA = generic_schema("companion.PlannerResult", "a planner run", {
