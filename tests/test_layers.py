@@ -2,12 +2,13 @@
 
 Three packages. The vehicle package (``companion``) runs on the vehicle and never imports the
 emulator or the lab. The emulator (``sitl``) is a stand-in autopilot: it uses only the *shared
-layer* of the companion (``SHARED_LAYER``: the error root, mission and map files, the log format's
-Foxglove messages and JSON Schemas, the MAVLink transport with signing and its key/state files).
-It has its own frames and geodesy (``sitl.geodesy``), cross-checked here against the companion's.
-The lab (``lab``: the demo, the benchmarks, the campaign, the test tools, the emulator launcher)
-is the only package that knows both sides, and nothing imports it. Inside the companion, the pure core (planning, mavlink) imports nothing of ours but the
-error root.
+layer* of the companion (``SHARED_LAYER``: the error root, the command-line validators, the numba
+shim, mission and map files, the log format's Foxglove messages and JSON Schemas, the MAVLink
+transport with signing and its key/state files). It has its own frames and geodesy
+(``sitl.geodesy``), cross-checked here against the companion's. The lab (``lab``: the demo, the
+benchmarks, the campaign, the test tools, the emulator launcher) is the only package that knows
+both sides, and nothing imports it. Inside the companion, the pure core (planning, mavlink)
+imports nothing of ours but the error root. docs/design.md says the same for a reader.
 
 Inside the emulator's autopilot (``sitl.autopilot``), MAVLink is the interface layer's alone: the
 core (the Autopilot, its modes, mission commands, controllers) builds and decodes no messages and
@@ -32,7 +33,8 @@ REPO = Path(__file__).resolve().parents[1]
 #: may import of the companion: the error root, the file formats (mission and map files, the log
 #: format's Foxglove messages, JSON Schemas and file names) and the MAVLink transport (one link
 #: interface with parsing, counters, sequence numbers and signing; the signing key/state files).
-SHARED_LAYER = ("companion.errors", "companion.argtypes", "companion.planning.jit", "companion.mission.spec", "companion.mission.world", "companion.planning.grid",
+SHARED_LAYER = ("companion.errors", "companion.argtypes", "companion.planning.jit",
+                "companion.mission.spec", "companion.mission.world", "companion.planning.grid",
                 "companion.recording.foxglove", "companion.recording.schemas", "companion.recording.naming",
                 "companion.mavlink.link", "companion.mavlink.signing", "companion.mavlink.signing_args")
 SITL_MAY_USE = SHARED_LAYER

@@ -153,7 +153,7 @@ def test_installed_bench_runs_from_an_empty_folder(installed, tmp_path, bench):
 
 
 def test_installed_bench_missions_without_names_flies_every_shipped_mission(installed, tmp_path):
-    # Flying all of them (36 flights) is `pytest --slow`'s job (tests/test_missions.py); here: which
+    # Flying all of them (36 flights) is `pytest --slow`'s job (tests/test_planning_clearance.py); here: which
     # files a bare `bench missions` picks once installed, the same list the demo resolves names from.
     code = ("from lab.bench.missions import chosen_missions; from companion.mission.shipped import mission_names; "
             "from pathlib import Path; m = chosen_missions([]); print(sorted(Path(p).stem for p in m) == mission_names(), "
