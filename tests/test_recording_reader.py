@@ -191,3 +191,63 @@ def test_sigkilled_idle_recorder_has_flushed_its_last_frames(tmp_path):
     assert counters == list(range(len(counters))) and len(counters) > 50
     frames_sent_in_1s = counters[-1] + 1
     assert log.duration_s == pytest.approx(1.0, abs=0.3) and frames_sent_in_1s == len(counters)
+
+
+# -- crafted files: bounded reading -----------------------------------------------------------------
+def _zstd_bomb(path, *, megabytes: int = 100, lie: bool = False, truncate: bool = False) -> None:
+    """A valid MCAP whose one zstd chunk unpacks to ``megabytes`` MB of zeros (~100 kB on disk);
+    ``lie``: the chunk record and index claim 1000 bytes; ``truncate``: no footer (streamed path)."""
+    import io
+    import struct
+
+    from mcap.writer import CompressionType, Writer
+
+    buf = io.BytesIO()
+    w = Writer(buf, compression=CompressionType.ZSTD, chunk_size=1 << 31)
+    w.start("", "bomb")
+    cid = w.register_channel("/companion/link_counters", "json", w.register_schema("x", "jsonschema", b"{}"))
+    for i in range(megabytes):
+        w.add_message(cid, log_time=i, publish_time=i, data=b"\0" * (1 << 20))
+    w.finish()
+    data = buf.getvalue()
+    if lie:
+        from mcap.reader import SeekingReader
+
+        start = SeekingReader(io.BytesIO(data)).get_summary().chunk_indexes[0].chunk_start_offset
+        size = struct.unpack_from("<Q", data, start + 1 + 8 + 8 + 8)[0]  # the chunk's uncompressed size
+        data = data.replace(struct.pack("<Q", size), struct.pack("<Q", 1000))  # in the chunk and its index
+    if truncate:
+        data = data[: len(data) - 300]
+    path.write_bytes(data)
+
+
+@pytest.mark.parametrize("lie, truncate", [(False, False), (False, True), (True, False), (True, True)])
+def test_a_zstd_bomb_is_refused_without_unpacking_it(tmp_path, lie, truncate):
+    from companion.errors import LogFileError
+    from companion.recording.reader import LogReader
+
+    path = tmp_path / "bomb.mcap"
+    _zstd_bomb(path, lie=lie, truncate=truncate)
+    assert path.stat().st_size < 200_000
+    with pytest.raises(LogFileError, match="crafted"):
+        log = LogReader(path)
+        list(log.iter_messages())
+
+
+def test_log_info_on_a_crafted_file_is_one_line_with_bounded_memory(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "bomb.mcap"
+    # 1 GB of zeros in ~60 kB, made in a child: a child forked from a test holding 1 GB would count it
+    subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; sys.path.insert(0, 'tests'); "
+                    "from test_recording_reader import _zstd_bomb; "
+                    f"_zstd_bomb(Path({str(path)!r}), megabytes=1024, lie=True, truncate=True)"],
+                   check=True, timeout=120, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    child = subprocess.Popen([sys.executable, "-m", "companion", "log", "info", str(path)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    out, err = child.stdout.read(), child.stderr.read()
+    _, status, usage = os.wait4(child.pid, 0)  # this child's own peak memory
+    child.returncode = os.waitstatus_to_exitcode(status)
+    assert child.returncode == 2 and len(err.strip().splitlines()) == 1 and "crafted" in err, err
+    assert usage.ru_maxrss < 400 * 1024  # KiB: far below the 1 GB inside

@@ -30,6 +30,11 @@ from companion.errors import LogFileError
 from companion.recording.rawframe import frame_bytes
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Largest chunk (uncompressed bytes) and record the reader takes: the recorder writes 64 KiB
+#: chunks and ``log repair`` 1 MiB ones. A crafted 35 kB file whose zstd chunk unpacks to GBs is
+#: refused instead of read: zstd's own frame size is checked too (python-zstandard allocates what a
+#: frame header declares, whatever the chunk record says).
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
 RAW_PREFIX = "mavlink_raw/"
 MAVLINK_PREFIX = "mavlink/"
 
@@ -44,7 +49,11 @@ class LogMessage(NamedTuple):
     encoding: str
 
     def json(self) -> Any:
-        return json.loads(self.data)
+        """The payload as JSON; a payload that is not (a crafted or damaged log) is a LogFileError."""
+        try:
+            return json.loads(self.data)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise LogFileError(f"a {self.topic} record is not valid JSON ({exc})") from None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -80,11 +89,25 @@ class LogReader:
         except (McapError, OSError, ValueError, StopIteration, EOFError, Exception):  # noqa: BLE001
             self._summary = None
         if self.complete:
+            self._check_chunks()
             self._channels = dict(self._summary.channels)
             self._schemas = dict(self._summary.schemas)
             self._counts = dict(self._summary.statistics.channel_message_counts)
         else:
             self._scan()
+
+    def _check_chunks(self) -> None:
+        """Refuse (LogFileError) a complete file with a chunk the reader would not unpack within
+        :data:`MAX_CHUNK_BYTES`: by its index, and for zstd by its frame header as well."""
+        with open(self.path, "rb") as f:
+            for ci in self._summary.chunk_indexes:
+                _check_chunk_size(f"{self.path}: chunk at byte {ci.chunk_start_offset}", ci.compression,
+                                  ci.uncompressed_size)
+                if ci.compression != "zstd":
+                    continue
+                # records start after opcode, length, start/end times, sizes, crc and the compression string
+                f.seek(ci.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(ci.compression.encode()) + 8)
+                _check_zstd_frame(self.path, ci.chunk_start_offset, f.read(18), ci.uncompressed_size)
 
     def _records(self) -> Iterator[Message | Channel | Schema | Metadata]:
         """Records of a file without a valid footer, read linearly; message records come chunk by
@@ -93,15 +116,17 @@ class LogReader:
         try:
             with open(self.path, "rb") as f:
                 for record in StreamReader(f, emit_chunks=True, validate_crcs=True,
-                                           record_size_limit=1 << 30).records:
+                                           record_size_limit=MAX_CHUNK_BYTES).records:
                     if isinstance(record, Chunk):
-                        inner = breakup_chunk(record, validate_crc=True)
+                        inner = breakup_chunk(_decompressed(record, self.path), validate_crc=True)
                         messages = [r for r in inner if isinstance(r, Message)]
                         yield from (r for r in inner if not isinstance(r, Message))
                         messages.sort(key=lambda m: m.log_time)
                         yield from messages
                     elif isinstance(record, (Message, Channel, Schema, Metadata)):
                         yield record
+        except LogFileError:
+            raise
         except McapError as exc:
             if "EndOfFile" not in type(exc).__name__:
                 self.damage = str(exc) or type(exc).__name__
@@ -243,6 +268,51 @@ class LogReader:
             if direction is not None and d.get("_meta", {}).get("direction") != direction:
                 continue
             yield m.log_time_ns, m.topic.rsplit("/", 1)[-1], d
+
+
+def _check_chunk_size(where: str, compression: str, size: int) -> None:
+    """``where``: "FILE: chunk at byte N" or "FILE: a chunk"."""
+    if compression not in ("", "zstd", "lz4"):
+        raise LogFileError(f"{where} uses compression {compression!r} (not zstd, lz4 or none)")
+    if not 0 <= size <= MAX_CHUNK_BYTES:
+        raise LogFileError(f"{where} holds {size / 1e6:.0f} MB uncompressed, more than the reader's "
+                           f"{MAX_CHUNK_BYTES >> 20} MiB limit (a crafted or foreign file?)")
+
+
+def _check_zstd_frame(path: Path, offset: int, head: bytes, declared: int) -> None:
+    import zstandard
+
+    try:
+        size = zstandard.frame_content_size(head)
+    except zstandard.ZstdError:
+        raise LogFileError(f"{path}: chunk at byte {offset}: damaged zstd frame") from None
+    if size > declared:  # -1: the frame does not say; decompression is then bounded by ``declared``
+        raise LogFileError(f"{path}: chunk at byte {offset}: its zstd frame unpacks to {size / 1e6:.0f} MB, not the "
+                           f"{declared} bytes the chunk declares (a crafted file?)")
+
+
+def _decompressed(chunk: Chunk, path: Path) -> Chunk:
+    """``chunk`` with its records unpacked, at most its declared size (and :data:`MAX_CHUNK_BYTES`)."""
+    _check_chunk_size(f"{path}: a chunk", chunk.compression, chunk.uncompressed_size)
+    limit = chunk.uncompressed_size
+    if chunk.compression == "zstd":
+        import io
+
+        import zstandard
+
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+            data = r.read(limit + 1)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+    else:
+        return chunk
+    if len(data) > limit:
+        raise LogFileError(f"{path}: a chunk unpacks to more than the {limit} bytes it declares (a crafted file?)")
+    from dataclasses import replace
+
+    return replace(chunk, compression="", data=data)
 
 
 def _check_file(path: Path) -> None:
