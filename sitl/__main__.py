@@ -173,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         server.close()
+        emulator.save_params()  # the last PARAM_SETs (saving is delayed: sitl.emulator.PARAM_SAVE_DELAY_S)
         if sonar is not None:
             sonar.close()
     summary = emulator.summary()

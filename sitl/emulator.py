@@ -36,6 +36,8 @@ from sitl.world_unknown import UnknownWorld
 DEFAULT_HOME = GeoOrigin(lat_deg=33.810313, lon_deg=-118.393867, alt_m=0.0)
 DEFAULT_HEADING_DEG = 185.0
 FRAME_CONFIG = {"vectored": 1, "vectored_6dof": 2}
+#: Changed parameters are written to the --params file this long (vehicle time, s) after the first change.
+PARAM_SAVE_DELAY_S = 2.0
 
 
 class Device(Protocol):
@@ -174,6 +176,7 @@ class Emulator:
         self._moving_world = self.unknown is not None and self.unknown.moving
         self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
         self._battery_reading = BatteryReading()
+        self._params_dirty_since: float | None = None  # vehicle time of the first unsaved PARAM_SET
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
 
     @property
@@ -181,7 +184,16 @@ class Emulator:
         return self.sim.time_s
 
     def _param_saved(self, name: str, value: float) -> None:
-        write_param_file(self.config.params_file, self.params)
+        # Written PARAM_SAVE_DELAY_S of vehicle time after the first change (and at exit), not per
+        # PARAM_SET: a flood of them must not rewrite the file hundreds of times a second.
+        if self._params_dirty_since is None:
+            self._params_dirty_since = self.time_s
+
+    def save_params(self) -> None:
+        """Write changed parameters to the ``--params`` file now (nothing when none changed)."""
+        if self._params_dirty_since is not None:
+            self._params_dirty_since = None
+            write_param_file(self.config.params_file, self.params)
 
     def estimate(self) -> Estimate:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
@@ -227,6 +239,8 @@ class Emulator:
         """Advance one control period: due disturbance steps, autopilot on the current sensors,
         physics sub-steps with the PWMs held, then due telemetry. Returns messages to send."""
         sim = self.sim
+        if self._params_dirty_since is not None and sim.time_s - self._params_dirty_since >= PARAM_SAVE_DELAY_S:
+            self.save_params()
         pending = self._disturbance_steps
         while pending and pending[0].at_s <= sim.time_s + 1e-9:
             sim.apply(pending.pop(0).change)

@@ -138,6 +138,7 @@ class LocalVehicle:
     def stop(self):
         from lab.launch import EmulatorSummary
 
+        self.emu.save_params()  # as the program does at exit
         return EmulatorSummary.from_json(self.emu.summary())
 
 

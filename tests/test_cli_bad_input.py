@@ -238,3 +238,21 @@ def test_a_port_in_use_is_one_line_naming_it_and_exit_2(argv):
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1, done.stderr
     assert f"127.0.0.1:{port}" in lines[0] and "in use" in lines[0]
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda tmp: "/dev/zero", "larger than 64 MiB"),
+    (lambda tmp: _write(tmp / "big.txt", "\n".join(["0" * 3000] * 3000)), "cells is more than"),
+    (lambda tmp: _write(tmp / "big.map", "type octile\nheight 3000\nwidth 3000\nmap\n" + ("." * 3000 + "\n") * 3000),
+     "cells is more than"),
+])
+def test_huge_maps_are_one_line_errors(tmp_path, make, words):
+    if not os.path.exists("/dev/zero"):
+        pytest.skip("no /dev/zero")
+    proc = run_cli("plan", "--map", str(make(tmp_path)), "--start", "0,0", "--goal", "1,1")
+    assert proc.returncode == 2 and words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -295,3 +295,11 @@ def test_a_speed_under_wpnav_minimum_is_accepted_and_ignored_as_ardupilot_does()
                                                                 0, 0, 0, 0)))
     assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
     assert emu.ap.wp_speed_cm_s == before
+
+
+def test_rc_channels_report_the_override_the_vehicle_applies_not_the_raw_value():
+    emu = fresh_guided_emulator()
+    emu.handle(as_received(M.MAVLink_rc_channels_override_message(1, 1, 50000, 1, 1500, 1700, 65535, 65535, 65535,
+                                                                   65535)))
+    rc = emu.link.build(M.MAVLINK_MSG_ID_RC_CHANNELS, emu.time_s)
+    assert (rc.chan1_raw, rc.chan2_raw, rc.chan3_raw, rc.chan4_raw) == (1900, 1100, 1500, 1700)

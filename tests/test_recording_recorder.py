@@ -363,3 +363,33 @@ def test_a_value_outside_the_enum_is_stored_as_it_is(tmp_path):
     _, msgs = _read_all(rec.path)
     hb = next(json.loads(m.data) for _, c, m in msgs if c.topic == "mavlink/1/1/HEARTBEAT")
     assert hb["type"] == 200 and "type_enum" not in hb and hb["autopilot_enum"] == "MAV_AUTOPILOT_ARDUPILOTMEGA"
+
+
+@pytest.mark.parametrize("kind", ["in-process", "writer-process"])
+def test_a_log_at_its_size_limit_stops_taking_frames_and_says_so(tmp_path, kind):
+    """A flood must not fill the disk: past ``max_bytes`` frames are dropped, counted in the
+    metadata and said once in /log; the file stays a valid MCAP."""
+    from companion.recording.process import ProcessRecorder
+    from companion.recording.reader import open_log
+    from companion.recording.recorder import Recorder
+
+    from pymavlink.dialects.v20 import ardupilotmega as M
+
+    cls = Recorder if kind == "in-process" else ProcessRecorder
+    rec = cls(tmp_path, name="flood", max_bytes=200_000, flush_interval_s=0.01)
+    mav = M.MAVLink(None, 1, 1)
+    t0 = rec.now()
+    for i in range(20_000):
+        msg = M.MAVLink_attitude_message(i, 0.1 * (i % 7), 0.2, 0.3, 0.01 * i, 0.02, 0.03)
+        raw = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+        rec.record_frame("master", "in", raw, t_ns=t0 + i * 1_000_000)
+    rec.close()
+    assert rec.path.stat().st_size < 400_000
+    log = open_log(rec.path)
+    assert log.complete
+    limits = log.metadata()["companion_limits"]
+    frames = sum(c.count for t, c in log.channels().items() if t.startswith("mavlink_raw/"))
+    assert int(limits["frames_dropped"]) > 0 and frames + int(limits["frames_dropped"]) == 20_000
+    notes = [m.json()["message"] for m in log.iter_messages(["/log"])]
+    assert sum("size limit" in n for n in notes) == 1

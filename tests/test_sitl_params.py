@@ -115,12 +115,14 @@ def test_param_set_is_persisted_to_params_file(tmp_path):
 
     path = tmp_path / "sub.parm"
     path.write_text("WPNAV_SPEED 120\n")
-    gcs = LocalGcs(LocalVehicle("--params", str(path)), speedup=10)
+    vehicle = LocalVehicle("--params", str(path))
+    gcs = LocalGcs(vehicle, speedup=10)
     assert gcs.wait_heartbeat() is not None
     gcs.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
     assert gcs.recv("PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_SPEED").param_value == 120
     assert gcs.set_param("WPNAV_RADIUS", 80).param_value == 80
     gcs.close()
+    vehicle.stop()  # saved at exit at the latest (PARAM_SAVE_DELAY_S after the change while running)
     saved = read_param_file(path)
     assert saved["WPNAV_RADIUS"] == 80 and saved["WPNAV_SPEED"] == 120
 
@@ -150,3 +152,29 @@ def test_the_emulator_warns_of_unknown_params_and_loads_the_known_ones(tmp_path)
     proc = _emulator_with_params(path)
     assert f"companion-sitl: warning: {path}:2: ignored unknown param FS_GCS_ENABEL" in proc.errors
     assert proc.errors[0].startswith("companion-sitl: bluerov2-heavy listening on udp")  # startup line first
+
+
+def test_a_burst_of_param_sets_writes_the_params_file_once_after_the_delay(tmp_path):
+    """--params is not rewritten on every PARAM_SET: PARAM_SAVE_DELAY_S of vehicle time after
+    the first change, with the last values (and at exit, Emulator.save_params)."""
+    from companion.mavlink.link import new_parser
+    from sitl.emulator import PARAM_SAVE_DELAY_S, Emulator, EmulatorConfig
+
+    path = tmp_path / "sub.parm"
+    emu = Emulator(EmulatorConfig(seed=1, params_file=path))
+    gcs = M.MAVLink(None, 255, 190)
+    for i in range(200):
+        raw = bytes(M.MAVLink_param_set_message(1, 1, b"WPNAV_SPEED", 50.0 + i, M.MAV_PARAM_TYPE_REAL32).pack(gcs))
+        (msg,) = new_parser().parse_buffer(raw)
+        emu.handle(msg)
+    assert not path.exists()  # 200 PARAM_SETs, no write yet
+    while emu.time_s < PARAM_SAVE_DELAY_S - 0.1:
+        emu.step()
+    assert not path.exists()
+    while emu.time_s < PARAM_SAVE_DELAY_S + 0.1:
+        emu.step()
+    assert read_param_file(path)["WPNAV_SPEED"] == 249.0
+    mtime = path.stat().st_mtime_ns
+    for _ in range(100):
+        emu.step()
+    assert path.stat().st_mtime_ns == mtime  # nothing changed since: not written again

@@ -169,6 +169,18 @@ def inflate_cells(grid: GridMap, cells: int) -> GridMap:
                      origin=grid.origin, name=grid.name)
 
 
+#: The largest map the project reads (cells; 2048 x 2048): the planners hold several arrays per
+#: cell, and a bigger one (e.g. 3000 x 3000) ended in MemoryError. A file is read only up to
+#: MAX_MAP_BYTES (so --map /dev/zero is one error, not an endless read).
+MAX_MAP_CELLS = 2048 * 2048
+MAX_MAP_BYTES = 64 * 1024 * 1024
+
+
+def _too_big(source: str, rows: int, cols: int, *, at_least: bool = False) -> MapError:
+    return MapError(f"{source}: {'at least ' if at_least else ''}{rows} x {cols} cells is more than the {MAX_MAP_CELLS:,} cells a map may have "
+                    "(2048 x 2048); use coarser cells")
+
+
 def parse_text_grid(text: str, source: str = "map") -> np.ndarray:
     """Plain text grid: one row per line, ``0`` free, ``1`` obstacle (spaces/commas allowed)."""
     rows: list[list[bool]] = []
@@ -179,6 +191,8 @@ def parse_text_grid(text: str, source: str = "map") -> np.ndarray:
         bad = set(line) - {"0", "1"}
         if bad:
             raise MapError(f"{source}: line {lineno}: unexpected character {sorted(bad)[0]!r} (use 0 free, 1 obstacle)")
+        if (len(rows) + 1) * len(line) > MAX_MAP_CELLS:
+            raise _too_big(source, len(rows) + 1, len(line), at_least=True)
         rows.append([ch == "1" for ch in line])
     if not rows:
         raise MapError(f"{source}: no grid rows found")
@@ -224,6 +238,8 @@ def parse_movingai(text: str, source: str = "map") -> np.ndarray:
     for r, line in enumerate(body):  # before allocating: the header's size may be a typo
         if len(line) != width:
             raise MapError(f"{source}: map row {r} has {len(line)} characters, expected {width}")
+    if height * width > MAX_MAP_CELLS:
+        raise _too_big(source, height, width)
     grid = np.zeros((height, width), dtype=bool)
     for r, line in enumerate(body):
         for c, ch in enumerate(line):
@@ -238,11 +254,19 @@ def load_occupancy(path: str | Path) -> np.ndarray:
     """Read a map file (MovingAI ``.map`` by its header/extension, else the plain text grid)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as f:
+            data = f.read(MAX_MAP_BYTES + 1)
     except FileNotFoundError:
         raise MapError(f"map file {p} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"cannot read map file {p}: {exc}") from None
+    except OSError as exc:
+        raise MapError(f"cannot read map file {p}: {exc.strerror or exc}") from None
+    if len(data) > MAX_MAP_BYTES:
+        raise MapError(f"map file {p} is larger than {MAX_MAP_BYTES >> 20} MiB (a map may have at most "
+                       f"{MAX_MAP_CELLS:,} cells, 2048 x 2048)")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapError(f"cannot read map file {p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     if p.suffix == ".map" or text.lstrip().startswith("type "):
         return parse_movingai(text, str(p))
     return parse_text_grid(text, str(p))

@@ -39,7 +39,7 @@ import companion
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import LogFileError, RecordingError
-from companion.recording.recorder import Recorder
+from companion.recording.recorder import DEFAULT_MAX_LOG_BYTES, Recorder
 from companion.recording.naming import reserve_log_path
 
 _FRAME = struct.Struct("<BQHI")  # kind 1, log time ns, link/direction id, length; then the frame
@@ -60,12 +60,12 @@ class ProcessRecorder:
     def __init__(self, log_dir: str | Path = "logs", *, name: str = "", path: str | Path | None = None,
                  clock: Callable[[], int] = time.time_ns, chunk_size: int = 64 * 1024,
                  flush_interval_s: float = 0.5, compression: str = "zstd", ship_interval_s: float = 0.02,
-                 metadata: Mapping[str, str] | None = None) -> None:
+                 metadata: Mapping[str, str] | None = None, max_bytes: int | None = DEFAULT_MAX_LOG_BYTES) -> None:
         self._clock = clock
         self.start_ns = int(clock())
         self.path = Path(path) if path is not None else reserve_log_path(log_dir, name, self.start_ns)
         config = {"path": str(self.path), "name": name, "start_ns": self.start_ns, "chunk_size": chunk_size,
-                  "flush_interval_s": flush_interval_s, "compression": compression,
+                  "flush_interval_s": flush_interval_s, "compression": compression, "max_bytes": max_bytes,
                   "metadata": {str(k): str(v) for k, v in (metadata or {}).items()}}
         env = dict(os.environ)
         root = str(Path(companion.__file__).resolve().parents[1])
@@ -353,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     last_t = [int(config["start_ns"])]
     rec = Recorder(path=config["path"], name=config.get("name", ""), clock=lambda: last_t[0],
                    chunk_size=int(config["chunk_size"]), flush_interval_s=float(config["flush_interval_s"]),
-                   compression=config["compression"], background_flush=False, metadata=config.get("metadata"))
+                   compression=config["compression"], background_flush=False, metadata=config.get("metadata"),
+                   max_bytes=config.get("max_bytes", DEFAULT_MAX_LOG_BYTES))
     code = 0
     try:
         _serve(rec, config, sys.stdin.fileno(), last_t)

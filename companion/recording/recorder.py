@@ -76,6 +76,8 @@ Clock = Callable[[], int]
 
 RAW_ENCODING = rawframe.ENCODING
 """Message encoding of the raw channels (JSON, the frame base64 inside; see :mod:`.rawframe`)."""
+#: A log stops taking MAVLink frames at this size (bytes): a flood writes ~1.4 MB/s, ~5 GB an hour.
+DEFAULT_MAX_LOG_BYTES = 2 * 1024**3
 
 class Recorder:
     """Writes one MCAP log: MAVLink frames (raw + JSON), derived Foxglove views and companion state.
@@ -100,8 +102,12 @@ class Recorder:
     def __init__(self, log_dir: str | Path = "logs", *, name: str = "", path: str | Path | None = None,
                  clock: Clock = time.time_ns, chunk_size: int = 64 * 1024, flush_interval_s: float = 0.5,
                  compression: str = "zstd", background_flush: bool = True,
-                 metadata: Mapping[str, str] | None = None) -> None:
+                 metadata: Mapping[str, str] | None = None, max_bytes: int | None = DEFAULT_MAX_LOG_BYTES) -> None:
         self._clock = clock
+        self.max_bytes = max_bytes
+        self.frames_dropped = 0
+        """MAVLink frames not logged because the file reached ``max_bytes`` (said in the log)."""
+        self._capped = False
         self.start_ns = int(clock())
         comp = compression_type(compression)
         self.path = Path(path) if path is not None else None
@@ -177,6 +183,9 @@ class Recorder:
             if self._closed:
                 return
             self._closed = True
+            if self._capped:
+                self._writer.add_metadata("companion_limits", {"max_bytes": str(self.max_bytes),
+                                                               "frames_dropped": str(self.frames_dropped)})
             self._writer.finish()
             self._file.close()
 
@@ -196,6 +205,14 @@ class Recorder:
 
     def _flush_locked(self, t_ns: int) -> None:
         self._writer.flush()
+        if self.max_bytes is not None and not self._capped and self._file.tell() >= self.max_bytes:
+            # Frames stop here (a flood fills ~5 GB an hour); events, counters and the summary go on.
+            self._capped = True
+            self._write_json("/log", "foxglove.Log", foxglove.log_message(
+                t_ns, foxglove.LEVELS["warning"], f"log size limit of {self.max_bytes / 2**20:.0f} MiB reached: "
+                "MAVLink frames are no longer logged (their count is in the metadata 'companion_limits')",
+                "companion"), t_ns)
+            self._writer.flush()
         self._pending = 0
         self._last_flush_ns = t_ns
         self._last_flush_wall = time.monotonic()
@@ -277,6 +294,9 @@ class Recorder:
         raw = bytes(raw)
         with self._lock:
             if self._closed:
+                return
+            if self._capped:
+                self.frames_dropped += 1
                 return
             entry = self._raw_channels.get((link, direction))
             if entry is None:

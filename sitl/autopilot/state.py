@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 from sitl.autopilot.controllers import clamp
 
+#: The pilot PWM range the vehicle applies (us): (v - 1500) / 400 is clamped to +-1.
+PILOT_PWM_MIN, PILOT_PWM_MAX = 1100, 1900
+
 
 @dataclass(slots=True)
 class Estimate:
@@ -60,9 +63,11 @@ class PilotInput:
         self.channels[:8] = [1500] * 8
 
     def apply(self, channels: dict[int, int]) -> None:
-        """Set the given channels (0-based index -> us); the others keep their value."""
+        """Set the given channels (0-based index -> us), held to the 1100..1900 us the vehicle
+        applies (an override of 50000 acts as 1900; RC_CHANNELS reports what is applied); the
+        others keep their value."""
         for i, value in channels.items():
-            self.channels[i] = value
+            self.channels[i] = min(max(int(value), PILOT_PWM_MIN), PILOT_PWM_MAX)
 
     def _norm(self, ch: int) -> float:
         return clamp((self.channels[ch] - 1500) / 400.0, -1.0, 1.0)
