@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.mission.setpoints import LosGuidance, LosParams, point_at, project
+from companion.executors.guidance import LosGuidance, LosParams, point_at, project
 
 L = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
 

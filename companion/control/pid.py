@@ -199,9 +199,7 @@ class PID(StepBase):
         return self._snap
 
 
-#: axis -> pole-placement bandwidth (rad/s) of :meth:`PID.for_axis`, tuned in the emulator like the
-#: ADRCs' (yaw at 1.5 rad/s, the ADRCs' wc, hunts +-0.5 deg at rest through the thruster deadband;
-#: at 2 it settles in ~4 s with the same cruise figures).
+#: axis -> pole-placement bandwidth (rad/s) of :meth:`PID.for_axis` (docs/control.md: why).
 PID_BANDWIDTH: dict[str, float] = {"yaw": 2.0, "depth": 2.0, "roll": 2.0, "pitch": 2.0}
 
 # ArduSub 4.5 defaults (AC_AttitudeControl_Sub.h, AC_PosControl.cpp; ../shared/notes/physics-control.md

@@ -41,7 +41,7 @@ from companion.control.vehicles import VehicleControl, vehicle_control
 from companion.control.rc_override import effort_channels
 from companion.executors.base import ExecutorError, FlightExecutor, Route
 from companion.mavlink.link import mavlink
-from companion.mission.setpoints import LosGuidance, LosParams
+from companion.executors.guidance import LosGuidance, LosParams
 from companion.vehicle_state import MODES
 
 OVERRIDE_MESSAGES = ("rc", "manual_control")

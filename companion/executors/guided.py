@@ -1,6 +1,6 @@
 """GUIDED: GUIDED mode, arm, stream SET_POSITION_TARGET_LOCAL_NED look-ahead targets to the goal.
 
-Line-of-sight guidance (:class:`~companion.mission.setpoints.LosGuidance`) gives the target point
+Line-of-sight guidance (:class:`~companion.executors.guidance.LosGuidance`) gives the target point
 and heading each period (``setpoint_rate_hz`` of the injected clock). While the autopilot's
 heartbeat is lost no setpoint is sent; when it is back they resume, or the vehicle holds position
 (``on_link_loss``: resume, hold). Setpoints never get an ACK.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from companion.executors.base import FlightExecutor, Route, mission_to_local
 from companion.mavlink.link import mavlink
-from companion.mission.setpoints import LosGuidance, LosParams
+from companion.executors.guidance import LosGuidance, LosParams
 from companion.vehicle_state import MODES
 
 # Position-only + yaw SET_POSITION_TARGET type mask: ignore velocity, acceleration, yaw rate.

@@ -67,9 +67,7 @@ CRUISE_EFFORT = 0.4
 MS_TARGET = 1.6
 GCS_SYSID, GCS_COMPID = 255, 190
 # Deadband inverse on the horizontal thrusters (yaw, forward, lateral) for every controller alike:
-# the T200 deadband at the full 16.8 V pack is +-28 us = 0.07 effort. Without it every loop with
-# integral action hunts in yaw at rest (N_r = 0 in the preset); the vertical group is left alone
-# (its loops hold without it and the ramp's high local gain made roll chatter).
+# the T200 deadband at the full 16.8 V pack is +-28 us = 0.07 effort (docs/control.md: why only these).
 DEADBAND_EFFORT = 0.07
 DEADBAND_RAMP = 0.01
 TARGET_IAE_REDUCTION = 0.30
