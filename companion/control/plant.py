@@ -93,7 +93,8 @@ def plant_from_vehicle(vehicle: VehicleDescription, wrench: Callable[[Sequence[f
 
     ``wrench(efforts)`` returns the steady body wrench (X, Y, Z N; K, M, N N m) for the six ArduSub
     inputs (:data:`INPUTS` order, each -1..1): the mixer and thruster curves of the vehicle.
-    Inertia is the diagonal of the mass matrix (rigid body + added mass) for the axis's DOF.
+    Inertia is the diagonal of the mass matrix (rigid body + added mass) for the axis's DOF. An
+    axis the thrusters cannot drive (no force or moment) gets no plant.
     """
     m = vehicle.mass_matrix()
     plants = {}
@@ -103,6 +104,8 @@ def plant_from_vehicle(vehicle: VehicleDescription, wrench: Callable[[Sequence[f
         efforts = [0.0] * 6
         efforts[INPUTS.index(name)] = SECANT_EFFORT
         force = float(wrench(efforts)[dof])
+        if abs(force) < 1e-9:
+            continue  # no authority on this axis (the 6-thruster frame has no pitch): no plant
         # depth is positive down while throttle pushes up: the sign makes the force positive.
         per_effort = sign * force / SECANT_EFFORT
         plants[axis] = AxisPlant(axis=axis, inertia=float(m[dof][dof]), force_per_effort=per_effort)

@@ -48,8 +48,13 @@ class VehicleControl:
         i = self.inertia[axis]
         return AxisPlant(axis=axis, inertia=i, force_per_effort=self.b0[axis] * i)
 
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The axes the thrusters can drive (AXES order; the 6-thruster BlueROV2 has no pitch)."""
+        return tuple(a for a in AXES if a in self.b0)
+
     def plants(self) -> dict[str, AxisPlant]:
-        return {axis: self.plant(axis) for axis in AXES}
+        return {axis: self.plant(axis) for axis in self.axes}
 
     def yaw_b0(self, forward_effort: float) -> float:
         """Yaw b0 at forward effort ``forward_effort`` (either sign), linearly interpolated."""

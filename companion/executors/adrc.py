@@ -115,7 +115,7 @@ class AdrcExecutor(FlightExecutor):
             self.streams_hz[mid] = hz
         self.vehicle = vehicle_control(adrc.vehicle)
         self.controllers = controllers or {axis: make_controller(adrc.controller, axis, self.vehicle, adrc.b0_scale)
-                                           for axis in AXES}
+                                           for axis in self.vehicle.axes}
         # b0 follows the operating point where the input gain does (yaw: the forward effort)
         self._schedule_yaw = controllers is None
         self._speed_integral = 0.0

@@ -288,7 +288,7 @@ def fly(axis: str, kind: str, name: str, controllers: dict[str, Controller] | No
     """One flight: settle in cruise, hold window, disturbance ``name`` and its window. ``kind``
     ardusub: the flown defaults (PID) until 5 s before the hold window, then ALT_HOLD."""
     plants = vehicle_control(vehicle).plants()
-    ctl = controllers if controllers is not None else {a: make_controller("pid", a, plants[a]) for a in AXES}
+    ctl = controllers if controllers is not None else {a: make_controller("pid", a, plants[a]) for a in plants}
     loop = EmulatorLoop(ctl, seed=seed, vehicle=vehicle)
     loop.reset_controllers()
     heading = loop.measurements()["yaw"]
@@ -350,7 +350,7 @@ def measure(seed: int = 0, vehicle: str = "bluerov2-heavy", *, ms: float = MS_TA
                     ctl = None
                 else:
                     d = plan[axis]["designs"][kind]
-                    ctl = {a: make_controller(kind, a, plants[a]) for a in AXES}
+                    ctl = {a: make_controller(kind, a, plants[a]) for a in plants}
                     ctl[axis] = make_designed(kind, axis, model.k, d.bandwidth, d.shape)
                 flights[name] = fly(axis, kind, name, ctl, seed=seed, vehicle=vehicle)
             out[axis][kind] = figures(axis, kind, flights, plan[axis]["designs"].get(kind))
