@@ -12,6 +12,8 @@ incremented; give up after the retries. ArduPilot answers every command with exa
 
 from __future__ import annotations
 
+from typing import Any
+
 from dataclasses import dataclass
 
 from companion.errors import ParameterError
@@ -47,7 +49,7 @@ class CommandResult:
 
     @property
     def accepted(self) -> bool:
-        return self.result == mavlink.MAV_RESULT_ACCEPTED
+        return bool(self.result == mavlink.MAV_RESULT_ACCEPTED)
 
     @property
     def name(self) -> str:
@@ -60,7 +62,7 @@ class CommandResult:
 class PendingCommand:
     """One command in flight (``result`` is set when it is done)."""
 
-    def __init__(self, msg, *, timeout_s: float, retries: int, now: float) -> None:
+    def __init__(self, msg: Any, *, timeout_s: float, retries: int, now: float) -> None:
         self.msg = msg
         self.command = int(msg.command)
         self.timeout_s = timeout_s
@@ -87,7 +89,7 @@ class CommandClient:
         self.acks_unmatched = 0
 
     def send(self, command: int, *params: float, now: float, retries: int | None = None,
-             timeout_s: float | None = None) -> tuple[PendingCommand, list]:
+             timeout_s: float | None = None) -> tuple[PendingCommand, list[Any]]:
         """Start ``command`` with up to 7 params; returns (pending, messages to send).
 
         A second send of a command still pending replaces it (the older one ends without ACK).
@@ -104,7 +106,7 @@ class CommandClient:
         self._pending[command] = pending
         return pending, [msg]
 
-    def on_message(self, msg, now: float) -> list:
+    def on_message(self, msg: Any, now: float) -> list[Any]:
         """Match a COMMAND_ACK from the target to its pending command."""
         if msg.get_type() != "COMMAND_ACK" or msg.get_srcSystem() != self.target_system:
             return []
@@ -119,7 +121,7 @@ class CommandClient:
         pending.result = CommandResult(command=pending.command, result=int(msg.result), attempts=pending.attempts)
         return []
 
-    def on_tick(self, now: float) -> list:
+    def on_tick(self, now: float) -> list[Any]:
         """Resend timed-out commands (confirmation + 1); end those out of retries."""
         if not self._pending:
             return []

@@ -25,12 +25,12 @@ NON_VEHICLE_TYPES = frozenset({
 
 def is_autopilot_heartbeat(msg: mavlink.MAVLink_message) -> bool:
     """True for a HEARTBEAT sent by a flight controller (not a GCS, companion, gimbal ...)."""
-    return (msg.get_type() == "HEARTBEAT" and msg.type not in NON_VEHICLE_TYPES
-            and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
+    return bool(msg.get_type() == "HEARTBEAT" and msg.type not in NON_VEHICLE_TYPES
+                and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
 
 
 def is_gcs_heartbeat(msg: mavlink.MAVLink_message) -> bool:
-    return msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS
+    return bool(msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS)
 
 
 def check_own_sysid(own_sysid: int, gcs_sysids: set[int] | frozenset[int]) -> None:

@@ -12,6 +12,8 @@ at all, the list request is repeated. ``retries`` bounds the rounds without prog
 
 from __future__ import annotations
 
+from typing import Any
+
 from companion.mavlink.link import mavlink
 
 IDLE_S = 1.0
@@ -19,11 +21,11 @@ BATCH = 10
 RETRIES = 10
 
 
-def param_name(raw) -> str:
+def param_name(raw: bytes | str) -> str:
     """PARAM_VALUE.param_id (bytes or str, NUL-padded to 16) -> the name."""
     if isinstance(raw, bytes):
         raw = raw.decode("ascii", "replace")
-    return raw.split("\x00", 1)[0]
+    return str(raw).split("\x00", 1)[0]
 
 
 class ParamFetch:
@@ -45,11 +47,11 @@ class ParamFetch:
         self._stalls = 0
         self._have_at_ask = 0
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         self._heard_s = self._asked_s = now
         return [self._list()]
 
-    def _list(self):
+    def _list(self) -> Any:
         self.list_requests += 1
         return mavlink.MAVLink_param_request_list_message(self.ts, self.tc)
 
@@ -59,7 +61,7 @@ class ParamFetch:
             return []
         return [i for i in range(self.count) if i not in self.by_index]
 
-    def on_message(self, msg, now: float) -> list:
+    def on_message(self, msg: Any, now: float) -> list[Any]:
         if self.done or msg.get_type() != "PARAM_VALUE" or msg.get_srcSystem() != self.ts \
                 or msg.get_srcComponent() != self.tc:
             return []
@@ -74,7 +76,7 @@ class ParamFetch:
             self.done = True
         return []
 
-    def on_tick(self, now: float) -> list:
+    def on_tick(self, now: float) -> list[Any]:
         if self.done or now - max(self._heard_s, self._asked_s) < self.idle_s:
             return []
         have = len(self.by_index)

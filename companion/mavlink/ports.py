@@ -10,4 +10,5 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
     """A UDP port on ``host`` that nothing is bound to right now (for a child to listen on)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port

@@ -25,7 +25,7 @@ import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -299,7 +299,7 @@ def strip_signature(frame: bytes) -> bytes:
     return bytes(body) + struct.pack("<H", crc.crc)
 
 
-def redact_setup_signing(msg, frame: bytes) -> tuple[object, bytes]:
+def redact_setup_signing(msg: Any, frame: bytes) -> tuple[object, bytes]:
     """SETUP_SIGNING with its key replaced by 32 0xFF bytes (mavlink.io: never log the secret)."""
     red = mavlink.MAVLink_setup_signing_message(msg.target_system, msg.target_component, [0xFF] * 32,
                                                 msg.initial_timestamp)
@@ -310,7 +310,7 @@ def redact_setup_signing(msg, frame: bytes) -> tuple[object, bytes]:
     return red, raw
 
 
-def log_safe(msg, frame: bytes) -> tuple[object, bytes]:
+def log_safe(msg: Any, frame: bytes) -> tuple[object, bytes]:
     """What may be written to a log for one frame: no signing secrets, no signature blocks."""
     if msg.get_type() == "SETUP_SIGNING":
         return redact_setup_signing(msg, frame)

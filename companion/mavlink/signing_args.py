@@ -4,11 +4,12 @@ turns the values into a :class:`~companion.mavlink.signing.Signing`)."""
 
 from __future__ import annotations
 
+import argparse
 import os
 from pathlib import Path
 
 
-def add_signing_arguments(parser) -> None:
+def add_signing_arguments(parser: argparse.ArgumentParser) -> None:
     """``--signing-key FILE``, ``--signing-passphrase TEXT``, ``--signing-state FILE``, ``--signing-allow-unsigned``."""
     g = parser.add_argument_group("MAVLink 2 signing")
     g.add_argument("--signing-key", metavar="FILE",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from companion.errors import MissionFileError
 from companion.mavlink.link import mavlink
@@ -56,7 +56,7 @@ def from_wpl(text: str, source: str = "waypoint file") -> list[MissionItem]:
     version = lines[0].split()[-1]
     if version != "110":
         raise MissionFileError(f"{source}: QGC WPL version {version} is not supported (only 110)")
-    items = []
+    items: list[MissionItem] = []
     for n, line in enumerate(lines[1:], start=2):
         f = line.split("\t") if "\t" in line else line.split()
         if len(f) != 12:
@@ -78,11 +78,11 @@ def from_wpl(text: str, source: str = "waypoint file") -> list[MissionItem]:
     return items
 
 
-def _json_num(v: float):
+def _json_num(v: float) -> float | None:
     return None if isinstance(v, float) and math.isnan(v) else v
 
 
-def to_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 1.0) -> dict:
+def to_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 1.0) -> dict[str, Any]:
     """Mission items -> QGroundControl .plan dict (item 0 becomes plannedHomePosition)."""
     if not items:
         raise MissionFileError("cannot write a .plan without items")
@@ -120,7 +120,7 @@ def to_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 1.0) -> d
     }
 
 
-def _float(v, what: str, source: str) -> float:
+def _float(v: Any, what: str, source: str) -> float:
     if v is None:
         return math.nan
     if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -128,7 +128,7 @@ def _float(v, what: str, source: str) -> float:
     return float(v)
 
 
-def from_plan(data: dict, source: str = "plan file") -> list[MissionItem]:
+def from_plan(data: dict[str, Any], source: str = "plan file") -> list[MissionItem]:
     """QGroundControl .plan dict -> mission items (home first). Only SimpleItem is supported."""
     if not isinstance(data, dict) or data.get("fileType") != "Plan":
         raise MissionFileError(f"{source}: not a QGroundControl plan (fileType must be 'Plan')")
@@ -199,7 +199,7 @@ def _write(path: str | Path, text: str) -> None:
         raise MissionFileError(f"cannot write {p}: {exc.strerror or exc}") from None
 
 
-def export_mission(plan, *, mission: str | Path | None, waypoints_file: str | Path | None = None,
+def export_mission(plan: Any, *, mission: str | Path | None, waypoints_file: str | Path | None = None,
                    plan_file: str | Path | None = None) -> list[MissionItem]:
     """Write a planned ``WaypointPlan`` as QGC WPL 110 and/or .plan, with the mission's cruise
     speed and acceptance radius (``companion plan MISSION --export-waypoints F --export-plan F``)."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Iterable
+from typing import Any, Iterable
 
 from companion.errors import MissionFileError
 from companion.mavlink.link import mavlink
@@ -62,7 +62,7 @@ class MissionItem:
     def lon_deg(self) -> float:
         return self.y / 1e7
 
-    def to_message(self, target_system: int, target_component: int):
+    def to_message(self, target_system: int, target_component: int) -> Any:
         """MISSION_ITEM_INT addressed to the autopilot."""
         return mavlink.MAVLink_mission_item_int_message(
             target_system, target_component, self.seq, self.frame, self.command, self.current,
@@ -70,7 +70,7 @@ class MissionItem:
             self.z, self.mission_type)
 
     @classmethod
-    def from_message(cls, msg) -> "MissionItem":
+    def from_message(cls, msg: Any) -> "MissionItem":
         """From MISSION_ITEM_INT, or legacy MISSION_ITEM (float degrees -> degE7)."""
         if msg.get_type() == "MISSION_ITEM":
             x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
@@ -115,7 +115,7 @@ def item_mismatch(sent: MissionItem, got: MissionItem, *, tol: float = 1e-3, xy_
     return None
 
 
-def mission_items(waypoints: Iterable, *, cruise_speed_m_s: float, acceptance_radius_m: float,
+def mission_items(waypoints: Iterable[Any], *, cruise_speed_m_s: float, acceptance_radius_m: float,
                   home: tuple[float, float] | None = None) -> list[MissionItem]:
     """Waypoints (objects with ``lat``, ``lon``, ``depth_m``) -> mission items from seq 0.
 
@@ -148,7 +148,7 @@ def mission_items(waypoints: Iterable, *, cruise_speed_m_s: float, acceptance_ra
     return items
 
 
-def items_for_mission(plan, mission) -> list[MissionItem]:
+def items_for_mission(plan: Any, mission: Any) -> list[MissionItem]:
     """``WaypointPlan`` + ``MissionSpec`` -> mission items (cruise speed, acceptance radius)."""
     return mission_items(plan.waypoints, cruise_speed_m_s=mission.cruise_speed_m_s,
                          acceptance_radius_m=mission.acceptance_radius_m)

@@ -21,7 +21,7 @@ reliability``), which a vehicle on a lossy tether or radio cannot accept.
 from __future__ import annotations
 
 import time
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from companion.errors import MissionUploadError
 from companion.mavlink.link import mavlink
@@ -34,7 +34,7 @@ _ACK_NAMES = {k: v for k, v in ((e, mavlink.enums["MAV_MISSION_RESULT"][e].name)
 
 
 def ack_name(code: int) -> str:
-    return _ACK_NAMES.get(code, str(code))
+    return str(_ACK_NAMES.get(code, code))
 
 
 class _Transfer:
@@ -47,27 +47,35 @@ class _Transfer:
         self.retries = retries
         self.done = False
         self.error: str | None = None
-        self._last: list = []
+        self._last: list[Any] = []
         self._deadline = 0.0
         self._tries = 0
         self.resends = 0
 
-    def _from_target(self, msg) -> bool:
+    def start(self, now: float) -> list[Any]:
+        """The first messages to send (each transfer says which)."""
+        raise NotImplementedError
+
+    def on_message(self, msg: Any, now: float) -> list[Any]:
+        """The messages ``msg`` from the target calls for."""
+        raise NotImplementedError
+
+    def _from_target(self, msg: Any) -> bool:
         return msg.get_srcSystem() == self.ts and (self.tc == 0 or msg.get_srcComponent() == self.tc) \
             and int(getattr(msg, "mission_type", 0) or 0) == self.mission_type
 
-    def _send(self, msgs: list, now: float) -> list:
+    def _send(self, msgs: list[Any], now: float) -> list[Any]:
         self._last = msgs
         self._deadline = now + self.timeout_s
         self._tries = 0
         return msgs
 
-    def _fail(self, reason: str) -> list:
+    def _fail(self, reason: str) -> list[Any]:
         self.done = True
         self.error = reason
         return []
 
-    def on_tick(self, now: float) -> list:
+    def on_tick(self, now: float) -> list[Any]:
         if self.done or now < self._deadline:
             return []
         self._tries += 1
@@ -83,18 +91,18 @@ class _Transfer:
 class Upload(_Transfer):
     """Upload ``items`` (seq 0..n-1, seq 0 = home) to the autopilot."""
 
-    def __init__(self, items: Sequence[MissionItem], **kw) -> None:
+    def __init__(self, items: Sequence[MissionItem], **kw: Any) -> None:
         super().__init__(**kw)
         self.items = [it.with_seq(i) for i, it in enumerate(items)]
         self.sent_seqs: set[int] = set()
         self.rejected: int | None = None  # the MAV_MISSION_RESULT of a rejecting MISSION_ACK
         self.waiting_for = "MISSION_REQUEST for item 0"
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         return self._send([mavlink.MAVLink_mission_count_message(self.ts, self.tc, len(self.items),
                                                                  self.mission_type)], now)
 
-    def on_message(self, msg, now: float) -> list:
+    def on_message(self, msg: Any, now: float) -> list[Any]:
         if self.done or not self._from_target(msg):
             return []
         t = msg.get_type()
@@ -122,20 +130,20 @@ class Upload(_Transfer):
 class Download(_Transfer):
     """Download the autopilot's mission: ``items`` when ``done`` without ``error``."""
 
-    def __init__(self, **kw) -> None:
+    def __init__(self, **kw: Any) -> None:
         super().__init__(**kw)
         self.count: int | None = None
         self.items: list[MissionItem] = []
         self.waiting_for = "MISSION_COUNT"
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         return self._send([mavlink.MAVLink_mission_request_list_message(self.ts, self.tc, self.mission_type)], now)
 
-    def _request(self, seq: int, now: float) -> list:
+    def _request(self, seq: int, now: float) -> list[Any]:
         self.waiting_for = f"item {seq}"
         return self._send([mavlink.MAVLink_mission_request_int_message(self.ts, self.tc, seq, self.mission_type)], now)
 
-    def on_message(self, msg, now: float) -> list:
+    def on_message(self, msg: Any, now: float) -> list[Any]:
         if self.done or not self._from_target(msg):
             return []
         t = msg.get_type()
@@ -159,7 +167,7 @@ class Download(_Transfer):
             return self._fail(f"autopilot refused the mission download: {ack_name(msg.type)}")
         return []
 
-    def _finish(self, now: float) -> list:
+    def _finish(self, now: float) -> list[Any]:
         self.done = True
         return [mavlink.MAVLink_mission_ack_message(self.ts, self.tc, mavlink.MAV_MISSION_ACCEPTED, self.mission_type)]
 
@@ -181,8 +189,8 @@ def run_transfer(transfer: _Transfer, *, send: Callable[[object], None], recv: C
             send(m)
 
 
-def upload_mission(items: Sequence[MissionItem], *, send, recv, target_system: int, target_component: int,
-                   clock: Callable[[], float] = time.monotonic, **kw) -> Upload:
+def upload_mission(items: Sequence[MissionItem], *, send: Callable[[object], None], recv: Callable[[float], object | None], target_system: int, target_component: int,
+                   clock: Callable[[], float] = time.monotonic, **kw: Any) -> Upload:
     up = Upload(items, target_system=target_system, target_component=target_component, **kw)
     run_transfer(up, send=send, recv=recv, clock=clock)
     if up.error:
@@ -190,8 +198,8 @@ def upload_mission(items: Sequence[MissionItem], *, send, recv, target_system: i
     return up
 
 
-def download_mission(*, send, recv, target_system: int, target_component: int,
-                     clock: Callable[[], float] = time.monotonic, **kw) -> list[MissionItem]:
+def download_mission(*, send: Callable[[object], None], recv: Callable[[float], object | None], target_system: int, target_component: int,
+                     clock: Callable[[], float] = time.monotonic, **kw: Any) -> list[MissionItem]:
     down = Download(target_system=target_system, target_component=target_component, **kw)
     run_transfer(down, send=send, recv=recv, clock=clock)
     if down.error:
@@ -212,7 +220,7 @@ def verify_readback(sent: Sequence[MissionItem], got: Sequence[MissionItem]) -> 
             raise MissionUploadError(f"mission read-back differs: {why}")
 
 
-def upload_and_verify(items: Sequence[MissionItem], **kw) -> list[MissionItem]:
+def upload_and_verify(items: Sequence[MissionItem], **kw: Any) -> list[MissionItem]:
     """Upload, download again and compare; returns the read-back items."""
     upload_mission(items, **kw)
     got = download_mission(**kw)

@@ -11,13 +11,18 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
 
 from companion.errors import CompanionError, MissionFileError
 from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
 from companion.planning.grid import Cell, GridMap, load_occupancy, make_grid
 from companion.planning.registry import ALGORITHMS
 from companion.mission.world import WorldSpec, hidden_cells, parse_world
+
+if TYPE_CHECKING:
+    from companion.planning.clearance import GapReport, SafeGrid
 
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
@@ -69,7 +74,7 @@ class MissionSpec:
         """Planner inflation (m): vehicle radius + danger gap + safety margin (tracking allowance)."""
         return self.keep_clearance_m + self.safety_margin_m
 
-    def known_occupancy(self):
+    def known_occupancy(self) -> np.ndarray:
         """The obstacles the companion knows: the map file's, less the ``[world] unknown_share``
         hidden ones (bool ``[rows, cols]``, row 0 = north)."""
         occ = load_occupancy(self.map_path)
@@ -90,7 +95,7 @@ class MissionSpec:
         return make_grid(load_occupancy(self.map_path), cell_size_m=self.cell_size_m,
                          inflation_m=self.inflation_m, origin=self.origin, name=self.map_path.stem)
 
-    def safe_grid(self, start: Cell | None = None, goal: Cell | None = None):
+    def safe_grid(self, start: Cell | None = None, goal: Cell | None = None) -> SafeGrid:
         """The planner grid for start -> goal (default: the mission's) keeping :attr:`inflation_m`
         where the free space allows, else the narrowest corridor, never below the vehicle radius
         (:func:`companion.planning.clearance.safe_grid`)."""
@@ -102,7 +107,7 @@ class MissionSpec:
                          keep_m=self.keep_clearance_m,
                          origin=self.origin, name=self.map_path.stem)
 
-    def gap_report(self, grid: GridMap, waypoint_cells):
+    def gap_report(self, grid: GridMap, waypoint_cells: Sequence[Cell]) -> GapReport:
         """Hull gap of the waypoint polyline against this mission's danger gap."""
         from companion.planning.clearance import close_passes
 
@@ -110,10 +115,12 @@ class MissionSpec:
                             danger_clearance_m=self.danger_clearance_m)
 
     def start_ned(self) -> tuple[float, float]:
-        return cell_to_ned(self.start[0], self.start[1], self.rows, self.cell_size_m)
+        north, east = cell_to_ned(self.start[0], self.start[1], self.rows, self.cell_size_m)
+        return float(north), float(east)
 
     def goal_ned(self) -> tuple[float, float]:
-        return cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
+        north, east = cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
+        return float(north), float(east)
 
 
 #: The keys each table may hold (see README "Mission files"); a typo such as ``safety_margin = 0.5``
@@ -140,7 +147,7 @@ def _check_keys(table: Any, name: str, where: str) -> None:
                                f"(known: {', '.join(sorted(KNOWN_KEYS[name]))})")
 
 
-def _number(table: dict, key: str, where: str, *, default: float | None = None, positive: bool = False,
+def _number(table: dict[str, Any], key: str, where: str, *, default: float | None = None, positive: bool = False,
             minimum: float | None = None) -> float:
     if key not in table:
         if default is None:
@@ -185,7 +192,7 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     return cell
 
 
-def _table(data: dict, name: str, where: str) -> dict[str, Any]:
+def _table(data: dict[str, Any], name: str, where: str) -> dict[str, Any]:
     value = data.get(name, {})
     if not isinstance(value, dict):
         raise MissionFileError(f"{where}: [{name}] must be a table")

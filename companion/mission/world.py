@@ -115,7 +115,7 @@ class Seabed:
     grid_m: np.ndarray | None = None
     extent_ne_m: tuple[float, float] = (1.0, 1.0)
 
-    def depth_at(self, north_m, east_m):
+    def depth_at(self, north_m: Any, east_m: Any) -> Any:
         """Seabed depth (m) below each (north_m, east_m): floats or numpy arrays alike."""
         if self.grid_m is None:
             return self.depth_m + self.slope_north * np.asarray(north_m) + self.slope_east * np.asarray(east_m)
@@ -160,11 +160,11 @@ def hidden_cells(occupied: np.ndarray, share: float, seed: int) -> np.ndarray:
         if hidden >= target and hidden > 0:
             break
         out |= labels == k + 1
-        hidden += sizes[k]
+        hidden += int(sizes[k])
     return out
 
 
-def _float(table: dict, key: str, where: str, default: float | None = None, *, minimum: float | None = None,
+def _float(table: dict[str, Any], key: str, where: str, default: float | None = None, *, minimum: float | None = None,
            positive: bool = False) -> float:
     """The mission file's number check (:func:`companion.mission.spec._number`), imported here
     late: spec imports this module."""
@@ -173,7 +173,7 @@ def _float(table: dict, key: str, where: str, default: float | None = None, *, m
     return _number(table, key, where, default=default, positive=positive, minimum=minimum)
 
 
-def _check(table: Any, known: frozenset[str], where: str) -> dict:
+def _check(table: Any, known: frozenset[str], where: str) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise MissionFileError(f"{where} must be a table")
     unknown = sorted(set(table) - known)
