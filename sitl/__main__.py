@@ -23,7 +23,16 @@ from companion.mavlink.signing_args import add_signing_arguments
 def build_parser() -> argparse.ArgumentParser:
     from sitl.vehicle import PRESETS
 
+    from importlib.metadata import PackageNotFoundError, version
+
+    from sitl.autopilot.telemetry import FIRMWARE_NAME
+
+    try:
+        ours = version("uw-companion")  # the distribution's, as `companion --version` (the emulator ships in it)
+    except PackageNotFoundError:
+        ours = "(not installed)"
     p = OneLineParser(prog="companion-sitl", description="ArduSub-style vehicle emulator (MAVLink over UDP)")
+    p.add_argument("--version", action="version", version=f"companion-sitl {ours} (imitates {FIRMWARE_NAME})")
     p.add_argument("--listen", default="127.0.0.1:14551", help="UDP HOST:PORT to listen on (default 127.0.0.1:14551)")
     p.add_argument("--out", action="append", default=[], metavar="HOST:PORT", help="also stream to this peer (repeatable)")
     p.add_argument("--speedup", type=speedup, default=1.0, help="N times real time, or 'max' (default 1)")
@@ -184,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     summary["link"] = server.counters.as_dict()
     summary["rejected"] = {**emulator.link.rejected, "mission_items": emulator.link.missions.rejected_items}
     if emulator.recorder is not None:
+        if connected and emulator.recorder.path is not None:
+            summary["truth_log"] = str(emulator.recorder.path)
         emulator.recorder.close(summary)
         if not connected and emulator.recorder.path is not None:
             # Stopped while still waiting (the launcher's plan failed): the vehicle never ran, so

@@ -100,6 +100,18 @@ def test_plan_prints_every_file_it_wrote(tmp_path):
     assert plot.is_file() and wpl.is_file() and qgc.is_file()
 
 
+def test_plan_counts_the_items_each_exported_file_holds(tmp_path):
+    import json
+
+    wpl, qgc = tmp_path / "m.waypoints", tmp_path / "m.plan"
+    proc = _cli("plan", "simple-20", "--algorithm", "astar", "--export-waypoints", str(wpl), "--export-plan", str(qgc))
+    assert proc.returncode == 0, proc.stderr
+    said = {line.split(":")[0]: int(line.split("(")[1].split(",")[1].split()[0]) for line in proc.stdout.splitlines()
+            if line.startswith(("waypoints: ", "plan: "))}
+    assert said["waypoints"] == len(wpl.read_text().splitlines()) - 1  # less the "QGC WPL 110" line
+    assert said["plan"] == len(json.loads(qgc.read_text())["mission"]["items"])
+
+
 def test_plan_json_keeps_stdout_one_object_and_reports_files_on_stderr(tmp_path):
     plot = tmp_path / "p.png"
     proc = _cli("plan", "simple-20", "--algorithm", "astar", "--json", "--plot", str(plot))

@@ -104,10 +104,16 @@ def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_t
                    "dangerous passes", "min clearance"):
         assert figure in proc.stdout
     logs = sorted(p.name for p in (tmp_path / "rel-logs").iterdir())
-    assert any(n.endswith("-demo-scene-2.mcap") for n in logs), logs
-    assert any(n.endswith("-sitl-truth.mcap") for n in logs), logs  # the emulator child ran in our folder
-    assert (tmp_path / "rel-out" / "demo-scene-2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "plot: rel-out/demo-scene-2.png" in proc.stdout
+    log = next(n for n in logs if n.endswith("-demo-scene-2.mcap"))
+    truth = next(n for n in logs if n.endswith("-sitl-truth.mcap"))  # the emulator child ran in our folder
+    # The summary names both logs and what to run next; the picture is named as the log, so a second
+    # demo does not overwrite the first one's.
+    assert f"log: rel-logs/{log}" in proc.stdout and f"ground truth: rel-logs/{truth}" in proc.stdout
+    assert f"companion log plot rel-logs/{log} --out out/plots --truth rel-logs/{truth}" in proc.stdout
+    assert "Foxglove" in proc.stdout and "127.0.0.1:14550" in proc.stdout
+    picture = f"rel-out/{log[:-len('.mcap')]}.png"
+    assert (tmp_path / picture).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"plot: {picture}" in proc.stdout
 
 
 def test_installed_bench_planning_finds_the_shipped_missions(installed, tmp_path):

@@ -128,3 +128,19 @@ def test_log_info_gives_vehicle_time_rates_when_the_vehicle_ran_faster(tmp_path,
     assert main(["log", "info", str(rec.path)]) == 0
     text = capsys.readouterr().out
     assert "(4.00x wall clock)" in text and "rate per wall-clock second of the log, rate per vehicle second" in text
+
+
+def test_a_log_cut_short_is_read_up_to_the_cut_info_says_where_with_exit_2_and_plot_warns(tmp_path, log_path,
+                                                                                          capsys):
+    data = log_path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    assert open_log(cut).cut_at is not None  # the cut falls inside a record, not between two
+    assert main(["log", "info", str(cut)]) == 2
+    out, err = capsys.readouterr()
+    assert "messages:" in out and "cut short at byte" in out  # what came before the cut is shown
+    assert len(err.splitlines()) == 1 and err.startswith(f"companion: error: {cut} is cut short at byte ")
+    assert "companion log repair" in err
+    assert main(["log", "plot", str(cut), "--out", str(tmp_path / "plots")]) == 0
+    err = capsys.readouterr().err
+    assert f"companion: warning: {cut} is cut short at byte" in err and "the plots end there" in err

@@ -60,18 +60,33 @@ def _info(args: argparse.Namespace) -> int:
     from companion.recording.reader import open_log
     from companion.recording.summary import format_summary, summarize
 
-    info = summarize(open_log(args.file))
+    log = open_log(args.file)
+    info = summarize(log)
     print(json.dumps(info, indent=2) if args.json else format_summary(info))
+    if log.damage:  # what came before is shown; the file itself is not whole
+        print(f"companion: error: {args.file} is {log.damage}: shown is what comes before; "
+              f"'companion log repair {args.file}' writes a whole copy of that part", file=sys.stderr)
+        return 2
     return 0
+
+
+def _warn_if_damaged(log, what: str) -> None:
+    """One warning line when ``log`` was cut short or damaged: what was written ends there."""
+    if log.damage:
+        print(f"companion: warning: {log.path} is {log.damage}: the {what} end there", file=sys.stderr)
 
 
 def _plot(args: argparse.Namespace) -> int:
     from companion.recording.reader import open_log
     from companion.recording.plots import collect_series, merge_truth, plot_all
 
-    series = collect_series(open_log(args.file))
+    log = open_log(args.file)
+    series = collect_series(log)
+    _warn_if_damaged(log, "plots")
     if args.truth:
-        series = merge_truth(series, collect_series(open_log(args.truth)))
+        truth = open_log(args.truth)
+        series = merge_truth(series, collect_series(truth))
+        _warn_if_damaged(truth, "ground-truth curves")
     written = plot_all(series, Path(args.out))
     for path in written:
         print(path)
@@ -87,6 +102,7 @@ def _export(args: argparse.Namespace) -> int:
     if not args.tlog and not args.csv:
         raise UsageError("log export: give --tlog OUT.tlog and/or --csv DIR")
     log = open_log(args.file)
+    _warn_if_damaged(log, "exported files")
     if args.tlog:
         n = export_tlog(log, args.tlog, link=args.link)
         print(f"{args.tlog}: {n} frames")

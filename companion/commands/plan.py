@@ -94,7 +94,9 @@ def _job(args: argparse.Namespace) -> PlanJob:
     if args.mission and args.map_file:
         raise UsageError("give either MISSION or --map FILE, not both")
     if args.mission:
-        if _looks_like_map(args.mission):
+        from companion.mission.shipped import looks_like_map
+
+        if looks_like_map(args.mission):
             raise UsageError(f"{args.mission} is a map, not a mission: use --map {args.mission} "
                              "--start ROW,COL --goal ROW,COL")
         if args.start or args.goal or args.inflate:
@@ -120,21 +122,6 @@ def _job(args: argparse.Namespace) -> PlanJob:
         grid = inflate_cells(grid, args.inflate)
     return PlanJob(grid=grid, start=start, goal=goal, depth_m=0.0, algorithm=args.algorithm or "apf-ac",
                    params={}, source=str(args.map_file))
-
-
-def _looks_like_map(text: str) -> bool:
-    """A MovingAI ``.map`` or plain-text ``.txt`` grid given where a mission TOML belongs."""
-    from companion.mission.shipped import resolve_mission
-
-    path = resolve_mission(text)
-    if path.suffix.lower() in (".map", ".txt"):
-        return True
-    try:
-        with open(path, encoding="utf-8") as f:
-            head = f.read(64)
-    except (OSError, UnicodeDecodeError):
-        return False  # load_mission reports the missing or unreadable file
-    return head.startswith("type octile")
 
 
 def _finite(x: float) -> float | None:
@@ -181,9 +168,10 @@ def run(args: argparse.Namespace) -> int:
         items = export_mission(wp, mission=args.mission, waypoints_file=args.export_waypoints,
                                plan_file=args.export_plan)
         if args.export_waypoints:
-            written.append(f"waypoints: {args.export_waypoints} (QGC WPL 110, {len(items)} items)")
+            written.append(f"waypoints: {args.export_waypoints} (QGC WPL 110, {len(items)} items, home first)")
         if args.export_plan:
-            written.append(f"plan: {args.export_plan} (QGroundControl .plan, {len(items)} items)")
+            written.append(f"plan: {args.export_plan} (QGroundControl .plan, {len(items) - 1} items "
+                           "plus plannedHomePosition)")  # item 0, home, is not repeated among its items
     if args.plot:
         _plot(grid, result, wp, job, args.plot)
         written.append(f"plot: {args.plot}")

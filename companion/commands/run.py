@@ -151,9 +151,22 @@ def load_config_file(path: str) -> dict[str, Any]:
             if not all(isinstance(v, str) for v in value):
                 raise MissionFileError(f"{p}: {raw_key} must be a connection string or a list of them")
         if key in ("mission", "log_dir", "signing_key", "signing_state"):
-            value = str((p.parent / value))
+            value = _beside_config(p, key, value)
         out[key] = value
     return out
+
+
+def _beside_config(config: Path, key: str, value: str) -> str:
+    """A path from the config file, relative to that file; a mission not there may be a shipped
+    mission's name (``mission = "simple-20"``), as on the command line."""
+    beside = config.parent / value
+    if key == "mission" and not beside.exists():
+        from companion.mission.shipped import resolve_mission
+
+        shipped = resolve_mission(value)
+        if shipped != Path(value):
+            return str(shipped)
+    return str(beside)
 
 
 def build_config(args: argparse.Namespace):

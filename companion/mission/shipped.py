@@ -60,3 +60,16 @@ def resolve_map(text: str | Path) -> Path:
         if candidate.is_file():
             return candidate
     return path
+
+
+def looks_like_map(text: str | Path) -> bool:
+    """A MovingAI ``.map`` or plain-text ``.txt`` grid given where a mission TOML belongs."""
+    path = resolve_mission(text)
+    if path.suffix.lower() in MAP_SUFFIXES:
+        return True
+    try:
+        with open(path, encoding="utf-8") as f:
+            head = f.read(64)
+    except (OSError, UnicodeDecodeError):
+        return False  # load_mission reports the missing or unreadable file
+    return head.startswith("type octile")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +66,8 @@ class LogReader:
         self.complete = False
         self.damage: str = ""
         """Why reading stopped early in an incomplete file ('' if it was only missing its footer)."""
+        self.cut_at: int | None = None
+        """Where a truncated file's last whole record ends (bytes), None if it ends between records."""
         self._summary = None
         self._range = (0, 0)
         self._channels: dict[int, Channel] = {}
@@ -90,10 +93,13 @@ class LogReader:
         """Records of a file without a valid footer, read linearly; message records come chunk by
         chunk, sorted by log time within each chunk. Stops at the end of the file, at the footer or
         at the first damaged record (setting :attr:`damage`)."""
+        read_to = 0  # end of the last whole record: where a cut-short file stops making sense
+        error = ""
         try:
             with open(self.path, "rb") as f:
                 for record in StreamReader(f, emit_chunks=True, validate_crcs=True,
                                            record_size_limit=1 << 30).records:
+                    read_to = f.tell()
                     if isinstance(record, Chunk):
                         inner = breakup_chunk(record, validate_crc=True)
                         messages = [r for r in inner if isinstance(r, Message)]
@@ -104,9 +110,18 @@ class LogReader:
                         yield record
         except McapError as exc:
             if "EndOfFile" not in type(exc).__name__:
-                self.damage = str(exc) or type(exc).__name__
-        except Exception as exc:  # noqa: BLE001 - zstd/lz4/struct errors on damaged bytes
-            self.damage = f"{type(exc).__name__}: {exc}"
+                error = str(exc) or type(exc).__name__
+        except struct.error:
+            pass  # a record's header cut short: the same as the end of the file within a record
+        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors on damaged bytes
+            error = f"{type(exc).__name__}: {exc}"
+        size = self.path.stat().st_size
+        if error:
+            self.damage = f"damaged at byte {read_to} of {size} ({error})"
+        elif 0 < read_to < size:
+            self.cut_at = read_to
+            self.damage = (f"cut short at byte {read_to} of {size} (the last {size - read_to} bytes are an "
+                           "incomplete record)")
 
     def _scan(self) -> None:
         """First pass over a file without footer: channels, schemas, counts and time range (the

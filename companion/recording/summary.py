@@ -133,7 +133,8 @@ class _Heartbeat:
 def format_summary(info: dict[str, Any]) -> str:
     """Human-readable text of :func:`summarize`'s dict."""
     lines = [f"file:      {info['file']} ({info['size_bytes']} bytes)"
-             + ("" if info["complete"] else "  [no footer: recovered" + (f", stopped at: {info['damage']}" if info["damage"] else "") + "]"),
+             + ("" if info["complete"] else f"  [no footer: {info['damage']}; read up to there]" if info["damage"]
+                else "  [no footer: recovered]"),
              f"start:     {info['start_utc']}", f"duration:  {info['duration_s']:.3f} s (wall clock)"
              + (f"; the vehicle was heard for {info['vehicle_time_s']:.3f} s of vehicle time "
                 f"({info['speedup']:.2f}x wall clock)" if info.get("speedup") else ""),

@@ -52,12 +52,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from companion.mavlink.ports import free_udp_port
+    from companion.mission.shipped import looks_like_map
     from companion.mission.spec import load_mission
     from lab.launch import EmulatorProcess
 
     if args.mission_arg and args.mission and args.mission_arg != args.mission:
         raise UsageError(f"two missions given: {args.mission_arg} and --mission {args.mission}")
-    mission = load_mission(args.mission_arg or args.mission or DEFAULT_MISSION)  # bad mission: exit 2 first
+    given = args.mission_arg or args.mission or DEFAULT_MISSION
+    if looks_like_map(given):
+        raise UsageError(f"{given} is a map, not a mission: the demo flies a mission file (a TOML naming the map, "
+                         f"start and goal: docs/configuration.md); to plan on the bare map: "
+                         f"companion plan --map {given} --start ROW,COL --goal ROW,COL")
+    mission = load_mission(given)  # bad mission: exit 2 first
     mission_file = str(mission.path.resolve())  # what the companion and the emulator child both load
     port = free_udp_port()
     # The emulator starts first, before our own heavy imports: its start-up (imports, and on a first
@@ -72,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         emulator.stop()
         raise
-    print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {speedup_text(args.speedup)}), mission {mission.name}, "
-          f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
+    print(f"demo: mission {mission.name}, {args.execute.upper()}, emulator at speed-up {speedup_text(args.speedup)}",
+          flush=True)
+    print(ports_line(port, args.gcs, listen), flush=True)
     # The companion's 20 s heartbeat wait starts when it runs: let a first start's kernel compile
     # (seconds on a busy machine) end before it; a dead emulator ends this wait at once.
     emulator.wait_started(timeout_s=120.0)
@@ -99,13 +106,49 @@ def run(args: argparse.Namespace) -> int:
         tail = "; ".join(emulator.errors[-3:])
         raise CompanionError(f"demo: the companion ended without a mission report{': ' + tail if tail else ''}")
     print(format_summary(report, summary, wall, recorder))
-    plot_path = Path(args.out) / f"demo-{mission.name}.png"
+    # Named as the log (start time, -2 ...), so a second demo keeps the first one's picture.
+    stem = Path(recorder.path).stem if recorder is not None and getattr(recorder, "path", None) else \
+        f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-demo-{mission.name}"
+    plot_path = Path(args.out) / f"{stem}.png"
     try:
         plot_demo(mission, report, plot_path, events=(summary or {}).get("events") or ())
         print(f"plot: {plot_path}")
     except OSError as exc:
         print(f"demo: cannot write the plot {plot_path}: {exc}", file=sys.stderr)
+    print(next_steps(recorder, summary))
     return 0 if report.success else 1
+
+
+def ports_line(emulator_port: int, gcs: str, listen: tuple[str, ...]) -> str:
+    """Which UDP ports the demo uses, and how a ground station reaches it."""
+    text = (f"demo: ports: emulator on udp 127.0.0.1:{emulator_port} (a free port, ours only); "
+            f"the companion sends to {gcs}" + (" (QGroundControl listens there)" if gcs.endswith(":14550") else ""))
+    if listen:
+        host_port = listen[0].split(":", 1)[1]
+        host, _, port_no = host_port.rpartition(":")
+        text += f" and listens on {listen[0]} (mavproxy.py --master=udpout:{host or '127.0.0.1'}:{port_no})"
+    return text
+
+
+def _shown(path: str | Path) -> str:
+    """``path`` relative to the current folder when it lies below it (as the user named the folder)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def next_steps(recorder, emu: EmulatorSummary | None) -> str:
+    """What to open next: the logs in Foxglove, their plots."""
+    log = getattr(recorder, "path", None) if recorder is not None else None
+    truth = (emu or {}).get("truth_log")
+    truth = _shown(truth) if truth else None
+    if log is None:
+        return "next: run without --no-log to get an MCAP log to open in Foxglove or plot"
+    lines = ["next: open the logs in Foxglove (File > Open local file) or plot them:",
+             f"  companion log plot {log} --out out/plots" + (f" --truth {truth}" if truth else ""),
+             f"  companion log info {log}"]
+    return "\n".join(lines)
 
 
 def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
@@ -152,7 +195,9 @@ def format_summary(report, emu: EmulatorSummary | None, wall_s: float, recorder=
            f"{_fmt(emu.get('collision_radius_m'), ' m')})" if 'min_clearance_m' in emu else ""),
     ]
     if recorder is not None and getattr(recorder, "path", None):
-        lines.append(f"log: {recorder.path}")
+        lines.append(f"log: {recorder.path} (the companion's: MAVLink, planner, control)")
+    if emu.get("truth_log"):
+        lines.append(f"ground truth: {_shown(emu['truth_log'])} (the emulator's: true pose, current, thrust, power)")
     if not emu:
         lines.append("(the emulator printed no JSON summary)")
     return "\n".join(lines)
