@@ -144,3 +144,26 @@ def test_a_log_cut_short_is_read_up_to_the_cut_info_says_where_with_exit_2_and_p
     assert main(["log", "plot", str(cut), "--out", str(tmp_path / "plots")]) == 0
     err = capsys.readouterr().err
     assert f"companion: warning: {cut} is cut short at byte" in err and "the plots end there" in err
+
+
+def test_control_error_keeps_metres_and_angles_on_panels_of_their_own(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from companion.recording.plots import collect_series, control_error_figure
+
+    t = [1_700_000_000_000_000_000]
+    with Recorder(tmp_path, clock=lambda: t[0], background_flush=False) as rec:
+        for i in range(50):
+            t[0] += 20_000_000
+            rec.record_control("depth", 2.0, 2.0 - 0.01 * i, [0.0, 0.0, 0.0], 0.1)  # metres
+            rec.record_control("yaw", 0.5, 0.5 - 0.002 * i, [0.0, 0.0, 0.0], 0.0)  # radians
+    fig = control_error_figure(plt, collect_series(open_log(rec.path)))
+    panels = {ax.get_ylabel(): ax for ax in fig.axes}
+    assert set(panels) == {"error (m)", "error (deg)"} and fig.axes[-1].get_xlabel() == "time (s)"
+    depth = panels["error (m)"].get_lines()[0].get_ydata()
+    yaw = panels["error (deg)"].get_lines()[0].get_ydata()
+    assert depth[-1] == pytest.approx(0.49) and yaw[-1] == pytest.approx(0.098 * 180 / 3.141592653589793)
+    plt.close(fig)

@@ -297,3 +297,34 @@ def test_replay_command_exits_at_the_end(tmp_path, listener):
     assert "sent 20 frames" in proc.stderr
     assert listener.wait_until(lambda: len(listener.frames) >= 20)
     assert [raw for _, raw, _ in listener.frames] == [raw for _, raw in frames]
+
+
+def test_replay_answers_a_mission_download_with_the_mission_the_vehicle_held_at_that_moment(tmp_path):
+    def item(seq: int, x: int):
+        return mavlink.MAVLink_mission_item_int_message(255, 190, seq, 3, 16, 0, 1, 0, 0.5, 0, 0.0, x, -1183938670,
+                                                        -2.0, 0)
+
+    first = [item(s, 338103130 + s) for s in range(2)]
+    second = [item(s, 338109999 + s) for s in range(3)]
+    path, frames = _vehicle_log(tmp_path, extra=[lambda rec: rec.record_mission(first, t_ns=T0 + 300_000_000),
+                                                 lambda rec: rec.record_mission(second, t_ns=T0 + 900_000_000)])
+    plan = plan_replay(open_log(path), ReplayOptions(speed=2.0))
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    request = mavlink.MAVLink(None).decode(bytearray(mavlink.MAVLink_mission_request_list_message(1, 1, 0).pack(gcs)))
+
+    def count_at(offset_s: float) -> int:
+        plan.responder.now_ns = plan.log_time_ns(offset_s)
+        return mavlink.MAVLink(None).decode(bytearray(plan.responder.handle(request)[0])).count
+
+    # Offsets are replay seconds at 2x: 0.25 s is 0.5 s into the log, 0.5 s is 1.0 s into it.
+    assert (count_at(0.0), count_at(0.25), count_at(0.5)) == (2, 2, 3)
+
+    class Sink:  # the transport only: what run_replay writes goes nowhere, no GCS asks
+        def write(self, raw: bytes) -> None:
+            pass
+
+        def recv(self, n: int) -> bytes:
+            return b""
+
+    run_replay(plan, Sink(), sleep=lambda s: None, clock=iter(range(10**6)).__next__)
+    assert plan.responder.now_ns == frames[-1][0]  # the replay moved the responder along the log

@@ -175,6 +175,29 @@ def _track_figure(plt, s: Series):
     return fig
 
 
+#: Controller axes whose state is an angle (radians in ``/control/{axis}``; plotted in degrees).
+ANGLE_AXES = ("roll", "pitch", "yaw")
+
+
+def control_error_figure(plt, s: Series):
+    """Reference minus measurement per controller axis: lengths (depth, metres) and angles
+    (degrees) on panels of their own, so no axis mixes units."""
+    groups = [("error (m)", [a for a in sorted(s.control) if a not in ANGLE_AXES], 1.0),
+              ("error (deg)", [a for a in ANGLE_AXES if a in s.control], float(np.degrees(1.0)))]
+    groups = [g for g in groups if g[1]]
+    fig, axes = plt.subplots(len(groups), 1, figsize=(9, 2.4 + 2.2 * len(groups)), sharex=True, squeeze=False)
+    for ax, (label, names, scale) in zip(axes[:, 0], groups):
+        for axis in names:
+            c = s.control[axis]
+            ax.plot(c["t"], c["error"] * scale, label=axis)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].set_title("Controller error per axis (reference - measurement)")
+    return fig
+
+
 def plot_all(s: Series, out_dir: Path) -> list[Path]:
     """Write every plot the data allows into ``out_dir``; returns the files written."""
     import matplotlib
@@ -247,15 +270,7 @@ def plot_all(s: Series, out_dir: Path) -> list[Path]:
         save(fig, "attitude.png")
 
     if s.control:
-        fig, ax = plt.subplots(figsize=(9, 4))
-        for axis, c in sorted(s.control.items()):
-            ax.plot(c["t"], c["error"], label=axis)
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("reference - measurement")
-        ax.set_title("Controller error per axis")
-        ax.legend(fontsize=8)
-        save(fig, "control_error.png")
+        save(control_error_figure(plt, s), "control_error.png")
 
     sys_status = s.msgs.get("SYS_STATUS")
     batt = s.msgs.get("BATTERY_STATUS")

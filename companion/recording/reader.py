@@ -376,29 +376,36 @@ def _mission_item(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def vehicle_mission(log: LogReader) -> list[dict[str, Any]]:
-    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1.
+    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1:
+    the last one :func:`vehicle_missions` finds ([] if none)."""
+    timeline = vehicle_missions(log)
+    return timeline[-1][1] if timeline else []
 
-    The last explicit ``/vehicle/mission`` record wins; else the latest complete set of
+
+def vehicle_missions(log: LogReader) -> list[tuple[int, list[dict[str, Any]]]]:
+    """Every mission the vehicle held during the log, as (log time ns it was known from, items).
+
+    The explicit ``/vehicle/mission`` records when there are any; else each complete set of
     MISSION_ITEM_INT frames seen in either direction (an upload or a download) after its
-    MISSION_COUNT.
+    MISSION_COUNT, timed at its last item (a MISSION_COUNT of 0 is an empty mission).
     """
-    explicit = None
-    for m in log.iter_messages(["/vehicle/mission"]):
-        explicit = m.json()
-    if explicit is not None:
-        return [_mission_item(item) for item in explicit.get("items", [])]
-    best: list[dict[str, Any]] = []
+    explicit = [(m.log_time_ns, [_mission_item(item) for item in m.json().get("items", [])])
+                for m in log.iter_messages(["/vehicle/mission"])]
+    if explicit:
+        return explicit
+    timeline: list[tuple[int, list[dict[str, Any]]]] = []
     count: int | None = None
     items: dict[int, dict[str, Any]] = {}
-    for _, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
+    for t, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
         if (d.get("mission_type") or 0) != 0:
             continue
         if name == "MISSION_COUNT":
             count, items = int(d["count"]), {}
             if count == 0:
-                best = []
+                timeline.append((t, []))
             continue
         items[int(d["seq"])] = _mission_item(d)
         if count is not None and len(items) == count and all(i in items for i in range(count)):
-            best = [items[i] for i in range(count)]
-    return best
+            timeline.append((t, [items[i] for i in range(count)]))
+            count = None  # a repeated item (a retry) does not make a second mission
+    return timeline

@@ -13,6 +13,7 @@ replayed: the responder answers the replay audience's own requests instead.
 
 from __future__ import annotations
 
+import bisect
 import math
 import select
 import threading
@@ -24,7 +25,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import LogFileError, ParameterError
-from companion.recording.reader import LogReader, vehicle_mission, vehicle_params
+from companion.recording.reader import LogReader, vehicle_mission, vehicle_missions, vehicle_params
 
 _MISSION_PROTOCOL_IDS = frozenset({
     mavlink.MAVLINK_MSG_ID_MISSION_COUNT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM, mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
@@ -107,13 +108,27 @@ class RequestResponder:
     messages in, frames out)."""
 
     def __init__(self, params: Mapping[str, tuple[float, int]], mission: Sequence[Mapping[str, Any]], *,
-                 sysid: int, compid: int) -> None:
+                 sysid: int, compid: int,
+                 missions: Sequence[tuple[int, Sequence[Mapping[str, Any]]]] = ()) -> None:
         self.params = dict(params)
         self.names = list(self.params)
-        self.mission = list(mission)
+        self._static = list(mission)
+        self._times = [t for t, _ in missions]
+        self._missions = [list(items) for _, items in missions]
+        self.now_ns: int | None = None
+        """Log time the replay has reached (ns): with ``missions``, the mission served is the one
+        the vehicle held then (before the first known one: that first one)."""
         self.sysid, self.compid = sysid, compid
         self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.answered = 0
+
+    @property
+    def mission(self) -> list[Mapping[str, Any]]:
+        if not self._missions:
+            return self._static
+        if self.now_ns is None:
+            return self._missions[-1]
+        return self._missions[max(0, bisect.bisect_right(self._times, self.now_ns) - 1)]
 
     def _pack(self, msg: Any) -> bytes:
         """Encode ``msg``, advancing the sequence number (pymavlink's ``pack`` alone does not)."""
@@ -183,6 +198,13 @@ class ReplayPlan:
     duration_s: float
     responder: RequestResponder
     link: str
+    first_ns: int | None = None
+    """Log time of the first frame (ns): offset 0."""
+    speed: float = 1.0
+
+    def log_time_ns(self, offset_s: float) -> int | None:
+        """The log time a send offset stands for."""
+        return None if self.first_ns is None else self.first_ns + int(offset_s * self.speed * 1e9)
 
 
 def plan_replay(log: LogReader, options: ReplayOptions, *, link: str | None = None) -> ReplayPlan:
@@ -205,9 +227,11 @@ def plan_replay(log: LogReader, options: ReplayOptions, *, link: str | None = No
         raise LogFileError(f"{log.path}: no frames between {options.start_s:g} s and {end} "
                            f"(the log lasts {(log.end_ns - log.start_ns) / 1e9:.1f} s)")
     sysid, compid = vehicle_ids(frames)
-    responder = RequestResponder(vehicle_params(log), vehicle_mission(log), sysid=sysid, compid=compid)
+    responder = RequestResponder(vehicle_params(log), vehicle_mission(log), sysid=sysid, compid=compid,
+                                 missions=vehicle_missions(log))
     sched = schedule(picked, options.speed)
-    return ReplayPlan(frames=sched, duration_s=sched[-1][0], responder=responder, link=link)
+    return ReplayPlan(frames=sched, duration_s=sched[-1][0], responder=responder, link=link,
+                      first_ns=picked[0][0], speed=options.speed)
 
 
 Progress = Callable[[int, int, float, int], None]
@@ -273,6 +297,7 @@ def run_replay(plan: ReplayPlan, conn: Any, *, loop: bool = False, clock: Callab
                 else:
                     sleep(remaining)  # Linux sleeps are precise to ~0.1 ms; no busy wait
                     break
+            plan.responder.now_ns = plan.log_time_ns(offset)  # requests are answered as of this moment
             conn.write(raw)
             sent += 1
             now = clock()
