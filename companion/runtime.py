@@ -33,7 +33,7 @@ import time
 from concurrent.futures import Future
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 from companion.errors import CompanionError, LinkError
 from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
@@ -55,9 +55,13 @@ EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
+#: With no autopilot heard yet, say what we wait for after this long, then this often (companion clock, s).
+WAIT_REPORT_S, WAIT_REPEAT_S = 5.0, 30.0
 #: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
 MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
+USER2_ABORT = "aborted by operator (USER_2)"
+OPERATOR_STOPS = frozenset({GCS_TOOK_CONTROL, USER2_ABORT})
 #: Record the link counters this often (companion clock, s): a killed companion's log still has them.
 COUNTERS_PERIOD_S = 1.0
 
@@ -105,6 +109,9 @@ class CompanionConfig:
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    # An operator's stop of the startup mission is kept here across restarts (None: not kept).
+    state_file: str | None = None
+    fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
     sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
@@ -238,12 +245,21 @@ class Companion:
         self._streams_sent_s: float | None = None
         self._hb_refused = False
         self._mode_probe_s = -math.inf
+        self._waiting_since_s: float | None = None
+        self._wait_report_s = math.inf
         self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
         self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
         self._params_logged = False
         self.setpoints_sent = 0
         self.overrides_sent = 0
+        self._startup_flight = False
+        self._stops = None
+        if self.mission is not None and config.state_file:
+            from companion.stopped import StopRecord, mission_fingerprint
+
+            self._stops = StopRecord(config.state_file)
+            self._fingerprint = mission_fingerprint(self.mission.path, self.mission.map_path)
         if self.routes is not None:
             # Plan before anything moves (and before a demo starts its emulator, whose vehicle would
             # drift meanwhile): a bad mission is bad input (exit 2), found at once.
@@ -476,7 +492,7 @@ class Companion:
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log("USER_2 abort: holding position" if running else "USER_2 abort: nothing running", gcs=True)
             if running:
-                self._send(self.executor.stop("aborted by operator (USER_2)", neutral=True))
+                self._send(self.executor.stop(USER2_ABORT, neutral=True))
                 self._finish_executor()
                 self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
         else:
@@ -550,6 +566,7 @@ class Companion:
 
             cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
             kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
+        self._startup_flight = goal is None
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -581,8 +598,9 @@ class Companion:
 
         return tuple(items_for_mission(self.routes.startup[1], self.mission))
 
-    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float) -> None:
-        self.recorder.record_control(axis, reference, measurement, eso, output)
+    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float,
+                        detail: Mapping[str, Any] | None = None) -> None:
+        self.recorder.record_control(axis, reference, measurement, eso, output, detail=detail)
 
     def _start(self, ex: Executor) -> None:
         self.executor = ex
@@ -612,18 +630,46 @@ class Companion:
                       track_ne=tuple(self.track))
         report = MissionReport(success=out.success, reason=out.reason, mode=ex.name,
                                result=out.result.result if out.result is not None else None, **kw)
+        if self._startup_flight and (out.reason == USER2_ABORT or ex.mode_taken):
+            self._record_operator_stop(out.reason)  # before the report: whoever waits for it sees both
         self.reports.append(report)
         if out.success:
             self.log(f"mission complete: goal reached ({ex.name})", gcs=True)
-        elif out.hold or out.reason in (GCS_TOOK_CONTROL, "aborted by operator (USER_2)", "shutting down"):
+        elif out.hold or out.reason in (*OPERATOR_STOPS, "shutting down"):
             self.log(f"mission stopped: {out.reason}", level="warning", gcs=True)
         else:
             self.log(f"mission failed: {out.reason}", level="error", gcs=True)
 
     # -- the loop --------------------------------------------------------------------------------
+    def _operator_stopped_before(self) -> bool:
+        """True (said on stderr, in the log and to the GCS) when an operator stopped this mission
+        before a restart; ``fly_again`` clears the record instead."""
+        if self._stops is None:
+            return False
+        if self.cfg.fly_again:
+            self._stops.clear()
+            return False
+        stop = self._stops.stopped(self._fingerprint)
+        if stop is None:
+            return False
+        why = (f"not flying {self.mission.name}: an operator stopped it at {stop.get('at')} ({stop.get('reason')}); "
+               "send USER_1 for a goal, or restart with --fly-again")
+        self.log(why, level="warning", gcs=True)
+        self.reports.append(MissionReport(success=False, reason=why, mode=self.cfg.execute))
+        return True
+
+    def _record_operator_stop(self, reason: str) -> None:
+        if self._stops is None:
+            return
+        try:
+            self._stops.record(self._fingerprint, str(self.mission.path), reason)
+        except OSError as exc:
+            self.log(f"cannot keep the operator's stop in {self._stops.path}: {exc.strerror or exc} "
+                     "(a restart would fly the mission again)", level="error", gcs=True)
+
     def run(self) -> int:
         """Route until stopped (or, with ``once``, until the first mission ends); returns the exit code."""
-        if self.mission is not None:
+        if self.mission is not None and not self._operator_stopped_before():
             self.start_executor(None)
         try:
             while not self._stopping:
@@ -669,7 +715,23 @@ class Companion:
             self.log(f"autopilot process gone: {why}", level="error", gcs=True)
         return True
 
+    def _say_what_we_wait_for(self, now: float) -> None:
+        """While no autopilot heartbeat was ever heard: after WAIT_REPORT_S, and then every
+        WAIT_REPEAT_S, say what the companion waits for and what to check."""
+        if self.monitor.last_s is not None:
+            return
+        if self._waiting_since_s is None:
+            self._waiting_since_s = now
+            self._wait_report_s = now + WAIT_REPORT_S
+        if now < self._wait_report_s:
+            return
+        self._wait_report_s = now + WAIT_REPEAT_S
+        self.log(f"waiting for the autopilot: no HEARTBEAT on --master {self.cfg.master} for "
+                 f"{now - self._waiting_since_s:.0f} s; check that the autopilot (or companion-sitl) runs, that "
+                 "--master names its port or device, and that nothing else holds that port", level="warning")
+
     def tick(self, now: float) -> None:
+        self._say_what_we_wait_for(now)
         while not self._planner_lines.empty():
             text, level, gcs = self._planner_lines.get_nowait()
             self.log(text, level=level, gcs=gcs)
