@@ -155,7 +155,7 @@ class RoutePlanner:
             result = plan(grid, start, goal, m.algorithm, params=dict(m.planner))
         if not result.success:
             raise PlanningError(f"{m.algorithm} found no path: {result.message or 'planner failed'}")
-        wp = make_waypoints(grid, result.path, depth_m=depth_m)
+        wp = m.with_depths(grid, make_waypoints(grid, result.path, depth_m=depth_m))  # seabed, low obstacles
         check_path(grid, result.path, start, goal, list(wp.cells))
         gap = m.gap_report(grid, wp.cells)
         result = with_gap_report(result, gap)

@@ -110,7 +110,8 @@ class Emulator:
                 danger = spec.danger_clearance_m
             # The true world: the map file's obstacles (those hidden from the companion too) and
             # the [world] ones its map lacks (sitl.world_unknown).
-            self.unknown = UnknownWorld(spec.world, half_height_m=0.5 * vehicle.height_m)
+            self.unknown = UnknownWorld(spec.world, half_height_m=0.5 * vehicle.height_m,
+                                        radius_m=vehicle.collision_radius_m)
             world = World(spec.true_grid(), unknown=self.unknown)
             seabed = spec.world.seabed
             if seabed.grid_m is None and seabed.slope_north == 0.0 and seabed.slope_east == 0.0:

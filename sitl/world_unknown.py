@@ -25,10 +25,12 @@ class UnknownWorld:
     """Unknown obstacles at ``time_s`` for a vehicle at ``depth_m`` (set by the emulator each
     control period; the vehicle's ``half_height_m`` decides whether it clears a low top)."""
 
-    def __init__(self, spec: WorldSpec, *, half_height_m: float = 0.13) -> None:
-        self.obstacles: tuple[UnknownObstacle, ...] = spec.unknown
+    def __init__(self, spec: WorldSpec, *, half_height_m: float = 0.13, radius_m: float = 0.37) -> None:
+        # The charted ones ([[world.known]]) too: the emulator's world has every obstacle.
+        self.obstacles: tuple[UnknownObstacle, ...] = spec.known + spec.unknown
         self.seabed: Seabed = spec.seabed
         self.half_height_m = float(half_height_m)
+        self.radius_m = float(radius_m)
         self.time_s = 0.0
         self.depth_m = 0.0
 
@@ -48,12 +50,12 @@ class UnknownWorld:
         return o.top_depth_m < depth_m + self.half_height_m
 
     def clearance_m(self, north_m: float, east_m: float) -> float:
-        """Metres from (north, east) to the nearest obstacle reaching the vehicle's depth (0
-        inside one, inf without any)."""
+        """Metres from (north, east) to the nearest obstacle (0 inside one, inf without any). For
+        an obstacle whose top is below the vehicle the hull's gap is 3-D (over it: the height
+        above its top): the value is then ``radius_m`` + that gap, so that clearance less the
+        hull radius (what the emulator counts with) is the 3-D gap, never a collision."""
         best = math.inf
         for o in self.obstacles:
-            if not self._reaches(o, self.depth_m):
-                continue
             cn, ce = o.centre_at(self.time_s)
             dn, de = north_m - cn, east_m - ce
             if o.shape == "cylinder":
@@ -63,6 +65,9 @@ class UnknownWorld:
                 u = dn * c + de * s
                 v = -dn * s + de * c
                 d = math.hypot(max(abs(u) - 0.5 * o.size_north_m, 0.0), max(abs(v) - 0.5 * o.size_east_m, 0.0))
+            if not self._reaches(o, self.depth_m):
+                above = o.top_depth_m - (self.depth_m + self.half_height_m)
+                d = self.radius_m + math.hypot(max(d - self.radius_m, 0.0), above)
             best = min(best, d)
         return best
 
@@ -130,27 +135,9 @@ def _ray_box(ou: float, ov: float, du: np.ndarray, dv: np.ndarray, hu: float, hv
 
 
 def rasterise(world: UnknownWorld, rows: int, cols: int, cell_size_m: float, *, samples: int = 4) -> np.ndarray:
-    """bool ``[rows, cols]`` (row 0 = north): cells that ``samples`` x ``samples`` points of theirs
-    find inside an obstacle reaching ``world.depth_m`` at ``world.time_s`` (the true world on the
-    planner's cells, for a reference plan that knows it)."""
-    f = (np.arange(samples) + 0.5) / samples
-    r, c = np.mgrid[0:rows, 0:cols]
-    north0 = (rows - 1 - r) * cell_size_m
-    east0 = c * cell_size_m
-    out = np.zeros((rows, cols), dtype=bool)
-    for o in world.obstacles:
-        if not world._reaches(o, world.depth_m):
-            continue
-        cn, ce = o.centre_at(world.time_s)
-        for a in f:
-            for b in f:
-                dn = north0 + a * cell_size_m - cn
-                de = east0 + b * cell_size_m - ce
-                if o.shape == "cylinder":
-                    inside = dn * dn + de * de <= o.radius_m ** 2
-                else:
-                    cy, sy = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
-                    inside = ((np.abs(dn * cy + de * sy) <= 0.5 * o.size_north_m)
-                              & (np.abs(-dn * sy + de * cy) <= 0.5 * o.size_east_m))
-                out |= inside
-    return out
+    """bool ``[rows, cols]`` (row 0 = north): the cells of the obstacles reaching ``world.depth_m``
+    at ``world.time_s`` (the true world on the planner's cells, for a reference plan that knows it)."""
+    from companion.mission.world import rasterise as cells_of
+
+    reaching = [o for o in world.obstacles if world._reaches(o, world.depth_m)]
+    return cells_of(reaching, rows, cols, cell_size_m, time_s=world.time_s, samples=samples)

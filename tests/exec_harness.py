@@ -124,3 +124,19 @@ def seeded_drop(rate: float, seed: int, types: tuple[str, ...]) -> Callable[[str
 
 def distance_ne(a, b) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def fly_guided_until_collision(mission_path: str, max_s: float = 120.0) -> Lockstep:
+    """Fly the mission's one-depth A* route in GUIDED (no sonar) until the emulator counts a
+    collision or ``max_s`` vehicle seconds: for worlds whose map lacks an obstacle."""
+    from companion.executors.base import ExecutorSettings
+    from companion.executors.guided import GuidedExecutor
+
+    route, spec = route_for(mission_path)
+    ls = Lockstep(mission_path)
+    ls.origin = spec.origin
+    ex = GuidedExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
+                        settings=ExecutorSettings(mission_timeout_s=max_s))
+    ls.start(ex)
+    ls.run(max_s, until=lambda: ls.emu.sim.collisions > 0)
+    return ls

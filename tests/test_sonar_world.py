@@ -6,12 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from exec_harness import Lockstep, route_for
+from exec_harness import fly_guided_until_collision, route_for
 from sitl_harness import REPO
 
 from companion.errors import MissionFileError
-from companion.executors.base import ExecutorSettings
-from companion.executors.guided import GuidedExecutor
 from companion.mission.spec import load_mission
 from companion.mission.world import hidden_cells
 from sitl.emulator import Emulator, EmulatorConfig
@@ -39,14 +37,7 @@ def test_the_straight_plan_on_the_companions_map_runs_into_an_unknown_obstacle(n
 
 
 def test_the_emulator_counts_a_collision_with_the_unmapped_wall():
-    route, spec = route_for(WALL)
-    ls = Lockstep(WALL)
-    ls.origin = spec.origin
-    ex = GuidedExecutor(ls.state, plan=lambda st: route, mission_origin=spec.origin, link_alive=ls.link_alive,
-                        settings=ExecutorSettings(mission_timeout_s=120.0))
-    ls.start(ex)
-    ls.run(90.0, until=lambda: ls.emu.sim.collisions > 0)
-    s = ls.emu.summary()
+    s = fly_guided_until_collision(WALL, 90.0).emu.summary()
     assert s["collisions"] >= 1
     hit = next(ev for ev in s["events"] if ev["kind"] == "collision")
     assert abs(hit["east_m"] - 20.0) < 1.0 and 10.0 - 0.5 < hit["north_m"] < 20.0 + 0.5  # at the wall
@@ -73,9 +64,11 @@ def test_the_emulator_sees_the_diver_where_it_is_at_the_time():
 def test_a_low_obstacle_counts_only_for_a_vehicle_below_its_top(tmp_path):
     m = _mission(tmp_path, '[[world.unknown]]\nshape = "cylinder"\nnorth_m = 5.0\neast_m = 5.0\nradius_m = 1.0\n'
                            'top_depth_m = 4.0\n')
-    world = UnknownWorld(load_mission(m).world, half_height_m=0.13)
+    world = UnknownWorld(load_mission(m).world, half_height_m=0.13, radius_m=0.37)
     world.depth_m = 2.0
-    assert math.isinf(world.clearance_m(5.0, 5.0))
+    # Over its top: the hull's gap is the height above it (1.87 m), never a collision.
+    assert world.clearance_m(5.0, 5.0) - 0.37 == pytest.approx(4.0 - 2.13)
+    assert world.clearance_m(5.0, 9.0) - 0.37 == pytest.approx(math.hypot(3.0 - 0.37, 1.87))
     world.depth_m = 4.0
     assert world.clearance_m(5.0, 5.0) == 0.0
 

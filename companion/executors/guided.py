@@ -44,9 +44,18 @@ class GuidedExecutor(FlightExecutor):
         self.setpoints_sent += 1
 
     def guidance_for(self, waypoints_ned, acceptance_radius_m: float) -> LosGuidance:
-        """Line-of-sight guidance along ``waypoints_ned`` ((north, east, depth) metres)."""
+        """Line-of-sight guidance along ``waypoints_ned`` ((north, east, depth) metres); the depth
+        of each point is kept for :meth:`depth_target`."""
+        self._point_depths = {(float(w[0]), float(w[1])): float(w[2]) for w in waypoints_ned}
         return LosGuidance([(w[0], w[1]) for w in waypoints_ned],
                            LosParams(lookahead_m=self.settings.lookahead_m, acceptance_radius_m=acceptance_radius_m))
+
+    def depth_target(self, guidance: LosGuidance, default_m: float) -> float:
+        """The depth (m) to hold on the current segment: its end point's (a planned climb over a
+        low obstacle, or to keep the altitude over a shoal, is flown on the way to it)."""
+        k = min(guidance.segment + 1, len(guidance.points) - 1)
+        n, e = guidance.points[k]
+        return self._point_depths.get((float(n), float(e)), default_m)
 
     def steer(self) -> tuple[float, float] | None:
         """Called every setpoint period before the target is computed: a subclass may swap
@@ -87,6 +96,7 @@ class GuidedExecutor(FlightExecutor):
                 continue
             guidance = self.guidance  # a subclass may have swapped the path (replanning)
             sp = guidance.update(st.north_m, st.east_m)
+            depth = self.depth_target(guidance, route.goal_ned[2])
             near_depth = st.depth_m is not None and abs(st.depth_m - depth) <= max(0.5, route.acceptance_radius_m)
             if sp.done and near_depth:
                 self._send_target(float(guidance.goal[0]), float(guidance.goal[1]), depth, sp.yaw_rad)

@@ -201,7 +201,7 @@ class Replanner:
 
         # The sonar places an echo within a cell of where it came from: echoes of mapped obstacles
         # land on or next to them, and are not news.
-        self._known_near = ndimage.binary_dilation(self.known, np.ones((3, 3), dtype=bool))
+        self._known_near = ndimage.binary_dilation(self.known | mission.charted_footprint(), np.ones((3, 3), dtype=bool))
         # Sensed cells the current path was planned with (and their neighbours): the plan knew
         # them and keeps what gap the free space allows (a corridor may pass closer than the
         # keep distance); only what the sonar finds after it can conflict with it.
@@ -272,7 +272,7 @@ class Replanner:
             result = plan(grid, here, goal, self.algorithm, params=dict(m.planner))
         if not result.success:
             raise PlanningError(f"{self.algorithm} found no new path: {result.message or 'planner failed'}")
-        wp = make_waypoints(grid, result.path, depth_m=depth_m)
+        wp = m.with_depths(grid, make_waypoints(grid, result.path, depth_m=depth_m))
         check_path(grid, result.path, here, goal, list(wp.cells))
         from scipy import ndimage
 
@@ -442,7 +442,7 @@ class ReplanningGuided(_Replanning, GuidedExecutor):
         if wp is not None:
             pts = [(w.north_m, w.east_m, w.depth_m) for w in wp.waypoints]
             # From where the vehicle is: the new path's first point is its own cell's centre.
-            pts[0] = (self.state.north_m, self.state.east_m, self._depth)
+            pts[0] = (self.state.north_m, self.state.east_m, pts[0][2])
             self._waypoints = tuple(pts)
             self.guidance = self.guidance_for(pts, self.guidance.params.acceptance_radius_m)
         return None

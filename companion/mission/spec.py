@@ -44,6 +44,11 @@ class MissionSpec:
     #: deepest the vehicle may be sent (m; ``[vehicle] max_depth_m``, default a BlueROV2's 100 m rating)
     max_depth_m: float = DEFAULT_MAX_DEPTH_M
     acceptance_radius_m: float = 0.5
+    min_altitude_m: float = 0.0
+    """``[vehicle] min_altitude_m``: the least height (m) above the charted seabed the plan keeps."""
+    pass_over: bool = False
+    """``[vehicle] pass_over``: the vehicle may pass over a charted low obstacle ([[world.known]])
+    instead of around it, climbing to keep the danger gap above it."""
     algorithm: str = "apf-ac"
     planner: dict[str, Any] = field(default_factory=dict)
     #: the ``[disturbances]`` table as written (current, tether, payload, centre of pressure and
@@ -75,7 +80,43 @@ class MissionSpec:
         occ = load_occupancy(self.map_path)
         if self.world.unknown_share > 0.0:
             occ = occ & ~hidden_cells(occ, self.world.unknown_share, self.world.unknown_seed)
+        if self.world.known and not self.pass_over:
+            from companion.mission.world import rasterise
+
+            # Charted obstacles the vehicle must go round (it may not pass over): walls on the map.
+            half = 0.13
+            tall = [o for o in self.world.known if o.top_depth_m < self.cruise_depth_m + half + self.danger_clearance_m]
+            occ = occ | rasterise(tall, self.rows, self.cols, self.cell_size_m)
+        if self.depth_limited:
+            from companion.mission.depth import allowed_depth, shoal_cells
+
+            occ = occ | shoal_cells(allowed_depth(self))
         return occ
+
+    @property
+    def depth_limited(self) -> bool:
+        """Whether depth limits may shape the plan (a minimum altitude, charted low obstacles)."""
+        return self.min_altitude_m > 0.0 or bool(self.world.known)
+
+    def charted_footprint(self):
+        """bool ``[rows, cols]``: the cells of the charted ``[[world.known]]`` obstacles, whatever
+        their height (the sonar's echoes of them are not news)."""
+        import numpy as np
+
+        from companion.mission.world import rasterise
+
+        if not self.world.known:
+            return np.zeros((self.rows, self.cols), dtype=bool)
+        return rasterise(self.world.known, self.rows, self.cols, self.cell_size_m)
+
+    def with_depths(self, grid: GridMap, plan):
+        """``plan`` (a WaypointPlan at the cruise depth) with the depths the seabed and the charted
+        low obstacles allow (:mod:`companion.mission.depth`); unchanged without depth limits."""
+        if not self.depth_limited:
+            return plan
+        from companion.mission.depth import allowed_depth, profile
+
+        return profile(grid, plan, allowed_depth(self), max(w.depth_m for w in plan.waypoints))
 
     def load_grid(self) -> GridMap:
         """The companion's map (:meth:`known_occupancy`) with obstacles inflated by
@@ -126,7 +167,8 @@ KNOWN_KEYS: dict[str, frozenset[str]] = {
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
-    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m"}),
+    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m", "min_altitude_m",
+                          "pass_over"}),
 }
 
 
@@ -183,6 +225,13 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols):
         raise MissionFileError(f"{where}: {what} {cell[0]},{cell[1]} is off the map ({rows} rows x {cols} columns)")
     return cell
+
+
+def _bool(table: dict, key: str, where: str) -> bool:
+    value = table.get(key, False)
+    if not isinstance(value, bool):
+        raise MissionFileError(f"{where}: '{key}' must be true or false, got {value!r}")
+    return value
 
 
 def _table(data: dict, name: str, where: str) -> dict[str, Any]:
@@ -266,6 +315,8 @@ def load_mission(path: str | Path) -> MissionSpec:
         danger_clearance_m=_number(vehicle, "danger_clearance_m", f"{where}: [vehicle]",
                                    default=DEFAULT_DANGER_CLEARANCE_M, minimum=0.0),
         acceptance_radius_m=_number(data, "acceptance_radius_m", where, default=0.5, positive=True),
+        min_altitude_m=_number(vehicle, "min_altitude_m", f"{where}: [vehicle]", default=0.0, minimum=0.0),
+        pass_over=_bool(vehicle, "pass_over", f"{where}: [vehicle]"),
         algorithm=algorithm,
         planner={k: v for k, v in planner.items() if k != "algorithm"},
         disturbances=disturbances,

@@ -37,7 +37,7 @@ from companion.errors import MissionFileError
 SHAPES = ("box", "cylinder")
 DEFAULT_SEABED_DEPTH_M = 50.0  # sitl.environment.EnvironmentParams' seabed
 
-WORLD_KEYS = frozenset({"unknown", "seabed", "unknown_share", "unknown_seed"})
+WORLD_KEYS = frozenset({"unknown", "known", "seabed", "unknown_share", "unknown_seed"})
 OBSTACLE_KEYS = frozenset({"name", "shape", "north_m", "east_m", "size_north_m", "size_east_m", "yaw_deg",
                            "radius_m", "top_depth_m", "path", "speed_m_s", "loop", "start_s"})
 SEABED_KEYS = frozenset({"depth_m", "slope_north", "slope_east", "grid"})
@@ -132,6 +132,9 @@ class WorldSpec:
     """What the emulator knows beyond the map file (see the module docstring)."""
 
     unknown: tuple[UnknownObstacle, ...] = ()
+    known: tuple[UnknownObstacle, ...] = ()
+    """Charted obstacles the map file does not draw, with their heights (``[[world.known]]``, fixed
+    only): both the companion and the emulator know them (a wreck the vehicle may pass over)."""
     seabed: Seabed = Seabed()
     unknown_share: float = 0.0
     unknown_seed: int = 0
@@ -182,8 +185,8 @@ def _check(table: Any, known: frozenset[str], where: str) -> dict:
     return table
 
 
-def _obstacle(t: Any, i: int, where: str) -> UnknownObstacle:
-    w = f"{where}: [[world.unknown]] #{i + 1}"
+def _obstacle(t: Any, i: int, where: str, table: str = "unknown") -> UnknownObstacle:
+    w = f"{where}: [[world.{table}]] #{i + 1}"
     t = _check(t, OBSTACLE_KEYS, w)
     shape = t.get("shape")
     if shape not in SHAPES:
@@ -263,6 +266,13 @@ def parse_world(table: Any, where: str, *, base: Path, extent_ne_m: tuple[float,
     if not isinstance(raw, list):
         raise MissionFileError(f"{where}: world.unknown must be an array of tables ([[world.unknown]])")
     obstacles = tuple(_obstacle(o, i, where) for i, o in enumerate(raw))
+    raw_known = t.get("known", [])
+    if not isinstance(raw_known, list):
+        raise MissionFileError(f"{where}: world.known must be an array of tables ([[world.known]])")
+    known = tuple(_obstacle(o, i, where, "known") for i, o in enumerate(raw_known))
+    for i, o in enumerate(known):
+        if o.moving:
+            raise MissionFileError(f"{where}: [[world.known]] #{i + 1}: a charted obstacle cannot move (no 'path')")
     share = _float(t, "unknown_share", f"{where}: [world]", 0.0, minimum=0.0)
     if share > 1.0:
         raise MissionFileError(f"{where}: [world] 'unknown_share' must be 0..1, got {share}")
@@ -270,4 +280,30 @@ def parse_world(table: Any, where: str, *, base: Path, extent_ne_m: tuple[float,
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise MissionFileError(f"{where}: [world] 'unknown_seed' must be a non-negative integer, got {seed!r}")
     seabed = _seabed(t["seabed"], where, base, extent_ne_m) if "seabed" in t else Seabed()
-    return WorldSpec(unknown=obstacles, seabed=seabed, unknown_share=share, unknown_seed=seed)
+    return WorldSpec(unknown=obstacles, known=known, seabed=seabed, unknown_share=share, unknown_seed=seed)
+
+
+def rasterise(obstacles, rows: int, cols: int, cell_size_m: float, *, time_s: float = 0.0,
+              grow_m: float = 0.0, samples: int = 4) -> np.ndarray:
+    """bool ``[rows, cols]`` (row 0 = north): cells that one of ``samples`` x ``samples`` points of
+    theirs finds inside an obstacle grown by ``grow_m`` (m) at ``time_s`` (s)."""
+    f = (np.arange(samples) + 0.5) / samples
+    r, c = np.mgrid[0:rows, 0:cols]
+    north0 = (rows - 1 - r) * cell_size_m
+    east0 = c * cell_size_m
+    out = np.zeros((rows, cols), dtype=bool)
+    for o in obstacles:
+        cn, ce = o.centre_at(time_s)
+        for a in f:
+            for b in f:
+                dn = north0 + a * cell_size_m - cn
+                de = east0 + b * cell_size_m - ce
+                if o.shape == "cylinder":
+                    inside = np.hypot(dn, de) <= o.radius_m + grow_m
+                else:
+                    cy, sy = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
+                    du = np.maximum(np.abs(dn * cy + de * sy) - 0.5 * o.size_north_m, 0.0)
+                    dv = np.maximum(np.abs(-dn * sy + de * cy) - 0.5 * o.size_east_m, 0.0)
+                    inside = np.hypot(du, dv) <= grow_m
+                out |= inside
+    return out

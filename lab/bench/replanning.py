@@ -182,7 +182,7 @@ def fly(mission_path: Path, mode: str, *, sonar: bool, planner: str | None = Non
         grid = safe_grid(truth, spec.start, spec.goal, cell_size_m=spec.cell_size_m, inflation_m=spec.inflation_m,
                          min_inflation_m=spec.vehicle_radius_m, keep_m=spec.keep_clearance_m, origin=spec.origin).grid
         result = plan(grid, spec.start, spec.goal, "astar")
-        wp = make_waypoints(grid, result.path, depth_m=spec.cruise_depth_m)
+        wp = spec.with_depths(grid, make_waypoints(grid, result.path, depth_m=spec.cruise_depth_m))
     route = Route(waypoints_ned=tuple((w.north_m, w.east_m, w.depth_m) for w in wp.waypoints),
                   acceptance_radius_m=spec.acceptance_radius_m, cruise_speed_m_s=spec.cruise_speed_m_s,
                   items=tuple(items_for_mission(wp, spec)) if mode == "auto" else ())
