@@ -29,7 +29,9 @@ Autopilot link loss (no HEARTBEAT for --heartbeat-timeout): setpoints/overrides 
 told; when the link is back, auto carries on (the autopilot flew on by itself), guided and adrc resume
 or hold as --on-link-loss says. Restart: a companion started with --mission (auto) while the vehicle is
 already armed in AUTO downloads its mission and, if it is the planned one, follows it without
-uploading again (a different mission is left alone).
+uploading again (a different mission is left alone). A mission stopped by USER_2 or by a mode
+the companion did not ask for (a GCS or a failsafe) is not flown again after a restart
+(--state-file; --fly-again).
 
 Exit codes: 0 (with --once: mission succeeded), 1 (with --once: mission failed), 2 bad input.
 """
@@ -54,6 +56,11 @@ OPTIONS: tuple[tuple[str, type | tuple[type, ...], str, dict[str, Any], str], ..
     ("--log-dir", str, "", {"metavar": "DIR", "help": "MCAP log folder (default logs)"}, ""),
     ("--no-log", bool, "", {**_FLAG, "help": "do not write an MCAP log"}, ""),
     ("--once", bool, "once", {**_FLAG, "help": "exit when the --mission is done (0 ok, 1 failed)"}, ""),
+    ("--state-file", str, "state_file", {
+        "metavar": "FILE", "help": "keeps an operator's stop of the --mission across restarts, so a restart does not "
+                                   "fly it again (default LOG_DIR/companion-state.json; none with --no-log)"}, ""),
+    ("--fly-again", bool, "fly_again", {
+        **_FLAG, "help": "fly the --mission even though an operator stopped it before a restart"}, ""),
     ("--set-origin", bool, "set_origin", {
         **_FLAG, "help": "set the EKF origin to the mission's map origin when the autopilot has none"}, ""),
     ("--sysid", int, "sysid", {"type": int, "help": "vehicle system id until its heartbeat is heard (default 1)"}, ""),
@@ -150,7 +157,7 @@ def load_config_file(path: str) -> dict[str, Any]:
             value = [value] if isinstance(value, str) else value
             if not all(isinstance(v, str) for v in value):
                 raise MissionFileError(f"{p}: {raw_key} must be a connection string or a list of them")
-        if key in ("mission", "log_dir", "signing_key", "signing_state"):
+        if key in ("mission", "log_dir", "signing_key", "signing_state", "state_file"):
             value = str((p.parent / value))
         out[key] = value
     return out
@@ -182,6 +189,10 @@ def build_config(args: argparse.Namespace):
         if field_name:  # log_dir and no_log choose the recorder below
             kw[field_name] = value
     log_dir = None if merged.get("no_log") else merged.get("log_dir", "logs")
+    if "state_file" not in kw and log_dir is not None:
+        from companion.stopped import STATE_NAME
+
+        kw["state_file"] = str(Path(log_dir) / STATE_NAME)
     return CompanionConfig(**kw), log_dir
 
 
