@@ -25,15 +25,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from companion.mission.spec import MissionSpec
+    from companion.planning.grid import Cell, GridMap
+    from companion.planning.waypoints import Waypoint, WaypointPlan
 
 MIN_DEPTH_M = 0.3  # the shallowest the vehicle plans to be (just under the surface)
 CLIMB_SLOPE = 0.5  # metres of depth per metre along: the ramp of a depth limit (a 27 deg climb)
 HALF_HEIGHT_M = 0.13  # half the height of a BlueROV2 Heavy (the emulator's default vehicle)
 
 
-def allowed_depth(mission, *, half_height_m: float = HALF_HEIGHT_M, climb_slope: float = CLIMB_SLOPE) -> np.ndarray:
+def allowed_depth(mission: MissionSpec, *, half_height_m: float = HALF_HEIGHT_M, climb_slope: float = CLIMB_SLOPE) -> np.ndarray:
     """float ``[rows, cols]``: the deepest depth (m) the vehicle may be over each cell (inf: no limit)."""
     from companion.mission.world import rasterise
 
@@ -41,7 +47,7 @@ def allowed_depth(mission, *, half_height_m: float = HALF_HEIGHT_M, climb_slope:
     r, c = np.mgrid[0:rows, 0:cols]
     north = (rows - 1 - r + 0.5) * s
     east = (c + 0.5) * s
-    seabed = np.asarray(mission.world.seabed.depth_at(north, east), dtype=float)
+    seabed = np.asarray(mission.world.seabed.depth_at(north, east), dtype=np.float64)
     # The shallowest seabed under the cell's square (a slope): its centre less half a diagonal's rise.
     limit = seabed - mission.min_altitude_m - half_height_m
     if mission.pass_over:
@@ -81,7 +87,7 @@ def shoal_cells(allowed: np.ndarray, min_depth_m: float = MIN_DEPTH_M) -> np.nda
     return allowed < min_depth_m
 
 
-def profile(grid, plan, allowed: np.ndarray, cruise_depth_m: float):
+def profile(grid: GridMap, plan: WaypointPlan, allowed: np.ndarray, cruise_depth_m: float) -> WaypointPlan:
     """``plan`` (a :class:`~companion.planning.waypoints.WaypointPlan`) with depths: each waypoint
     at min(cruise, limit), a waypoint added where the planned depth changes along a leg."""
     from companion.planning.geo import cell_to_ned, ned_to_geodetic
@@ -94,7 +100,7 @@ def profile(grid, plan, allowed: np.ndarray, cruise_depth_m: float):
     rows = grid.rows
     s = grid.cell_size_m
 
-    def wp_at(cell, depth):
+    def wp_at(cell: Cell, depth: float) -> Waypoint:
         n, e = cell_to_ned(cell[0], cell[1], rows, s)
         lat = lon = None
         if grid.origin is not None:
@@ -102,9 +108,9 @@ def profile(grid, plan, allowed: np.ndarray, cruise_depth_m: float):
         return Waypoint(cell=(int(cell[0]), int(cell[1])), north_m=n, east_m=e, depth_m=round(float(depth), 3),
                         lat=lat, lon=lon)
 
-    out = []
+    out: list[Waypoint] = []
     for a, b in zip(wps, wps[1:]):
-        cells = [tuple(int(v) for v in p) for p in supercover(a.cell, b.cell)]
+        cells = [(int(p[0]), int(p[1])) for p in supercover(a.cell, b.cell)]
         depths = [float(planned[r, c]) for r, c in cells]
         if not out:
             out.append(wp_at(a.cell, depths[0]))

@@ -115,7 +115,7 @@ class Seabed:
     grid_m: np.ndarray | None = None
     extent_ne_m: tuple[float, float] = (1.0, 1.0)
 
-    def depth_at(self, north_m, east_m):
+    def depth_at(self, north_m: Any, east_m: Any) -> Any:
         """Seabed depth (m) below each (north_m, east_m): floats or numpy arrays alike."""
         if self.grid_m is None:
             return self.depth_m + self.slope_north * np.asarray(north_m) + self.slope_east * np.asarray(east_m)
