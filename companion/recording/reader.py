@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +66,8 @@ class LogReader:
         self.complete = False
         self.damage: str = ""
         """Why reading stopped early in an incomplete file ('' if it was only missing its footer)."""
+        self.cut_at: int | None = None
+        """Where a truncated file's last whole record ends (bytes), None if it ends between records."""
         self._summary = None
         self._range = (0, 0)
         self._channels: dict[int, Channel] = {}
@@ -90,10 +93,13 @@ class LogReader:
         """Records of a file without a valid footer, read linearly; message records come chunk by
         chunk, sorted by log time within each chunk. Stops at the end of the file, at the footer or
         at the first damaged record (setting :attr:`damage`)."""
+        read_to = 0  # end of the last whole record: where a cut-short file stops making sense
+        error = ""
         try:
             with open(self.path, "rb") as f:
                 for record in StreamReader(f, emit_chunks=True, validate_crcs=True,
                                            record_size_limit=1 << 30).records:
+                    read_to = f.tell()
                     if isinstance(record, Chunk):
                         inner = breakup_chunk(record, validate_crc=True)
                         messages = [r for r in inner if isinstance(r, Message)]
@@ -104,9 +110,18 @@ class LogReader:
                         yield record
         except McapError as exc:
             if "EndOfFile" not in type(exc).__name__:
-                self.damage = str(exc) or type(exc).__name__
-        except Exception as exc:  # noqa: BLE001 - zstd/lz4/struct errors on damaged bytes
-            self.damage = f"{type(exc).__name__}: {exc}"
+                error = str(exc) or type(exc).__name__
+        except struct.error:
+            pass  # a record's header cut short: the same as the end of the file within a record
+        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors on damaged bytes
+            error = f"{type(exc).__name__}: {exc}"
+        size = self.path.stat().st_size
+        if error:
+            self.damage = f"damaged at byte {read_to} of {size} ({error})"
+        elif 0 < read_to < size:
+            self.cut_at = read_to
+            self.damage = (f"cut short at byte {read_to} of {size} (the last {size - read_to} bytes are an "
+                           "incomplete record)")
 
     def _scan(self) -> None:
         """First pass over a file without footer: channels, schemas, counts and time range (the
@@ -361,29 +376,36 @@ def _mission_item(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def vehicle_mission(log: LogReader) -> list[dict[str, Any]]:
-    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1.
+    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1:
+    the last one :func:`vehicle_missions` finds ([] if none)."""
+    timeline = vehicle_missions(log)
+    return timeline[-1][1] if timeline else []
 
-    The last explicit ``/vehicle/mission`` record wins; else the latest complete set of
+
+def vehicle_missions(log: LogReader) -> list[tuple[int, list[dict[str, Any]]]]:
+    """Every mission the vehicle held during the log, as (log time ns it was known from, items).
+
+    The explicit ``/vehicle/mission`` records when there are any; else each complete set of
     MISSION_ITEM_INT frames seen in either direction (an upload or a download) after its
-    MISSION_COUNT.
+    MISSION_COUNT, timed at its last item (a MISSION_COUNT of 0 is an empty mission).
     """
-    explicit = None
-    for m in log.iter_messages(["/vehicle/mission"]):
-        explicit = m.json()
-    if explicit is not None:
-        return [_mission_item(item) for item in explicit.get("items", [])]
-    best: list[dict[str, Any]] = []
+    explicit = [(m.log_time_ns, [_mission_item(item) for item in m.json().get("items", [])])
+                for m in log.iter_messages(["/vehicle/mission"])]
+    if explicit:
+        return explicit
+    timeline: list[tuple[int, list[dict[str, Any]]]] = []
     count: int | None = None
     items: dict[int, dict[str, Any]] = {}
-    for _, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
+    for t, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
         if (d.get("mission_type") or 0) != 0:
             continue
         if name == "MISSION_COUNT":
             count, items = int(d["count"]), {}
             if count == 0:
-                best = []
+                timeline.append((t, []))
             continue
         items[int(d["seq"])] = _mission_item(d)
         if count is not None and len(items) == count and all(i in items for i in range(count)):
-            best = [items[i] for i in range(count)]
-    return best
+            timeline.append((t, [items[i] for i in range(count)]))
+            count = None  # a repeated item (a retry) does not make a second mission
+    return timeline
