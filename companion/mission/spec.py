@@ -23,6 +23,7 @@ from companion.mission.world import WorldSpec, hidden_cells, parse_world
 
 if TYPE_CHECKING:
     from companion.planning.clearance import GapReport, SafeGrid
+    from companion.planning.waypoints import WaypointPlan
 
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
@@ -103,7 +104,7 @@ class MissionSpec:
         """Whether depth limits may shape the plan (a minimum altitude, charted low obstacles)."""
         return self.min_altitude_m > 0.0 or bool(self.world.known)
 
-    def charted_footprint(self):
+    def charted_footprint(self) -> np.ndarray:
         """bool ``[rows, cols]``: the cells of the charted ``[[world.known]]`` obstacles, whatever
         their height (the sonar's echoes of them are not news)."""
         import numpy as np
@@ -114,7 +115,7 @@ class MissionSpec:
             return np.zeros((self.rows, self.cols), dtype=bool)
         return rasterise(self.world.known, self.rows, self.cols, self.cell_size_m)
 
-    def with_depths(self, grid: GridMap, plan):
+    def with_depths(self, grid: GridMap, plan: WaypointPlan) -> WaypointPlan:
         """``plan`` (a WaypointPlan at the cruise depth) with the depths the seabed and the charted
         low obstacles allow (:mod:`companion.mission.depth`); unchanged without depth limits."""
         if not self.depth_limited:

@@ -283,7 +283,7 @@ def parse_world(table: Any, where: str, *, base: Path, extent_ne_m: tuple[float,
     return WorldSpec(unknown=obstacles, known=known, seabed=seabed, unknown_share=share, unknown_seed=seed)
 
 
-def rasterise(obstacles, rows: int, cols: int, cell_size_m: float, *, time_s: float = 0.0,
+def rasterise(obstacles: Any, rows: int, cols: int, cell_size_m: float, *, time_s: float = 0.0,
               grow_m: float = 0.0, samples: int = 4) -> np.ndarray:
     """bool ``[rows, cols]`` (row 0 = north): cells that one of ``samples`` x ``samples`` points of
     theirs finds inside an obstacle grown by ``grow_m`` (m) at ``time_s`` (s)."""
