@@ -11,13 +11,19 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
 
 from companion.errors import CompanionError, MissionFileError
 from companion.planning.geo import GeoOrigin, cell_to_ned, ned_to_cell
 from companion.planning.grid import Cell, GridMap, load_occupancy, make_grid
 from companion.planning.registry import ALGORITHMS
 from companion.mission.world import WorldSpec, hidden_cells, parse_world
+
+if TYPE_CHECKING:
+    from companion.planning.clearance import GapReport, SafeGrid
+    from companion.planning.waypoints import WaypointPlan
 
 #: Hull-to-obstacle gap (m) below which a pass is dangerous: the gap the planner keeps and the
 #: emulator counts (``companion-sitl --danger-clearance`` overrides the mission's value).
@@ -44,6 +50,11 @@ class MissionSpec:
     #: deepest the vehicle may be sent (m; ``[vehicle] max_depth_m``, default a BlueROV2's 100 m rating)
     max_depth_m: float = DEFAULT_MAX_DEPTH_M
     acceptance_radius_m: float = 0.5
+    min_altitude_m: float = 0.0
+    """``[vehicle] min_altitude_m``: the least height (m) above the charted seabed the plan keeps."""
+    pass_over: bool = False
+    """``[vehicle] pass_over``: the vehicle may pass over a charted low obstacle ([[world.known]])
+    instead of around it, climbing to keep the danger gap above it."""
     algorithm: str = "apf-ac"
     planner: dict[str, Any] = field(default_factory=dict)
     #: the ``[disturbances]`` table as written (current, tether, payload, centre of pressure and
@@ -69,13 +80,49 @@ class MissionSpec:
         """Planner inflation (m): vehicle radius + danger gap + safety margin (tracking allowance)."""
         return self.keep_clearance_m + self.safety_margin_m
 
-    def known_occupancy(self):
+    def known_occupancy(self) -> np.ndarray:
         """The obstacles the companion knows: the map file's, less the ``[world] unknown_share``
         hidden ones (bool ``[rows, cols]``, row 0 = north)."""
         occ = load_occupancy(self.map_path)
         if self.world.unknown_share > 0.0:
             occ = occ & ~hidden_cells(occ, self.world.unknown_share, self.world.unknown_seed)
+        if self.world.known and not self.pass_over:
+            from companion.mission.world import rasterise
+
+            # Charted obstacles the vehicle must go round (it may not pass over): walls on the map.
+            half = 0.13
+            tall = [o for o in self.world.known if o.top_depth_m < self.cruise_depth_m + half + self.danger_clearance_m]
+            occ = occ | rasterise(tall, self.rows, self.cols, self.cell_size_m)
+        if self.depth_limited:
+            from companion.mission.depth import allowed_depth, shoal_cells
+
+            occ = occ | shoal_cells(allowed_depth(self))
         return occ
+
+    @property
+    def depth_limited(self) -> bool:
+        """Whether depth limits may shape the plan (a minimum altitude, charted low obstacles)."""
+        return self.min_altitude_m > 0.0 or bool(self.world.known)
+
+    def charted_footprint(self) -> np.ndarray:
+        """bool ``[rows, cols]``: the cells of the charted ``[[world.known]]`` obstacles, whatever
+        their height (the sonar's echoes of them are not news)."""
+        import numpy as np
+
+        from companion.mission.world import rasterise
+
+        if not self.world.known:
+            return np.zeros((self.rows, self.cols), dtype=bool)
+        return rasterise(self.world.known, self.rows, self.cols, self.cell_size_m)
+
+    def with_depths(self, grid: GridMap, plan: WaypointPlan) -> WaypointPlan:
+        """``plan`` (a WaypointPlan at the cruise depth) with the depths the seabed and the charted
+        low obstacles allow (:mod:`companion.mission.depth`); unchanged without depth limits."""
+        if not self.depth_limited:
+            return plan
+        from companion.mission.depth import allowed_depth, profile
+
+        return profile(grid, plan, allowed_depth(self), max(w.depth_m for w in plan.waypoints))
 
     def load_grid(self) -> GridMap:
         """The companion's map (:meth:`known_occupancy`) with obstacles inflated by
@@ -90,7 +137,7 @@ class MissionSpec:
         return make_grid(load_occupancy(self.map_path), cell_size_m=self.cell_size_m,
                          inflation_m=self.inflation_m, origin=self.origin, name=self.map_path.stem)
 
-    def safe_grid(self, start: Cell | None = None, goal: Cell | None = None):
+    def safe_grid(self, start: Cell | None = None, goal: Cell | None = None) -> SafeGrid:
         """The planner grid for start -> goal (default: the mission's) keeping :attr:`inflation_m`
         where the free space allows, else the narrowest corridor, never below the vehicle radius
         (:func:`companion.planning.clearance.safe_grid`)."""
@@ -102,7 +149,7 @@ class MissionSpec:
                          keep_m=self.keep_clearance_m,
                          origin=self.origin, name=self.map_path.stem)
 
-    def gap_report(self, grid: GridMap, waypoint_cells):
+    def gap_report(self, grid: GridMap, waypoint_cells: Sequence[Cell]) -> GapReport:
         """Hull gap of the waypoint polyline against this mission's danger gap."""
         from companion.planning.clearance import close_passes
 
@@ -110,10 +157,12 @@ class MissionSpec:
                             danger_clearance_m=self.danger_clearance_m)
 
     def start_ned(self) -> tuple[float, float]:
-        return cell_to_ned(self.start[0], self.start[1], self.rows, self.cell_size_m)
+        north, east = cell_to_ned(self.start[0], self.start[1], self.rows, self.cell_size_m)
+        return float(north), float(east)
 
     def goal_ned(self) -> tuple[float, float]:
-        return cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
+        north, east = cell_to_ned(self.goal[0], self.goal[1], self.rows, self.cell_size_m)
+        return float(north), float(east)
 
 
 #: The keys each table may hold (see README "Mission files"); a typo such as ``safety_margin = 0.5``
@@ -126,7 +175,8 @@ KNOWN_KEYS: dict[str, frozenset[str]] = {
     "origin": frozenset({"lat", "lon"}),
     "start": frozenset({"cell", "north_m", "east_m"}),
     "goal": frozenset({"cell", "north_m", "east_m"}),
-    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m"}),
+    "vehicle": frozenset({"radius_m", "safety_margin_m", "danger_clearance_m", "max_depth_m", "min_altitude_m",
+                          "pass_over"}),
 }
 
 
@@ -140,7 +190,7 @@ def _check_keys(table: Any, name: str, where: str) -> None:
                                f"(known: {', '.join(sorted(KNOWN_KEYS[name]))})")
 
 
-def _number(table: dict, key: str, where: str, *, default: float | None = None, positive: bool = False,
+def _number(table: dict[str, Any], key: str, where: str, *, default: float | None = None, positive: bool = False,
             minimum: float | None = None) -> float:
     if key not in table:
         if default is None:
@@ -185,7 +235,14 @@ def _endpoint(table: Any, what: str, where: str, rows: int, cols: int, cell_size
     return cell
 
 
-def _table(data: dict, name: str, where: str) -> dict[str, Any]:
+def _bool(table: dict[str, Any], key: str, where: str) -> bool:
+    value = table.get(key, False)
+    if not isinstance(value, bool):
+        raise MissionFileError(f"{where}: '{key}' must be true or false, got {value!r}")
+    return value
+
+
+def _table(data: dict[str, Any], name: str, where: str) -> dict[str, Any]:
     value = data.get(name, {})
     if not isinstance(value, dict):
         raise MissionFileError(f"{where}: [{name}] must be a table")
@@ -266,6 +323,8 @@ def load_mission(path: str | Path) -> MissionSpec:
         danger_clearance_m=_number(vehicle, "danger_clearance_m", f"{where}: [vehicle]",
                                    default=DEFAULT_DANGER_CLEARANCE_M, minimum=0.0),
         acceptance_radius_m=_number(data, "acceptance_radius_m", where, default=0.5, positive=True),
+        min_altitude_m=_number(vehicle, "min_altitude_m", f"{where}: [vehicle]", default=0.0, minimum=0.0),
+        pass_over=_bool(vehicle, "pass_over", f"{where}: [vehicle]"),
         algorithm=algorithm,
         planner={k: v for k, v in planner.items() if k != "algorithm"},
         disturbances=disturbances,
