@@ -21,7 +21,7 @@ SCAN = ScanSettings(range_m=15.0, sector_deg=120.0, step_grad=4, number_of_sampl
 
 
 def fly(mission: str, *, sonar: bool, execute: str = "guided", replan: ReplanSettings = ReplanSettings(),
-        max_s: float = 240.0, seed: int = 1, relay=None, log=None):
+        max_s: float = 240.0, seed: int = 1, relay=None, log=None, recorder=None):
     route, spec = route_for(mission, auto_items=execute == "auto")
     ls = Lockstep(mission, seed=seed)
     ls.origin = spec.origin
@@ -38,7 +38,7 @@ def fly(mission: str, *, sonar: bool, execute: str = "guided", replan: ReplanSet
             address = relay.address
         client = Ping360Client(address, SCAN)
         cls = ReplanningGuided if execute == "guided" else ReplanningAuto
-        ex = cls(ls.state, mission=spec, sonar=client, replan=replan, **kw)
+        ex = cls(ls.state, mission=spec, sonar=client, replan=replan, recorder=recorder, **kw)
     else:
         ex = GuidedExecutor(ls.state, **kw)
     ls.start(ex)
@@ -181,3 +181,45 @@ def test_a_bad_sonar_address_is_a_usage_error():
     assert parse_sonar_address("udp:192.168.2.2:9092") == ("192.168.2.2", 9092)
     with pytest.raises(UsageError, match="expected HOST:PORT or PORT"):
         parse_sonar_address("ping360")
+
+
+def test_what_the_sonar_saw_is_in_the_mcap_log(tmp_path):
+    """Raw pings, echo points (foxglove.PointCloud) and the grid (foxglove.Grid) in the log, each
+    message valid against its stored schema (strictly), the schemas readable by Foxglove."""
+    import base64
+    import json
+
+    from mcap.reader import make_reader
+    from schema_check import validator
+
+    from companion.recording.reader import open_log
+    from companion.recording.recorder import Recorder
+    from companion.recording.schemas import check_foxglove_compatible
+
+    with Recorder(tmp_path, background_flush=False) as rec:
+        ex, ls, _ = fly(WALL, sonar=True, recorder=rec)
+    assert ex.outcome.success
+    log = open_log(rec.path)
+    channels = log.channels()
+    assert channels["/sonar/ping"].schema_name == "companion.SonarPing"
+    assert channels["/sonar/points"].schema_name == "foxglove.PointCloud"
+    assert channels["/sonar/grid"].schema_name == "foxglove.Grid"
+    assert channels["/sonar/ping"].count > 300  # every ping placed (~10 a second of vehicle time)
+
+    with open(rec.path, "rb") as f:
+        schemas = {s.name: json.loads(s.data) for s in make_reader(f).get_summary().schemas.values()}
+    for name in ("companion.SonarPing", "foxglove.PointCloud", "foxglove.Grid"):
+        assert check_foxglove_compatible(schemas[name]) == [], name
+    for topic in ("/sonar/ping", "/sonar/points", "/sonar/grid"):
+        v = validator(schemas[channels[topic].schema_name])
+        for m in list(log.iter_messages([topic]))[:50]:
+            v.validate(m.json())
+    grids = list(log.iter_messages(["/sonar/grid"]))
+    g = grids[-1].json()
+    cells = np.frombuffer(base64.b64decode(g["data"]), dtype=np.uint8).reshape(-1, g["column_count"])[::-1]
+    assert cells.shape == (60, 80)
+    assert (cells[20:40, 39:41] > 50).sum() > 10  # the wall (north 10-20 m, east 19.7-20.3 m) as seen
+    points = [m.json() for m in log.iter_messages(["/sonar/points"])]
+    xyz = np.concatenate([np.frombuffer(base64.b64decode(p["data"]), dtype=np.float32).reshape(-1, 3) for p in points])
+    near_wall = (np.abs(xyz[:, 1] - 19.7) < 0.6) & (xyz[:, 0] > 9.5) & (xyz[:, 0] < 20.5)
+    assert near_wall.sum() > 20
