@@ -163,11 +163,11 @@ def hidden_cells(occupied: np.ndarray, share: float, seed: int) -> np.ndarray:
         if hidden >= target and hidden > 0:
             break
         out |= labels == k + 1
-        hidden += sizes[k]
+        hidden += int(sizes[k])
     return out
 
 
-def _float(table: dict, key: str, where: str, default: float | None = None, *, minimum: float | None = None,
+def _float(table: dict[str, Any], key: str, where: str, default: float | None = None, *, minimum: float | None = None,
            positive: bool = False) -> float:
     """The mission file's number check (:func:`companion.mission.spec._number`), imported here
     late: spec imports this module."""
@@ -176,7 +176,7 @@ def _float(table: dict, key: str, where: str, default: float | None = None, *, m
     return _number(table, key, where, default=default, positive=positive, minimum=minimum)
 
 
-def _check(table: Any, known: frozenset[str], where: str) -> dict:
+def _check(table: Any, known: frozenset[str], where: str) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise MissionFileError(f"{where} must be a table")
     unknown = sorted(set(table) - known)
@@ -283,7 +283,7 @@ def parse_world(table: Any, where: str, *, base: Path, extent_ne_m: tuple[float,
     return WorldSpec(unknown=obstacles, known=known, seabed=seabed, unknown_share=share, unknown_seed=seed)
 
 
-def rasterise(obstacles, rows: int, cols: int, cell_size_m: float, *, time_s: float = 0.0,
+def rasterise(obstacles: Any, rows: int, cols: int, cell_size_m: float, *, time_s: float = 0.0,
               grow_m: float = 0.0, samples: int = 4) -> np.ndarray:
     """bool ``[rows, cols]`` (row 0 = north): cells that one of ``samples`` x ``samples`` points of
     theirs finds inside an obstacle grown by ``grow_m`` (m) at ``time_s`` (s)."""
