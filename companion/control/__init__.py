@@ -13,7 +13,8 @@ from companion.control.controller import ControlSnapshot, Controller
 from companion.control.ladrc import LinearADRC, LinearAdrcGains
 from companion.control.nladrc import NonlinearADRC, NonlinearAdrcGains
 from companion.control.pid import PID, PidGains
-from companion.control.plant import AXES, AXIS_EFFORT, AxisPlant, BLUEROV2_HEAVY, plant_from_vehicle
+from companion.control.plant import AXES, AXIS_EFFORT, AxisPlant, plant_from_vehicle
+from companion.control.vehicles import BLUEROV2_HEAVY
 from companion.control.rc_override import AxisEfforts, override_channels
 
 CONTROLLERS = {"pid": PID, "ladrc": LinearADRC, "nladrc": NonlinearADRC}

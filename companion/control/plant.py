@@ -6,7 +6,8 @@ is the secant at half effort (the T200's deadband and quadratic curve make the s
 a third of the mean; half effort is where the loops mostly work). :func:`plant_from_vehicle`
 derives the four axes from a vehicle description (mass matrix and a function that gives the body
 wrench for a set of efforts); :data:`BLUEROV2_HEAVY` holds the result for the emulator's preset at
-the 14.8 V nominal pack voltage, so the companion needs no emulator code.
+the 14.8 V nominal pack voltage; :mod:`companion.control.vehicles` holds each vehicle's, so the
+companion needs no emulator code.
 
 Axes and their measurement: ``yaw``, ``roll``, ``pitch`` (rad; ZYX Euler, FRD body, NED),
 ``depth`` (m, positive down). :data:`AXIS_EFFORT` says which ArduSub input drives each and with
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 from companion.control.controller import check_axis
 from companion.errors import ControlError
@@ -112,19 +113,11 @@ def plant_from_vehicle(vehicle: VehicleDescription, wrench: Callable[[Sequence[f
     return plants
 
 
-#: The emulator's "bluerov2-heavy" preset (von Benzon et al. 2022 masses, T200 workbook thrust at
-#: 14.8 V) through :func:`plant_from_vehicle`; a test checks these against the preset itself.
-BLUEROV2_HEAVY: Mapping[str, AxisPlant] = {
-    "yaw": AxisPlant(axis="yaw", inertia=0.592, force_per_effort=21.4),
-    "depth": AxisPlant(axis="depth", inertia=32.18, force_per_effort=113.4),
-    "roll": AxisPlant(axis="roll", inertia=0.449, force_per_effort=24.7),
-    "pitch": AxisPlant(axis="pitch", inertia=0.365, force_per_effort=13.6),
-}
-
-
 def default_plant(axis: str) -> AxisPlant:
-    """The default vehicle's (:data:`BLUEROV2_HEAVY`) model of ``axis``."""
+    """The default vehicle's (the BlueROV2 Heavy of :mod:`companion.control.vehicles`) model of ``axis``."""
+    from companion.control.vehicles import vehicle_control
+
     try:
-        return BLUEROV2_HEAVY[axis]
+        return vehicle_control("bluerov2-heavy").plants()[axis]
     except KeyError:
         raise ControlError(f"unknown control axis {axis!r}; choose one of {', '.join(AXES)}") from None

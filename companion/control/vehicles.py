@@ -109,3 +109,7 @@ def vehicle_control(name: str) -> VehicleControl:
         return VEHICLES[name]
     except KeyError:
         raise ControlError(f"unknown vehicle {name!r} for control; choose one of {', '.join(VEHICLES)}") from None
+
+
+#: The default vehicle's four axis models (its b0 at rest).
+BLUEROV2_HEAVY: Mapping[str, AxisPlant] = VEHICLES["bluerov2-heavy"].plants()
