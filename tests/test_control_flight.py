@@ -56,7 +56,10 @@ def steady_figures(rows) -> dict:
     depth_err = np.array([r[2] - r[1] for r in rows["depth"]])
     held = np.abs(depth_err) < 0.02
     n_hold = int(HOLD_S * RATE_HZ)
-    start = next(i for i in range(len(held) - n_hold) if held[i:i + n_hold].all()) + n_hold
+    start = next((i for i in range(len(held) - n_hold) if held[i:i + n_hold].all()), None)
+    if start is None:  # depth never held: no steady leg to judge
+        return {"yaw": math.nan, "roll": math.nan, "depth_m": float(np.max(np.abs(depth_err))), "windows": 0}
+    start += n_hold
     worst = {"yaw": 0.0, "roll": 0.0}
     depth_worst = float(np.max(np.abs(depth_err[start:])))
     windows = 0
