@@ -76,3 +76,36 @@ def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
         assert items[1].x == 338104000 and items[2].y == -1183938000 and items[2].z == pytest.approx(-2.0)
     finally:
         stop_process(mp)
+
+
+@pytest.mark.sitl_speedup(1)
+def test_mavproxy_connects_without_a_fence_breach_and_gets_the_parameters_after_one_ftp_refusal(sitl, tmp_path):
+    exe = _mavproxy()
+    if exe is None:
+        pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
+    proc, _ = sitl
+    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
+                           "--state-basedir", str(tmp_path / "mavproxy")],
+                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          cwd=tmp_path)
+    lines: list[str] = []
+    try:
+        t0 = time.monotonic()
+        deadline = t0 + 60
+        got = None
+        while time.monotonic() < deadline:  # MAVProxy tries MAVFTP first, then PARAM_REQUEST_LIST
+            line = mp.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if line.startswith("Received ") and "parameters" in line:
+                got = time.monotonic() - t0
+                break
+        assert got is not None, "".join(lines[-30:])
+        # ArduPilot's geofence health bit is set unless a fence is breached (we emulate none):
+        # a cleared bit made MAVProxy say "fence breach" on every connect.
+        assert not any("fence breach" in ln for ln in lines), "".join(lines)
+        # The FTP refusal comes at once: no "FTP: request timed out" (twice, ~13 s, before the NAK).
+        assert not any("timed out" in ln for ln in lines), "".join(lines)
+    finally:
+        stop_process(mp)

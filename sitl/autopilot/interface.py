@@ -28,6 +28,12 @@ from sitl.autopilot.telemetry import FIRMWARE_NAME, FIRMWARE_VERSION, GIT_HASH
 
 __all__ = ["FIRMWARE_VERSION", "FORCE_ARM", "MavlinkInterface"]
 
+# MAVFTP (mavlink.io "File Transfer Protocol"): the opcodes and error codes the refusal uses.
+FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS = 1, 2
+FTP_PATH_READS = (3, 4, 14)  # ListDirectory, OpenFileRO, CalcFileCRC32: "no such file" here
+FTP_ACK, FTP_NAK = 128, 129
+FTP_ERR_FAIL, FTP_ERR_FILE_NOT_FOUND = 1, 10
+
 Message = mavlink.MAVLink_message
 
 M = mavlink
@@ -64,7 +70,7 @@ class MavlinkInterface:
             "SET_POSITION_TARGET_LOCAL_NED": self._sp_local, "SET_POSITION_TARGET_GLOBAL_INT": self._sp_global,
             "SET_ATTITUDE_TARGET": self._sp_attitude, "REQUEST_DATA_STREAM": self._request_data_stream,
             "SET_GPS_GLOBAL_ORIGIN": self._set_origin, "TIMESYNC": self._timesync,
-            "AUTOPILOT_VERSION_REQUEST": self._version_request,
+            "AUTOPILOT_VERSION_REQUEST": self._version_request, "FILE_TRANSFER_PROTOCOL": self._ftp,
         }
 
     # -- entry points -------------------------------------------------------------------------------
@@ -163,6 +169,23 @@ class MavlinkInterface:
 
     def _version_request(self, msg: Message, now_s: float):
         return [telemetry.autopilot_version()] if self._targets_us(msg) else []
+
+    # -- MAVFTP -------------------------------------------------------------------------------------------
+    def _ftp(self, msg: Message, now_s: float):
+        """Every MAVFTP request refused at once: the emulator has no file system to serve (ArduSub's
+        ``@PARAM/param.pck`` included). A GCS that tries FTP first (MAVProxy's parameter download)
+        falls back to PARAM_REQUEST_LIST on the NAK instead of timing out twice."""
+        if not self._targets_us(msg) or len(msg.payload) < 12:
+            return []
+        seq, session, opcode = int.from_bytes(bytes(msg.payload[0:2]), "little"), msg.payload[2], msg.payload[3]
+        if opcode in (FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS):
+            reply, data = FTP_ACK, b""  # nothing is open: ending sessions always succeeds
+        else:
+            reply = FTP_NAK
+            data = bytes([FTP_ERR_FILE_NOT_FOUND if opcode in FTP_PATH_READS else FTP_ERR_FAIL])
+        header = ((seq + 1) % 65536).to_bytes(2, "little") + bytes([session, reply, len(data), opcode, 0, 0]) + bytes(4)
+        payload = list(header + data) + [0] * (251 - len(header) - len(data))
+        return [M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), payload)]
 
     # -- parameters ---------------------------------------------------------------------------------------
     def _param_value(self, name: str, index: int | None = None):

@@ -159,6 +159,10 @@ def sys_status(ap: "Autopilot", now_s: float) -> Message:
         enabled |= M.MAV_SYS_STATUS_PREARM_CHECK
         if ap.armed or ap.prearm_failure() is None:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
+    # The geofence bit as GCS_Common.cpp sets it: present and enabled only with a fence, but healthy
+    # unless AC_Fence::sys_status_failed() (a breach of a present fence). We emulate no fence: not
+    # present, not enabled, healthy (a cleared bit made MAVProxy report "fence breach" on connect).
+    health |= M.MAV_SYS_STATUS_GEOFENCE
     return M.MAVLink_sys_status_message(present, enabled, health, 200, int(b.voltage_v * 1000),
                                         int(b.current_a * 100), battery_remaining(ap), 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
