@@ -32,18 +32,23 @@ def _mavproxy() -> str | None:
     return str(local) if local.exists() else None
 
 
-@pytest.mark.sitl_speedup(5)
-def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
+def _start_mavproxy(port: int, tmp_path: Path) -> subprocess.Popen:
+    """Headless MAVProxy on the emulator's port (skips the test when it is not installed)."""
     exe = _mavproxy()
     if exe is None:
         pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
+    return subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{port}", "--nowait",
+                             "--state-basedir", str(tmp_path / "mavproxy")],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+
+
+@pytest.mark.sitl_speedup(5)
+def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
     proc, observer = sitl
     wpl = tmp_path / "mission.txt"
     wpl.write_text(WPL)
-    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
-                           "--state-basedir", str(tmp_path / "mavproxy")],
-                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          cwd=tmp_path)
+    mp = _start_mavproxy(proc.port, tmp_path)
     try:
         def say(line: str) -> None:
             mp.stdin.write(line + "\n")
@@ -80,14 +85,8 @@ def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
 
 @pytest.mark.sitl_speedup(1)
 def test_mavproxy_connects_without_a_fence_breach_and_gets_the_parameters_after_one_ftp_refusal(sitl, tmp_path):
-    exe = _mavproxy()
-    if exe is None:
-        pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
     proc, _ = sitl
-    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
-                           "--state-basedir", str(tmp_path / "mavproxy")],
-                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          cwd=tmp_path)
+    mp = _start_mavproxy(proc.port, tmp_path)
     lines: list[str] = []
     try:
         t0 = time.monotonic()
