@@ -186,3 +186,11 @@ def test_a_disturbance_set_is_reported_back():
     d = sim.disturbances
     assert (d.payload_kg, d.cop_offset_m, d.tether.diameter_m) == (0.5, (0.0, 0.01, 0.0), 0.0076)
     assert math.isfinite(d.current_time_constant_s)
+
+
+def test_the_emulator_command_line_names_a_bad_disturbance_in_one_line(capsys):
+    from sitl.__main__ import main
+
+    assert main(["--disturb", "payload=1", "--duration", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown key 'payload'" in err[0] and "--disturb" in err[0]
