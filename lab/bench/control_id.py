@@ -48,7 +48,7 @@ class Chirped:
         w = CHIRP_LO * math.exp(k * tau)
         # amplitude rising with frequency up to FULL_AMPLITUDE_AT: the same rate swing at the low
         # end as at the high (the quadratic damping then stays near the small-signal slope)
-        return self.amplitude * min(1.0, w / FULL_AMPLITUDE_AT) * math.sin(CHIRP_LO * (math.exp(k * tau) - 1.0) / k)
+        return self.amplitude * min(1.0, w / FULL_AMPLITUDE_AT) * math.sin(CHIRP_LO * (w / CHIRP_LO - 1.0) / k)
 
     def update(self, reference: float, measurement: float, dt: float) -> float:
         return max(-1.0, min(1.0, self.base.update(reference, measurement, dt) + self.chirp(self.clock())))
@@ -81,11 +81,10 @@ def record(axis: str, *, vehicle: str = "bluerov2-heavy", seed: int = 0, forward
 
     plants = emulator_plants(vehicle)
     ctl = {a: PID.for_axis(a, plants[a]) for a in AXES if plants.get(a) is not None}
-    holder = {}
     loop = EmulatorLoop(ctl, seed=seed, vehicle=vehicle)
-    base = PID.for_axis(axis, plants[axis], **_soft(axis, plants[axis].b0))
+    base = PID.for_axis(axis, plants[axis], **_soft(plants[axis].b0))
     t0 = SETTLE_S
-    loop.controllers[axis] = holder[axis] = Chirped(base, t0, amplitude, lambda: loop.time_s)
+    loop.controllers[axis] = Chirped(base, t0, amplitude, lambda: loop.time_s)
     loop.reset_controllers()
     refs = {"depth": depth_m, "yaw": loop.measurements()["yaw"], "roll": 0.0, "pitch": 0.0}
     loop.forward = forward
@@ -99,7 +98,8 @@ def record(axis: str, *, vehicle: str = "bluerov2-heavy", seed: int = 0, forward
     return t[sel], np.array(tr.output[axis])[sel], y[sel], loop.dt
 
 
-def _soft(axis: str, b0: float) -> dict:
+def _soft(b0: float) -> dict:
+    """The soft PID's gains (three poles at -HOLD_BANDWIDTH on y'' = b0 u)."""
     wc = HOLD_BANDWIDTH
     return dict(kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0)
 
