@@ -22,6 +22,7 @@ Without numba, :data:`AVAILABLE` is False and the same functions run as plain Py
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -312,11 +313,28 @@ _GL_S = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
 _GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
 
 
+class Motion(NamedTuple):
+    """The vehicle's motion at one step, as the disturbance model reads it: NED position (m),
+    body velocity (m/s), body velocity relative to the water (m/s), body rates (rad/s)."""
+
+    n: float
+    e: float
+    d: float
+    u: float
+    v: float
+    w: float
+    ur: float
+    vr: float
+    wr: float
+    p: float
+    q: float
+    r: float
+
+
 @njit(cache=True)
-def disturbance_wrench(P, S, R, n_, e_, d_, u, v, w, ur, vr, wr, p, q, r, out):  # pragma: no cover - compiled
+def disturbance_wrench(P, S, R, m, out):  # pragma: no cover - compiled
     """The disturbances' body wrench (X, Y, Z N; K, M, N N m) into ``out[0:6]``; ``R`` the
-    body-to-NED rotation (row-major 9), (u, v, w) the body velocity, (ur, vr, wr) relative to the
-    water, (p, q, r) the body rates.
+    body-to-NED rotation (row-major 9), ``m`` the step's :class:`Motion`.
 
     * payload: its weight ``S[S_PAYLOAD_N]`` down in NED at the centre of gravity (the origin);
     * centre of pressure: the moment r_cop x F_d of the hull's linear drag
@@ -329,6 +347,7 @@ def disturbance_wrench(P, S, R, n_, e_, d_, u, v, w, ur, vr, wr, p, q, r, out): 
       (a line held at both ends), applied at the attachment point.
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
+    n_, e_, d_, u, v, w, ur, vr, wr, p, q, r = m
     wp = S[S_PAYLOAD_N]
     fx = wp * r20
     fy = wp * r21
@@ -470,7 +489,7 @@ def advance(P, S, I, pwm, N, n):  # pragma: no cover - compiled
         if S[S_DIST_ON] != 0.0:
             # Only when a disturbance is set: without one the step is the undisturbed model's,
             # operation for operation (the trial fingerprints stay).
-            disturbance_wrench(P, S, R, n_, e_, d_, u, v, w, ur, vr, wr, p, q, r, dw)
+            disturbance_wrench(P, S, R, Motion(n_, e_, d_, u, v, w, ur, vr, wr, p, q, r), dw)
             i = P_MINV
             for k in range(6):
                 j = i + 6 * k
