@@ -32,18 +32,23 @@ def _mavproxy() -> str | None:
     return str(local) if local.exists() else None
 
 
-@pytest.mark.sitl_speedup(5)
-def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
+def _start_mavproxy(port: int, tmp_path: Path) -> subprocess.Popen:
+    """Headless MAVProxy on the emulator's port (skips the test when it is not installed)."""
     exe = _mavproxy()
     if exe is None:
         pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
+    return subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{port}", "--nowait",
+                             "--state-basedir", str(tmp_path / "mavproxy")],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+
+
+@pytest.mark.sitl_speedup(5)
+def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
     proc, observer = sitl
     wpl = tmp_path / "mission.txt"
     wpl.write_text(WPL)
-    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
-                           "--state-basedir", str(tmp_path / "mavproxy")],
-                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          cwd=tmp_path)
+    mp = _start_mavproxy(proc.port, tmp_path)
     try:
         def say(line: str) -> None:
             mp.stdin.write(line + "\n")
@@ -74,5 +79,32 @@ def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
         assert len(items) == 4
         assert [(i.command, i.frame) for i in items[1:]] == [(16, 3), (16, 3), (178, 3)]
         assert items[1].x == 338104000 and items[2].y == -1183938000 and items[2].z == pytest.approx(-2.0)
+    finally:
+        stop_process(mp)
+
+
+@pytest.mark.sitl_speedup(1)
+def test_mavproxy_connects_without_a_fence_breach_and_gets_the_parameters_after_one_ftp_refusal(sitl, tmp_path):
+    proc, _ = sitl
+    mp = _start_mavproxy(proc.port, tmp_path)
+    lines: list[str] = []
+    try:
+        t0 = time.monotonic()
+        deadline = t0 + 60
+        got = None
+        while time.monotonic() < deadline:  # MAVProxy tries MAVFTP first, then PARAM_REQUEST_LIST
+            line = mp.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if line.startswith("Received ") and "parameters" in line:
+                got = time.monotonic() - t0
+                break
+        assert got is not None, "".join(lines[-30:])
+        # ArduPilot's geofence health bit is set unless a fence is breached (we emulate none):
+        # a cleared bit made MAVProxy say "fence breach" on every connect.
+        assert not any("fence breach" in ln for ln in lines), "".join(lines)
+        # The FTP refusal comes at once: no "FTP: request timed out" (twice, ~13 s, before the NAK).
+        assert not any("timed out" in ln for ln in lines), "".join(lines)
     finally:
         stop_process(mp)
