@@ -10,9 +10,11 @@ import pytest
 from exec_harness import Lockstep, distance_ne, route_for
 from sitl_harness import REPO
 
+from companion.errors import PlanningError
+from companion.mission.spec import load_mission
 from companion.executors.base import ExecutorSettings
 from companion.executors.guided import GuidedExecutor
-from companion.executors.replan import ReplanningAuto, ReplanningGuided, ReplanSettings, path_ahead
+from companion.executors.replan import Replanner, ReplanningAuto, ReplanningGuided, ReplanSettings, path_ahead
 from companion.perception.ping360_client import Ping360Client, ScanSettings
 from sitl.sonar.udp import SonarUdp
 
@@ -223,3 +225,29 @@ def test_what_the_sonar_saw_is_in_the_mcap_log(tmp_path):
     xyz = np.concatenate([np.frombuffer(base64.b64decode(p["data"]), dtype=np.float32).reshape(-1, 3) for p in points])
     near_wall = (np.abs(xyz[:, 1] - 19.7) < 0.6) & (xyz[:, 0] > 9.5) & (xyz[:, 0] < 20.5)
     assert near_wall.sum() > 20
+
+
+def test_a_wall_across_the_whole_pool_is_searched_along_never_hit(tmp_path):
+    """The unmapped wall spans the whole pool: unseen water counts as open, so the vehicle follows
+    the wall looking for a way round as it sees more of it; never into it. The mission ends at its
+    timeout, failed."""
+    text = (REPO / WALL).read_text().replace('map = "maps/', f'map = "{REPO}/missions/maps/')
+    text = text.replace("size_north_m = 10.0          # from north 10 m to north 20 m", "size_north_m = 40.0")
+    p = tmp_path / "closed.toml"
+    p.write_text(text)
+    ex, ls, _ = fly(str(p), sonar=True, max_s=90.0)
+    assert ls.emu.summary()["collisions"] == 0
+    assert not ex.outcome.success and "not finished" in ex.outcome.reason
+    assert ex.stats.replans >= 3 and ls.state.east_m < 19.7 - 0.37
+
+
+def test_when_the_sensed_obstacles_close_every_way_the_replanner_says_so():
+    spec = load_mission(WALL)
+    r = Replanner(spec, ReplanSettings(planner="astar"))
+    sensed = np.zeros((spec.rows, spec.cols), dtype=bool)
+    sensed[:, 39] = True  # a wall the sonar saw from edge to edge at east 19.5-20 m
+    with pytest.raises(PlanningError, match="not reachable"):
+        r.plan(15.25, 10.0, sensed, spec.goal, spec.cruise_depth_m)
+    sensed[:4, 39] = False  # a gap at the north edge: a way round it
+    _, wp, _ = r.plan(15.25, 10.0, sensed, spec.goal, spec.cruise_depth_m)
+    assert max(w.north_m for w in wp.waypoints) > 26.0

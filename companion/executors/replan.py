@@ -64,6 +64,8 @@ class ReplanSettings:
     stop_distance_m: float = 3.0    # a conflict nearer than this: stop and wait for it to clear first
     wait_s: float = 6.0             # ... at most this long, then replan round it
     min_interval_s: float = 1.0
+    sensed_margin_m: float = 0.5    # a sensed obstacle is planned round this much wider (its far
+                                    # side is in its own shadow), unless only a narrower gap is left
     silence_hold_s: float = 3.0
     warn_every_s: float = 5.0
     occupancy: OccupancyParams = OccupancyParams()
@@ -77,12 +79,12 @@ class ReplanSettings:
 
 def replan_settings(replan: dict, sonar: dict | None = None, where: str = "mission") -> ReplanSettings:
     """A mission's ``[replan]`` table (``planner``, ``lookahead_m``, ``stop_distance_m``, ``wait_s``,
-    ``silence_hold_s``) and ``[sonar] threshold`` as :class:`ReplanSettings`."""
+    ``silence_hold_s``, ``sensed_margin_m``) and ``[sonar] threshold`` as :class:`ReplanSettings`."""
     from dataclasses import replace
 
     from companion.errors import MissionFileError
 
-    known = ("planner", "lookahead_m", "stop_distance_m", "wait_s", "silence_hold_s")
+    known = ("planner", "lookahead_m", "stop_distance_m", "wait_s", "silence_hold_s", "sensed_margin_m")
     unknown = sorted(set(replan) - set(known))
     if unknown:
         raise MissionFileError(f"{where}: [replan]: unknown key {unknown[0]!r} (known: {', '.join(known)})")
@@ -249,16 +251,35 @@ class Replanner:
         t0 = time.perf_counter()
         here = ned_to_cell(north_m, east_m, m.rows, m.cell_size_m)
         new = self.sensed_new(sensed)
-        occ = self.known | new
+        grown = new
+        margin = self.settings.sensed_margin_m
+        if margin > 0 and new.any():
+            from scipy import ndimage
+
+            from companion.planning.grid import inflation_structure
+
+            grown = ndimage.binary_dilation(new, structure=inflation_structure(margin, m.cell_size_m))
+        occ = self.known | grown
         # The vehicle is where it is: a sensed cell under it is the echo's smear, not an obstacle.
         r0, c0 = here
         occ[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2] &= self.known[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2]
         goal = (int(goal_cell[0]), int(goal_cell[1]))
         if here == goal:
             raise PlanningError("the vehicle is in the goal's cell: nothing to replan")
-        sg = safe_grid(occ, here, goal, cell_size_m=m.cell_size_m, inflation_m=m.inflation_m,
-                       min_inflation_m=m.vehicle_radius_m, keep_m=m.keep_clearance_m, origin=m.origin,
-                       name=m.map_path.stem)
+        occ[goal] &= self.known[goal]
+        try:
+            sg = safe_grid(occ, here, goal, cell_size_m=m.cell_size_m, inflation_m=m.inflation_m,
+                           min_inflation_m=m.vehicle_radius_m, keep_m=m.keep_clearance_m, origin=m.origin,
+                           name=m.map_path.stem)
+        except PlanningError:
+            if grown is new:
+                raise
+            # The wider berth closes every way: plan round what was seen, no wider.
+            occ = self.known | new
+            occ[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2] &= self.known[max(r0 - 1, 0):r0 + 2, max(c0 - 1, 0):c0 + 2]
+            sg = safe_grid(occ, here, goal, cell_size_m=m.cell_size_m, inflation_m=m.inflation_m,
+                           min_inflation_m=m.vehicle_radius_m, keep_m=m.keep_clearance_m, origin=m.origin,
+                           name=m.map_path.stem)
         grid = sg.grid
         if self.algorithm == "dstar-lite":
             from companion.planning.dstar_lite import DStarLite
@@ -300,6 +321,7 @@ class _Replanning:
         self._last_log_s = -math.inf
         self._waiting_since: float | None = None
         self._wait_at: tuple[float, float] | None = None
+        self._no_way_at: tuple[float, float] | None = None  # where the vehicle holds: no new path found
 
     def _pose_now(self) -> Pose | None:
         st = self.state
@@ -361,6 +383,14 @@ class _Replanning:
         st = self.state
         rs = self.replan_settings
         c = self.replanner.conflict(waypoints_ned, st.north_m, st.east_m, self.view.grid.occupied())
+        if self._no_way_at is not None:
+            if c is None:  # what blocked the way is gone (a diver, a trace that faded)
+                self._no_way_at = None
+                self.log("path ahead clear again: flying on", "info", True)
+                return None
+            if self.now - self._last_replan_s >= rs.min_interval_s:
+                return None  # time to try a plan again (the caller replans; still none: hold on)
+            return self._no_way_at
         if c is None or c.ahead_m >= rs.stop_distance_m:
             if self._waiting_since is not None:
                 self._waiting_since = None
@@ -391,8 +421,12 @@ class _Replanning:
             result, wp, ms = self.replanner.plan(st.north_m, st.east_m, sensed, goal_cell, depth_m)
         except (PlanningError, CompanionError) as exc:
             self.stats.failures += 1
-            self.log(f"replan failed ({c.reason()}): {exc}", "warning", True)
+            if self._no_way_at is None:
+                self._no_way_at = (st.north_m, st.east_m)
+                self.stats.holds += 1
+                self.log(f"replan failed ({c.reason()}): {exc}; holding until a way opens", "warning", True)
             return None
+        self._no_way_at = None
         self.stats.replans += 1
         self.stats.replan_ms.append(ms)
         self.stats.reasons.append(c.reason())
@@ -439,6 +473,8 @@ class ReplanningGuided(_Replanning, GuidedExecutor):
         if wait is not None:
             return wait
         wp = self._maybe_replan(self._waypoints, self._goal_cell, self._depth)
+        if wp is None and self._no_way_at is not None:
+            return self._no_way_at  # no way round yet: hold
         if wp is not None:
             pts = [(w.north_m, w.east_m, w.depth_m) for w in wp.waypoints]
             # From where the vehicle is: the new path's first point is its own cell's centre.
@@ -480,29 +516,34 @@ class ReplanningAuto(_Replanning, AutoExecutor):
             hold = self._check_hold()
             if hold is None:
                 hold = self._blocked_close(self._remaining_waypoints())
-            if hold is not None and not holding:
-                holding = True
-                yield from self.set_mode("GUIDED")  # GUIDED holds where the vehicle is
-            elif hold is None and holding:
+            wp = None
+            if hold is None:
+                wp = self._maybe_replan(self._remaining_waypoints(), self._goal_cell, self.mission.cruise_depth_m)
+                if wp is None and self._no_way_at is not None:
+                    hold = self._no_way_at  # no way round yet: hold
+            if hold is not None:
+                if not holding:
+                    holding = True
+                    yield from self.set_mode("GUIDED")  # GUIDED holds where the vehicle is
+                yield from self.sleep(0.1)
+                continue
+            if wp is not None:
+                items = list(items_for_mission(wp, self.mission))
+                yield from self._upload_and_verify(items)
+                # Item 1 of the new mission (the vehicle's own cell, then the new path): said
+                # explicitly, as an autopilot may keep the old mission's index after an upload.
+                self.emit(mavlink.MAVLink_mission_set_current_message(*self.target, 1))
+                st.reached.clear()
+                last = len(items) - 1
+                self._waypoints = tuple((w.north_m, w.east_m, w.depth_m) for w in wp.waypoints)
+                seen_active = False
+            if holding:
                 holding = False
-                yield from self.set_mode("AUTO")  # resumes the mission at its current item
-            if not holding:
-                seen_active = seen_active or st.mission_state == mavlink.MISSION_STATE_ACTIVE or bool(st.reached)
-                if last in st.reached or (seen_active and st.mission_state == mavlink.MISSION_STATE_COMPLETE):
-                    return
-                remaining = self._remaining_waypoints()
-                wp = self._maybe_replan(remaining, self._goal_cell, self.mission.cruise_depth_m)
-                if wp is not None:
-                    items = list(items_for_mission(wp, self.mission))
-                    yield from self._upload_and_verify(items)
-                    # Item 1 of the new mission (the vehicle's own cell, then the new path): said
-                    # explicitly, as an autopilot may keep the old mission's index after an upload.
-                    self.emit(mavlink.MAVLink_mission_set_current_message(*self.target, 1))
-                    self.expected_mode = MODES["AUTO"]
-                    st.reached.clear()
-                    last = len(items) - 1
-                    self._waypoints = tuple((w.north_m, w.east_m, w.depth_m) for w in wp.waypoints)
-                    seen_active = False
+                yield from self.set_mode("AUTO")  # resumes the mission (the new one, if any)
+            self.expected_mode = MODES["AUTO"]
+            seen_active = seen_active or st.mission_state == mavlink.MISSION_STATE_ACTIVE or bool(st.reached)
+            if last in st.reached or (seen_active and st.mission_state == mavlink.MISSION_STATE_COMPLETE):
+                return
             yield from self.sleep(0.1)
 
     def _remaining_waypoints(self):
