@@ -41,7 +41,7 @@ from companion.control.vehicles import VehicleControl, vehicle_control
 from companion.control.rc_override import effort_channels
 from companion.executors.base import ExecutorError, FlightExecutor, Route
 from companion.mavlink.link import mavlink
-from companion.mission.setpoints import LosGuidance, LosParams
+from companion.executors.guidance import LosGuidance, LosParams
 from companion.vehicle_state import MODES
 
 OVERRIDE_MESSAGES = ("rc", "manual_control")
@@ -115,7 +115,7 @@ class AdrcExecutor(FlightExecutor):
             self.streams_hz[mid] = hz
         self.vehicle = vehicle_control(adrc.vehicle)
         self.controllers = controllers or {axis: make_controller(adrc.controller, axis, self.vehicle, adrc.b0_scale)
-                                           for axis in AXES}
+                                           for axis in self.vehicle.axes}
         # b0 follows the operating point where the input gain does (yaw: the forward effort)
         self._schedule_yaw = controllers is None
         self._speed_integral = 0.0
