@@ -26,6 +26,8 @@ from pathlib import Path
 import pytest
 from mission_helpers import write_mission
 
+from companion.mavlink.ports import free_udp_port
+
 REPO = Path(__file__).resolve().parents[1]
 _IGNORE = shutil.ignore_patterns(".git", ".venv*", "build", "dist", "*.egg-info", "__pycache__", "logs", "out",
                                  ".pytest_cache")
@@ -114,6 +116,30 @@ def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_t
     picture = f"rel-out/{log[:-len('.mcap')]}.png"
     assert (tmp_path / picture).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"plot: {picture}" in proc.stdout
+    # What the summary says to run next runs, from the user's folder, on the logs just written.
+    for args in (["log", "info", f"rel-logs/{log}"],
+                 ["log", "plot", f"rel-logs/{log}", "--out", "out/plots", "--truth", f"rel-logs/{truth}"],
+                 ["replay", f"rel-logs/{log}", "--to", f"udpout:127.0.0.1:{free_udp_port()}", "--speed", "20",
+                  "--quiet"]):
+        tool = _companion(installed, *args, cwd=tmp_path)
+        assert tool.returncode == 0 and "Traceback" not in tool.stderr, (args, tool.stderr[-1500:])
+    assert (tmp_path / "out" / "plots" / "track.png").is_file()
+
+
+def test_installed_emulator_and_companion_run_from_an_empty_folder(installed, tmp_path):
+    for program in ("companion", "companion-sitl"):
+        version = subprocess.run([str(installed / program), "--version"], capture_output=True, text=True,
+                                 cwd=tmp_path, env=_env(), timeout=60)
+        assert version.returncode == 0 and version.stdout.startswith(f"{program} "), version.stderr
+    sitl = subprocess.run([str(installed / "companion-sitl"), "--listen", f"127.0.0.1:{free_udp_port()}",
+                           "--speedup", "max", "--duration", "2"], capture_output=True, text=True, cwd=tmp_path,
+                          env=_env(), timeout=120)
+    assert sitl.returncode == 0 and '"time_s"' in sitl.stdout.splitlines()[-1], sitl.stderr[-1500:]
+    # No autopilot answers: the shipped mission is planned, then the wait ends as a failed mission.
+    run = _companion(installed, "run", "--mission", "scene-2", "--master", f"udpout:127.0.0.1:{free_udp_port()}",
+                     "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--once", "--connect-timeout", "0.5",
+                     "--no-log", cwd=tmp_path)
+    assert run.returncode == 1 and "planned with" in run.stderr and "Traceback" not in run.stderr, run.stderr
 
 
 def test_installed_bench_planning_finds_the_shipped_missions(installed, tmp_path):
