@@ -1,6 +1,6 @@
 # The README's two commands, `make demo` and `make test`: each sets up .venv when it is missing or
-# older than pyproject.toml. tools/install.py installs with uv (parallel, cached, byte-compiled) and
-# pip's own configuration, or with pip where uv cannot be had; then the kernels compile once.
+# older than pyproject.toml. tools/install.py installs with uv (parallel, cached) and pip's own
+# configuration, or with pip where uv cannot be had; then the kernels compile once.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -10,7 +10,7 @@ WARM_UP := $(BIN)/python -m lab.warm_up
 # includes ruff and mypy (tests/test_static_checks.py).
 TEST_WORKERS ?= 3
 PYTEST_ARGS ?=
-# Our own sources and pytest's rewritten tests keep their bytecode even where the environment says not to.
+# What the commands import (and pytest's rewritten tests) keep their bytecode, even where the environment says not to.
 export PYTHONDONTWRITEBYTECODE :=
 
 .PHONY: demo test install bench clean

@@ -2,7 +2,8 @@
 first ``companion demo`` compiles, by doing what it does: plan the demo's mission (the planner's
 kernels, with exactly its argument types) and build what an emulator start builds
 (:mod:`sitl.warm_up`). The parts compile side by side, one process each; ``make demo`` and
-``make test`` run it once after installing, so a first demo or test only loads the kernels.
+``make test`` run it once after installing, so a first demo or test only loads the kernels (and,
+where bytecode writing is on, finds the bytecode of what it imports).
 """
 
 from __future__ import annotations
@@ -48,11 +49,25 @@ def warm_up(*parts: str, mission_name: str | None = None) -> None:
 
 
 def warm_up_side_by_side(parts: tuple[str, ...] = WARM_UP_PARTS) -> None:
-    """:func:`warm_up` of each part in a fresh process of its own, all at once."""
+    """:func:`warm_up` of each part in a process of its own, all at once: forked after importing
+    what every part needs (numpy, scipy, numba: ~1.5 s of CPU a process would spend again), none of
+    the kernels, so each part compiles its own."""
     _check(parts)  # before starting any
-    with ProcessPoolExecutor(max_workers=len(parts), mp_context=get_context("spawn")) as pool:
+    import numba  # noqa: F401
+    import scipy.ndimage  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+
+    import companion.mission.spec  # noqa: F401
+
+    with ProcessPoolExecutor(max_workers=len(parts), mp_context=get_context("fork")) as pool:
         for done in [pool.submit(warm_up, part) for part in parts]:
             done.result()
+    # The bytecode of what the two programs import (written where bytecode writing is on), now the
+    # kernels are cached: otherwise each start compiles those modules from source again.
+    import companion.cli  # noqa: F401
+    import companion.runtime  # noqa: F401
+    import sitl.__main__  # noqa: F401
+    import sitl.server  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> int:

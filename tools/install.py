@@ -1,8 +1,11 @@
 """``python3 tools/install.py VENV ARGS...``: ``pip install ARGS`` into the virtual environment VENV
 (made when missing), by uv where it can be had, else by pip. The Makefile's set-up.
 
-uv installs in parallel, from its cache, and byte-compiles what it installs (``--compile-bytecode``,
-so no command compiles site-packages on first use). uv does not read pip's configuration files nor
+uv installs in parallel and from its cache. It does not byte-compile what it installs: its
+``--compile-bytecode`` compiled every module of every package (pymavlink's 44 MB of generated
+dialects among them), ~20 s of CPU, more than the rest of ``make demo``'s set-up; the Makefile lets
+Python write the bytecode of what the commands import instead (``UV_COMPILE_BYTECODE=1``, uv's own
+variable, turns it back on). uv does not read pip's configuration files nor
 its ``PIP_*`` variables; this script reads them through pip (``pip config list``) and hands uv the same
 indexes, find-links folders, constraints, certificate and timeout, and lets uv pick across all
 indexes as pip does (``--index-strategy unsafe-best-match``). A pip setting it cannot carry over
@@ -132,7 +135,7 @@ def main(argv: list[str]) -> int:
     if uv is not None:
         uv_args, uv_env = options
         print(f"set-up: uv installs {what} into {venv}", flush=True)
-        command = [*uv, "pip", "install", "--quiet", "--python", python, "--compile-bytecode", *uv_args, *args]
+        command = [*uv, "pip", "install", "--quiet", "--python", python, *uv_args, *args]
         return subprocess.run(command, env={**os.environ, **uv_env}).returncode
     print(f"set-up: pip installs {what} into {venv} ({reason})", flush=True)
     if subprocess.run([python, "-m", "pip", "--version"], capture_output=True).returncode != 0:
