@@ -67,9 +67,7 @@ CRUISE_EFFORT = 0.4
 MS_TARGET = 1.6
 GCS_SYSID, GCS_COMPID = 255, 190
 # Deadband inverse on the horizontal thrusters (yaw, forward, lateral) for every controller alike:
-# the T200 deadband at the full 16.8 V pack is +-28 us = 0.07 effort. Without it every loop with
-# integral action hunts in yaw at rest (N_r = 0 in the preset); the vertical group is left alone
-# (its loops hold without it and the ramp's high local gain made roll chatter).
+# the T200 deadband at the full 16.8 V pack is +-28 us = 0.07 effort (docs/control.md: why only these).
 DEADBAND_EFFORT = 0.07
 DEADBAND_RAMP = 0.01
 TARGET_IAE_REDUCTION = 0.30
@@ -290,7 +288,7 @@ def fly(axis: str, kind: str, name: str, controllers: dict[str, Controller] | No
     """One flight: settle in cruise, hold window, disturbance ``name`` and its window. ``kind``
     ardusub: the flown defaults (PID) until 5 s before the hold window, then ALT_HOLD."""
     plants = vehicle_control(vehicle).plants()
-    ctl = controllers if controllers is not None else {a: make_controller("pid", a, plants[a]) for a in AXES}
+    ctl = controllers if controllers is not None else {a: make_controller("pid", a, plants[a]) for a in plants}
     loop = EmulatorLoop(ctl, seed=seed, vehicle=vehicle)
     loop.reset_controllers()
     heading = loop.measurements()["yaw"]
@@ -352,7 +350,7 @@ def measure(seed: int = 0, vehicle: str = "bluerov2-heavy", *, ms: float = MS_TA
                     ctl = None
                 else:
                     d = plan[axis]["designs"][kind]
-                    ctl = {a: make_controller(kind, a, plants[a]) for a in AXES}
+                    ctl = {a: make_controller(kind, a, plants[a]) for a in plants}
                     ctl[axis] = make_designed(kind, axis, model.k, d.bandwidth, d.shape)
                 flights[name] = fly(axis, kind, name, ctl, seed=seed, vehicle=vehicle)
             out[axis][kind] = figures(axis, kind, flights, plan[axis]["designs"].get(kind))
