@@ -111,3 +111,18 @@ def test_a_short_soak_prints_a_row_made_of_the_runs_numbers(tmp_path, door_leg):
     assert f"{row.dropped}/{row.delivered}" in line.replace(" ", "")
     for name, g in r.growth().items():
         assert f"{name} {g:+.1%}" in row.memory
+
+
+def test_the_security_table_runs_its_probes_and_counts_what_did_not_hold(capsys):
+    """Three quick probes of ``--table security`` (the others are what the e2e tests check)."""
+    from lab.bench.security import SecurityRow, dev_zero_map, huge_datagram, print_security_table, udpout_forgery
+
+    rows = []
+    for probe in (udpout_forgery, huge_datagram, dev_zero_map):
+        result, held = probe()
+        rows.append(SecurityRow(probe.__name__, result, held, 0.0))
+    assert all(r.held is not False for r in rows), rows
+    assert "64 frames taken" in rows[1].result
+    rows.append(SecurityRow("a probe that failed", "x", False, 0.0))
+    assert print_security_table(rows) == 1
+    assert "NO" in capsys.readouterr().out

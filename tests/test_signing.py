@@ -477,7 +477,7 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
 
     from sitl_harness import SitlProcess
 
-    from companion.mavlink.link import new_parser
+    from lab.bench.security import param_answered
 
     keyfile = tmp_path / "key"
     KEY.save(keyfile)
@@ -490,17 +490,7 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
         return frame(mav, M.MAVLink_param_request_read_message(1, 1, b"WPNAV_RADIUS", -1))
 
     def answered(proc, raw: bytes, timeout_s: float = 2.0) -> bool:
-        parser = new_parser()
-        deadline = time.monotonic() + timeout_s
-        sock.sendto(raw, ("127.0.0.1", proc.port))
-        while time.monotonic() < deadline:
-            try:
-                data = sock.recv(65535)
-            except socket.timeout:
-                continue
-            if any(m.get_type() == "PARAM_VALUE" for m in parser.parse_buffer(data) or []):
-                return True
-        return False
+        return param_answered(sock, proc.port, raw, timeout_s)
 
     first = SitlProcess("--signing-key", str(keyfile), speedup=20.0)
     try:
@@ -516,7 +506,7 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
     try:
         assert second.wait_started() is not None
         assert not answered(second, recorded, 3.0)
-        mav.signing.timestamp += 11 * 100_000  # a sender whose clock is past the crash margin
+        mav.signing.timestamp = signing_timestamp(time.time()) + 11 * 100_000  # a clock past the crash margin
         assert answered(second, request(), 5.0)
     finally:
         summary = second.stop()

@@ -18,6 +18,8 @@ speed-up) and :class:`~lab.testing.faults.FaultProxy` threads in the links. Scen
   the last quarter of the soak against the first. Log: the MCAP reads back, holds every mission
   and every frame the companion's links counted.
 
+``--table security`` is :mod:`lab.bench.security`'s table (the issue-22 probes, one row each).
+
 ``--table link-cuts`` is :mod:`lab.bench.link_cuts`'s table (also ``companion bench link_cuts``: the
 autopilot link cut for 5 s, a GCS link for 8 s, mid-mission, and a SIGKILLed companion restarted).
 
@@ -73,9 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--soak-loss", type=float, default=0.02, metavar="P",
                    help="soak: loss each way on the autopilot link (default 0.02)")
     p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--table", choices=("all", "faults", "uploads", "link-cuts"), default="all",
+    p.add_argument("--table", choices=("all", "faults", "uploads", "link-cuts", "security"), default="all",
                    help="faults: the fault table (--only picks its scenarios; uploads = --only upload); "
-                        "link-cuts: link cuts and a SIGKILL + restart, its own table; default all")
+                        "link-cuts: link cuts and a SIGKILL + restart, its own table; security: the issue-22 "
+                        "probes (spoofing, forgery, replay, floods, crafted input; lab.bench.security); default all")
     p.set_defaults(func=run)
 
 
@@ -722,7 +725,19 @@ def run(args: argparse.Namespace) -> int:
     crashes = _fault_table(args) if args.table in ("all", "faults", "uploads") else 0
     if args.table in ("all", "link-cuts"):
         crashes += _link_cut_table(args)
+    if args.table in ("all", "security"):
+        crashes += _security_table()
     return 1 if crashes else 0
+
+
+def _security_table() -> int:
+    from lab.bench.security import print_security_table, security_rows
+
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())}; security probes (loopback; the companion in "
+          "process, the emulator as its own process)")
+    failed = print_security_table(security_rows())
+    print(f"load {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end; {failed} probe(s) did not hold")
+    return failed
 
 
 def _fault_table(args: argparse.Namespace) -> int:
