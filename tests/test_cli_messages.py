@@ -130,11 +130,12 @@ def test_a_map_given_as_the_mission_suggests_map(tmp_path):
 
 
 def test_a_missing_mission_lists_the_shipped_ones(tmp_path):
+    # The shipped missions are the repository's missions/*.toml, read here from the folder itself.
+    shipped = ", ".join(sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "missions").glob("*.toml")))
     proc = _cli("plan", "scene-9", cwd=tmp_path)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == ("companion: error: mission file scene-9 not found (shipped missions: "
-                                   "complex-30, scene-1, scene-2, scene-3, scene-4, simple-20, unknown-diver, "
-                                   "unknown-harbour, unknown-wall)")
+    assert "scene-2" in shipped
+    assert proc.stderr.strip() == f"companion: error: mission file scene-9 not found (shipped missions: {shipped})"
 
 
 def test_a_shipped_mission_by_name_from_another_folder(tmp_path):
