@@ -32,14 +32,14 @@ def _mavproxy() -> str | None:
     return str(local) if local.exists() else None
 
 
-def _start_mavproxy(port: int, tmp_path: Path) -> subprocess.Popen:
-    """Headless MAVProxy on the emulator's port (skips the test when it is not installed)."""
+def _start_mavproxy(port: int, tmp_path: Path, stdout=subprocess.PIPE) -> subprocess.Popen:
+    """Headless MAVProxy on ``port`` (skips the test when it is not installed)."""
     exe = _mavproxy()
     if exe is None:
         pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
     return subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{port}", "--nowait",
                              "--state-basedir", str(tmp_path / "mavproxy")],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.PIPE, stdout=stdout, stderr=subprocess.STDOUT, text=True,
                             cwd=tmp_path)
 
 
@@ -108,3 +108,42 @@ def test_mavproxy_connects_without_a_fence_breach_and_gets_the_parameters_after_
         assert not any("timed out" in ln for ln in lines), "".join(lines)
     finally:
         stop_process(mp)
+
+
+def test_mavproxy_sends_the_companion_a_goal_with_the_documented_long_user_1_form(tmp_path):
+    """docs/user-guide.md and the README: `set target_component 191`, `long USER_1 0 0 0 0 LAT LON DEPTH`."""
+    import os
+
+    from companion.mavlink.ports import free_udp_port
+    from lab.launch import EmulatorProcess
+
+    vehicle, listen = free_udp_port(), free_udp_port()
+    emulator = EmulatorProcess("--mission", "scene-2", port=vehicle, speedup=5.0)
+    companion = subprocess.Popen([sys.executable, "-m", "companion", "run", "--master", f"udpout:127.0.0.1:{vehicle}",
+                                  "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--gcs-listen",
+                                  f"udpin:127.0.0.1:{listen}", "--mission", "scene-2", "--no-log"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                 env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    mp = None
+    try:
+        deadline = time.monotonic() + 120
+        line = ""
+        while time.monotonic() < deadline and "mission complete" not in line:  # USER_1 waits for it
+            line = companion.stderr.readline()
+            assert line, "the companion ended early"
+        mp = _start_mavproxy(listen, tmp_path, stdout=(tmp_path / "mavproxy.txt").open("w"))
+        mp.stdin.write("set target_component 191\nlong USER_1 0 0 0 0 33.8103693 -118.3938535 2.0\n")
+        mp.stdin.flush()
+        said = ""
+        while time.monotonic() < deadline and "USER_1 goal" not in said:
+            said = companion.stderr.readline()
+        assert "USER_1 goal 33.81036" in said and "depth 2 m" in said, said
+        acked = time.monotonic() + 10
+        while time.monotonic() < acked and "COMMAND_ACK: USER_1" not in (tmp_path / "mavproxy.txt").read_text():
+            time.sleep(0.1)  # MAVProxy prints the ACK as it reads it
+    finally:
+        for proc in (mp, companion):
+            if proc is not None:
+                stop_process(proc)
+        emulator.stop()
+    assert "COMMAND_ACK: USER_1: ACCEPTED" in (tmp_path / "mavproxy.txt").read_text()
