@@ -134,7 +134,7 @@ def test_a_missing_mission_lists_the_shipped_ones(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("companion: error: mission file scene-9 not found (shipped missions: "
                                    "complex-30, scene-1, scene-2, scene-3, scene-4, simple-20, unknown-diver, "
-                                   "unknown-harbour, unknown-wall)")
+                                   "unknown-harbour, unknown-wall, wreck)")
 
 
 def test_a_shipped_mission_by_name_from_another_folder(tmp_path):

@@ -71,14 +71,20 @@ def run(args: argparse.Namespace) -> int:
     # its vehicle's clock at boot until we connect, so nothing drifts while we plan, even at a speed-up.
     # Its ground-truth MCAP goes beside the companion's log (same folder, same clock).
     truth = () if args.no_log else ("--log-dir", str(Path(args.log_dir).resolve()))
+    # A world the map lacks obstacles of ([world], docs/sonar.md): the emulator serves its Ping360
+    # and the companion flies with it, replanning (ADRC does not replan: it flies the map's plan).
+    sonar = None
+    if mission.world.differs_from_map and args.execute in ("auto", "guided"):
+        sonar = free_udp_port()
     emulator = EmulatorProcess("--mission", mission_file, "--seed", str(args.seed), *truth, "--wait-for-connection",
-                               port=port, speedup=speedup_text(args.speedup))
+                               *(("--sonar", str(sonar)) if sonar else ()), port=port, speedup=speedup_text(args.speedup))
     try:
-        companion, recorder, listen = _make_companion(args, mission, port, emulator)
+        companion, recorder, listen = _make_companion(args, mission, port, emulator, sonar)
     except BaseException:
         emulator.stop()
         raise
-    print(f"demo: mission {mission.name}, {args.execute.upper()}, emulator at speed-up {speedup_text(args.speedup)}",
+    print(f"demo: mission {mission.name}, {args.execute.upper()}, emulator at speed-up {speedup_text(args.speedup)}"
+          f"{f'; the map lacks obstacles: flying with the emulated Ping360 on udp {sonar}, replanning' if sonar else ''}",
           flush=True)
     print(ports_line(port, args.gcs, listen), flush=True)
     # The companion's 20 s heartbeat wait starts when it runs: let a first start's kernel compile
@@ -151,7 +157,7 @@ def next_steps(recorder, emu: EmulatorSummary | None) -> str:
     return "\n".join(lines)
 
 
-def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
+def _make_companion(args: argparse.Namespace, mission, port: int, emulator, sonar: int | None = None):
     """The companion for the emulator on ``port`` (it plans when made: a bad mission raises here),
     its recorder (None with --no-log) and the listening ground-station links."""
     from companion.commands.run import open_recorder
@@ -160,7 +166,7 @@ def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
     listen = () if args.gcs_listen in ("", "none") else (args.gcs_listen,)
     config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(args.gcs,), gcs_listen=listen,
                              mission=str(mission.path.resolve()), execute=args.execute, once=True,
-                             mission_timeout_s=args.timeout)
+                             mission_timeout_s=args.timeout, sonar=f"127.0.0.1:{sonar}" if sonar else None)
     recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
     try:
         # It watches the emulator child: a dead autopilot fails the mission at once, with its words.
