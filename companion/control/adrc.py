@@ -3,6 +3,8 @@ input, angle unwrapping, the bumpless reset and the disturbance estimate."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import math
 
 from companion.errors import ControlError
@@ -15,7 +17,7 @@ class AdrcBase(StepBase):
     """State and protocol members common to :class:`~companion.control.ladrc.LinearADRC` and
     :class:`~companion.control.nladrc.NonlinearADRC` (``gains`` needs ``b0``, ``output_limit``)."""
 
-    def __init__(self, gains) -> None:
+    def __init__(self, gains: Any) -> None:
         self.gains = gains
         self.b0 = gains.b0
         """The input gain in use (units / s^2 per effort): ``gains.b0`` unless :meth:`schedule_b0`
@@ -27,7 +29,7 @@ class AdrcBase(StepBase):
         self._snap = ControlSnapshot(0.0, 0.0, 0.0, 0.0, 0.0)
         # The last step's step_snapshot arguments: the snapshot is built only when asked for
         # (a log wants it; the control loop alone does not).
-        self._step: tuple | None = None
+        self._step: tuple[Any, ...] | None = None
 
     def schedule_b0(self, b0: float) -> None:
         """Use ``b0`` from the next step (the operating point changed the input gain: the yaw

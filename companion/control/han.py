@@ -39,8 +39,8 @@ def fhan(x1: float, x2: float, r: float, h: float) -> float:
 def fal(e: float, alpha: float, delta: float) -> float:
     """e / delta^(1 - alpha) for |e| <= delta, else |e|^alpha sgn(e)."""
     if abs(e) <= delta:
-        return e / delta ** (1.0 - alpha)
-    return math.copysign(abs(e) ** alpha, e)
+        return float(e / delta ** (1.0 - alpha))
+    return float(math.copysign(abs(e) ** alpha, e))
 
 
 def td_step(v1: float, v2: float, r: float, r0: float, h0: float, h: float,

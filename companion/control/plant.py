@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 from companion.control.controller import check_axis
 from companion.errors import ControlError
@@ -85,7 +85,7 @@ class VehicleDescription(Protocol):
 
     name: str
 
-    def mass_matrix(self): ...
+    def mass_matrix(self) -> Any: ...
 
 
 def plant_from_vehicle(vehicle: VehicleDescription, wrench: Callable[[Sequence[float]], Sequence[float]],

@@ -130,7 +130,7 @@ FrameHook = Callable[[Peer, object, bytes, float, str], None]
 COUNTERS_TOPIC = "/companion/link_counters"
 
 
-def format_counters(counters: dict) -> list[str]:
+def format_counters(counters: dict[str, Any]) -> list[str]:
     """One human line per link of :meth:`Router.counters` (also used by ``companion log info``)."""
     lines = []
     for name, c in counters.get("links", {}).items():
@@ -186,7 +186,7 @@ class Router:
 
     @property
     def sysid(self) -> int:
-        return self._mav.srcSystem
+        return int(self._mav.srcSystem)
 
     def set_sysid(self, sysid: int) -> None:
         """Adopt the vehicle's system id (learned from its heartbeat)."""
@@ -212,7 +212,7 @@ class Router:
     def gcs_peers(self) -> list[Peer]:
         return [p for link in self.gcs_links for p in link.peers]
 
-    def counters(self) -> dict:
+    def counters(self) -> dict[str, Any]:
         """Per-link counters plus the router's own, as plain data (for logs and ``log info``)."""
         return {"links": {link.name: link.counters.as_dict() for link in self.links},
                 "forwarded": self.forwarded, "dropped": self.dropped, "refused_commands": self.refused_commands}

@@ -271,7 +271,7 @@ def validate_path(grid: GridMap, path: Sequence[Cell], start: Cell, goal: Cell) 
         raise MapError(f"path runs {tuple(path[0])} -> {tuple(path[-1])}, not {start} -> {goal}")
     mask = grid.move_mask()
     for a, b in zip(path, path[1:]):
-        if not grid.is_free(tuple(a)):
+        if not grid.is_free((int(a[0]), int(a[1]))):
             raise MapError(f"path visits blocked cell {tuple(a)}")
         d = (int(b[0]) - int(a[0]), int(b[1]) - int(a[1]))
         matches = np.flatnonzero((MOVES[:, 0] == d[0]) & (MOVES[:, 1] == d[1]))
@@ -279,7 +279,7 @@ def validate_path(grid: GridMap, path: Sequence[Cell], start: Cell, goal: Cell) 
             raise MapError(f"illegal step {tuple(a)} -> {tuple(b)}")
         if not mask[a[0], a[1], matches[0]]:
             raise MapError(f"step {tuple(a)} -> {tuple(b)} enters an obstacle or cuts a corner")
-    if not grid.is_free(tuple(path[-1])):
+    if not grid.is_free((int(path[-1][0]), int(path[-1][1]))):
         raise MapError(f"path visits blocked cell {tuple(path[-1])}")
 
 

@@ -117,7 +117,8 @@ def segment_distance(shape: tuple[int, int], a: Cell, b: Cell) -> np.ndarray:
     vr, vc = float(b[0]) - ar, float(b[1]) - ac
     vv = vr * vr + vc * vc
     t = np.zeros(shape) if vv == 0 else np.clip(((rr - ar) * vr + (cc - ac) * vc) / vv, 0.0, 1.0)
-    return np.hypot(rr - (ar + t * vr), cc - (ac + t * vc))
+    dist: np.ndarray = np.hypot(rr - (ar + t * vr), cc - (ac + t * vc))
+    return dist
 
 
 def plan_iaco(grid: GridMap, start: Cell, goal: Cell, params: IacoParams, rng: np.random.Generator) -> PlanResult:

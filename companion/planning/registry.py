@@ -154,7 +154,7 @@ def _replace(algorithm: str, base: Any, overrides: dict[str, Any]) -> Any:
 
 
 def plan(grid: GridMap, start: Cell, goal: Cell, algorithm: str, *, seed: int | None = None,
-         iterations: int | None = None, ants: int | None = None, params: dict | None = None) -> PlanResult:
+         iterations: int | None = None, ants: int | None = None, params: dict[str, Any] | None = None) -> PlanResult:
     """Run planner ``algorithm`` (one of :data:`ALGORITHMS`) from ``start`` to ``goal`` (cells).
 
     ``seed`` (or ``params["seed"]``) seeds the ant planners' ``numpy.random.Generator``; None draws
@@ -211,11 +211,11 @@ def kernels_ready() -> tuple[float, float]:
     return max(0.0, total - compile_s), compile_s
 
 
-def _compile_timer() -> contextlib.AbstractContextManager:
+def _compile_timer() -> contextlib.AbstractContextManager[Any]:
     """numba's own timer of its "numba:compile" events (nested compiles counted once); a null
     context without numba (the ant planners then run in Python)."""
     try:
         from numba.core import event
     except ImportError:
         return contextlib.nullcontext()
-    return event.install_listener("numba:compile", event.TimingListener())
+    return event.install_listener("numba:compile", event.TimingListener())  # type: ignore[no-untyped-call]
