@@ -246,7 +246,7 @@ def test_log_info_on_a_crafted_file_is_one_line_with_bounded_memory(tmp_path):
                    check=True, timeout=120, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     child = subprocess.Popen([sys.executable, "-m", "companion", "log", "info", str(path)], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
-    out, err = child.stdout.read(), child.stderr.read()
+    _, err = child.stdout.read(), child.stderr.read()
     _, status, usage = os.wait4(child.pid, 0)  # this child's own peak memory
     child.returncode = os.waitstatus_to_exitcode(status)
     assert child.returncode == 2 and len(err.strip().splitlines()) == 1 and "crafted" in err, err
