@@ -33,7 +33,7 @@ import time
 from concurrent.futures import Future
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 from companion.errors import CompanionError, LinkError
 from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
@@ -55,9 +55,13 @@ EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
+#: With no autopilot heard yet, say what we wait for after this long, then this often (companion clock, s).
+WAIT_REPORT_S, WAIT_REPEAT_S = 5.0, 30.0
 #: At most one HEARTBEAT request per this many seconds (companion clock) after GCS mode requests.
 MODE_PROBE_MIN_S = 0.2
 STREAM_REFRESH_S = 10.0  # re-send the stream requests this often (a lost request, a rebooted autopilot)
+USER2_ABORT = "aborted by operator (USER_2)"
+OPERATOR_STOPS = frozenset({GCS_TOOK_CONTROL, USER2_ABORT})
 #: Record the link counters this often (companion clock, s): a killed companion's log still has them.
 COUNTERS_PERIOD_S = 1.0
 
@@ -84,7 +88,6 @@ class CompanionConfig:
     gcs_listen: tuple[str, ...] = ()
     mission: str | None = None
     execute: str = "auto"
-    log_dir: str | None = None
     once: bool = False
     set_origin: bool = False
     sysid: int = 1  # used until the vehicle's heartbeat tells its system id
@@ -99,12 +102,17 @@ class CompanionConfig:
     override_message: str = "rc"
     control_rate_hz: float = 50.0
     controller: str = "ladrc"
+    vehicle: str = "bluerov2-heavy"  # whose control constants (companion.control.vehicles)
     gcs_loss_action: str = "hold"
     gcs_timeout_s: float = 5.0
     on_link_loss: str = "resume"  # GUIDED/ADRC when the autopilot link is back: resume or hold position
     statustext: bool = True
     signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
     gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
+    # An operator's stop of the startup mission is kept here across restarts (None: not kept).
+    state_file: str | None = None
+    fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
+    sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
@@ -129,6 +137,10 @@ class CompanionConfig:
         if self.on_link_loss not in LINK_LOSS_ACTIONS:
             raise CompanionError(f"--on-link-loss must be one of {', '.join(LINK_LOSS_ACTIONS)}, "
                                  f"got {self.on_link_loss!r}")
+        from companion.control.vehicles import VEHICLES
+
+        if self.vehicle not in VEHICLES:
+            raise CompanionError(f"--vehicle must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
         if self.gcs_loss_action not in GCS_LOSS_ACTIONS:
             raise CompanionError(f"--gcs-loss-action must be one of {', '.join(GCS_LOSS_ACTIONS)}, "
                                  f"got {self.gcs_loss_action!r}")
@@ -197,6 +209,7 @@ class Companion:
 
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
+        self._sonar = self._sonar_setup(config)
         links: list[Link] = []
         try:
             master = Link("master", config.master, signing=config.signing)
@@ -211,6 +224,7 @@ class Companion:
             raise
         self.router = Router(master, links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
         self.router.on_message = self._on_message
+        self.router.on_setup_signing = self._setup_signing_allowed
         self.router.report_refusals(lambda text: self.log(text, level="warning"))
         if recorder is not None:
             self.attach_recorder(recorder)
@@ -231,12 +245,21 @@ class Companion:
         self._streams_sent_s: float | None = None
         self._hb_refused = False
         self._mode_probe_s = -math.inf
+        self._waiting_since_s: float | None = None
+        self._wait_report_s = math.inf
         self.params: dict[str, float] = {}  # every PARAM_VALUE heard from the autopilot (whoever asked)
         self._param_types: dict[str, int] = {}
         self._param_fetch: ParamFetch | None = None  # the log's download of the parameter set
         self._params_logged = False
         self.setpoints_sent = 0
         self.overrides_sent = 0
+        self._startup_flight = False
+        self._stops = None
+        if self.mission is not None and config.state_file:
+            from companion.stopped import StopRecord, mission_fingerprint
+
+            self._stops = StopRecord(config.state_file)
+            self._fingerprint = mission_fingerprint(self.mission.path, self.mission.map_path)
         if self.routes is not None:
             # Plan before anything moves (and before a demo starts its emulator, whose vehicle would
             # drift meanwhile): a bad mission is bad input (exit 2), found at once.
@@ -245,6 +268,21 @@ class Companion:
             except CompanionError:
                 self.router.close()
                 raise
+
+    def _sonar_setup(self, config: CompanionConfig):
+        """(client, replan settings) for ``--sonar``, checked before anything moves; None without it."""
+        if config.sonar is None:
+            return None
+        from companion.errors import UsageError
+        from companion.executors.replan import replan_settings
+        from companion.perception.ping360_client import Ping360Client, parse_sonar_address, scan_settings
+
+        if self.mission is None or config.execute not in ("guided", "auto"):
+            raise UsageError("--sonar needs --mission and --execute guided or auto (it replans the mission's path)")
+        where = str(self.mission.path)
+        scan = scan_settings(self.mission.sonar, f"{where}: [sonar]")
+        replan = replan_settings(self.mission.replan, self.mission.sonar, where)
+        return Ping360Client(parse_sonar_address(config.sonar), scan), replan
 
     # -- logging ---------------------------------------------------------------------------------
     def log(self, text: str, *, level: str = "info", gcs: bool = False) -> None:
@@ -314,6 +352,48 @@ class Companion:
         self._mode_probe_s = now
         self.send(mavlink.MAVLink_command_long_message(st.sysid, st.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
                                                        mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+    def _setup_signing_allowed(self, peer: Peer, msg: mavlink.MAVLink_message, raw: bytes) -> bool:
+        """Forward a ground station's SETUP_SIGNING to the autopilot (and take the key ourselves)?
+
+        ArduPilot (GCS_Signing.cpp) takes SETUP_SIGNING while disarmed from any link whose signing
+        check the frame passed, and applies the key to all its links. Through the companion it is
+        forwarded only when: the companion signs (it must take the key too, or be locked out), the
+        frame was signed with the current key, it comes from the commanding ground station
+        (``gcs_sysid``), it is aimed at the vehicle (not broadcast), the vehicle is known disarmed,
+        the key is not all zeros (signing off is done on the vehicle's own link) and it can be saved
+        in the companion's key file (a passphrase key could not outlive a restart). Then every link of
+        ours signs with the new key. Otherwise refused, said to the ground station."""
+        from companion.mavlink.signing import SigningKey, signed_frame
+
+        st, signing, src = self.state, self.cfg.signing, msg.get_srcSystem()
+        why = None
+        if signing is None:
+            why = "the companion does not sign (start it with --signing-key FILE, see docs/security.md)"
+        elif not signed_frame(raw):
+            why = "it is not signed with the current key"
+        elif self.cfg.gcs_sysid is not None and src != self.cfg.gcs_sysid:
+            why = f"only the ground station system {self.cfg.gcs_sysid} may change the key"
+        elif st.sysid is None or msg.target_system != st.sysid:
+            why = f"it must be aimed at the vehicle (system {st.sysid if st.sysid is not None else '?'})"
+        elif st.armed or st.custom_mode is None:
+            why = "the vehicle is armed" if st.armed else "the vehicle's arming state is not known yet"
+        elif not any(msg.secret_key):
+            why = "an all-zero key turns signing off: do that on the vehicle's own link"
+        elif signing.key_file is None:
+            why = "the companion's key comes from a passphrase and a new key could not outlive a restart"
+        if why is None:
+            previous = signing.key
+            signing.set_key(SigningKey(bytes(msg.secret_key)))
+            if not signing.save_key():
+                signing.set_key(previous)
+                why = f"cannot save the new key to {signing.key_file}"
+        if why is not None:
+            self.log(f"SETUP_SIGNING from {src} refused: {why}", level="warning", gcs=True)
+            return False
+        self.log(f"SETUP_SIGNING from {src}: forwarded to the autopilot; the companion signs with the new key "
+                 f"(saved to {signing.key_file})", level="warning", gcs=True)
+        return True
 
     def _on_vehicle_message(self, msg: mavlink.MAVLink_message, mtype: str, now: float, for_us: bool = True) -> None:
         """Telemetry updates the state; the executor sees what is untargeted or addressed to us
@@ -394,15 +474,15 @@ class Companion:
                 self.log("USER_1 goal refused: no mission/map loaded (start with --mission FILE)", level="warning",
                          gcs=True)
                 return
+            why = self.routes.goal_refusal(lat, lon, depth)  # a bad goal is refused whatever is running
+            if why is not None:
+                self._ack(msg, mavlink.MAV_RESULT_DENIED)
+                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
+                return
             if self.flying:
                 self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
                 self.log("USER_1 goal refused: a mission is running (send USER_2 to abort first)", level="warning",
                          gcs=True)
-                return
-            why = self.routes.goal_refusal(lat, lon, depth)
-            if why is not None:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
-                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
                 return
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log(f"USER_1 goal {lat:.7f},{lon:.7f} depth {depth:g} m: planning", gcs=True)
@@ -412,7 +492,7 @@ class Companion:
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             self.log("USER_2 abort: holding position" if running else "USER_2 abort: nothing running", gcs=True)
             if running:
-                self._send(self.executor.stop("aborted by operator (USER_2)", neutral=True))
+                self._send(self.executor.stop(USER2_ABORT, neutral=True))
                 self._finish_executor()
                 self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
         else:
@@ -476,10 +556,17 @@ class Companion:
             kw["planned"] = self._planned_items  # a vehicle already flying the mission file's plan: attach
         if self.cfg.execute == "adrc":
             kw["adrc"] = AdrcSettings(rate_hz=self.cfg.control_rate_hz, message=self.cfg.override_message,
-                                      controller=self.cfg.controller, gcs_sysid=self.cfg.pilot_sysid,
+                                      controller=self.cfg.controller, vehicle=self.cfg.vehicle,
+                                      gcs_sysid=self.cfg.pilot_sysid,
                                       gcs_timeout_s=self.cfg.gcs_timeout_s, gcs_loss_action=self.cfg.gcs_loss_action)
             if self.recorder is not None:
                 kw["on_control"] = self._record_control
+        if self._sonar is not None:
+            from companion.executors.replan import ReplanningAuto, ReplanningGuided
+
+            cls = ReplanningAuto if self.cfg.execute == "auto" else ReplanningGuided
+            kw.update(mission=self.mission, sonar=self._sonar[0], replan=self._sonar[1], recorder=self.recorder)
+        self._startup_flight = goal is None
         ex = cls(self.state, plan=lambda st: self._plan_in_worker(goal, st, mission_items=self.cfg.execute == "auto"),
                  mission_origin=self.mission.origin,
                  settings=self.cfg.executor_settings(), log=self._executor_log, link_alive=lambda: self.monitor.alive,
@@ -511,8 +598,9 @@ class Companion:
 
         return tuple(items_for_mission(self.routes.startup[1], self.mission))
 
-    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float) -> None:
-        self.recorder.record_control(axis, reference, measurement, eso, output)
+    def _record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float], output: float,
+                        detail: Mapping[str, Any] | None = None) -> None:
+        self.recorder.record_control(axis, reference, measurement, eso, output, detail=detail)
 
     def _start(self, ex: Executor) -> None:
         self.executor = ex
@@ -542,18 +630,46 @@ class Companion:
                       track_ne=tuple(self.track))
         report = MissionReport(success=out.success, reason=out.reason, mode=ex.name,
                                result=out.result.result if out.result is not None else None, **kw)
+        if self._startup_flight and (out.reason == USER2_ABORT or ex.mode_taken):
+            self._record_operator_stop(out.reason)  # before the report: whoever waits for it sees both
         self.reports.append(report)
         if out.success:
             self.log(f"mission complete: goal reached ({ex.name})", gcs=True)
-        elif out.hold or out.reason in (GCS_TOOK_CONTROL, "aborted by operator (USER_2)", "shutting down"):
+        elif out.hold or out.reason in (*OPERATOR_STOPS, "shutting down"):
             self.log(f"mission stopped: {out.reason}", level="warning", gcs=True)
         else:
             self.log(f"mission failed: {out.reason}", level="error", gcs=True)
 
     # -- the loop --------------------------------------------------------------------------------
+    def _operator_stopped_before(self) -> bool:
+        """True (said on stderr, in the log and to the GCS) when an operator stopped this mission
+        before a restart; ``fly_again`` clears the record instead."""
+        if self._stops is None:
+            return False
+        if self.cfg.fly_again:
+            self._stops.clear()
+            return False
+        stop = self._stops.stopped(self._fingerprint)
+        if stop is None:
+            return False
+        why = (f"not flying {self.mission.name}: an operator stopped it at {stop.get('at')} ({stop.get('reason')}); "
+               "send USER_1 for a goal, or restart with --fly-again")
+        self.log(why, level="warning", gcs=True)
+        self.reports.append(MissionReport(success=False, reason=why, mode=self.cfg.execute))
+        return True
+
+    def _record_operator_stop(self, reason: str) -> None:
+        if self._stops is None:
+            return
+        try:
+            self._stops.record(self._fingerprint, str(self.mission.path), reason)
+        except OSError as exc:
+            self.log(f"cannot keep the operator's stop in {self._stops.path}: {exc.strerror or exc} "
+                     "(a restart would fly the mission again)", level="error", gcs=True)
+
     def run(self) -> int:
         """Route until stopped (or, with ``once``, until the first mission ends); returns the exit code."""
-        if self.mission is not None:
+        if self.mission is not None and not self._operator_stopped_before():
             self.start_executor(None)
         try:
             while not self._stopping:
@@ -574,6 +690,9 @@ class Companion:
                 self._send(ex.stop("shutting down", neutral=True))
                 self._finish_executor()
             self.router.shutdown(self.log, self.recorder)
+            if self._sonar is not None:
+                self._sonar[0].stop()
+                self._sonar[0].close()
         if self.cfg.once:
             return 0 if self.reports and self.reports[-1].success else 1
         return 0
@@ -596,7 +715,23 @@ class Companion:
             self.log(f"autopilot process gone: {why}", level="error", gcs=True)
         return True
 
+    def _say_what_we_wait_for(self, now: float) -> None:
+        """While no autopilot heartbeat was ever heard: after WAIT_REPORT_S, and then every
+        WAIT_REPEAT_S, say what the companion waits for and what to check."""
+        if self.monitor.last_s is not None:
+            return
+        if self._waiting_since_s is None:
+            self._waiting_since_s = now
+            self._wait_report_s = now + WAIT_REPORT_S
+        if now < self._wait_report_s:
+            return
+        self._wait_report_s = now + WAIT_REPEAT_S
+        self.log(f"waiting for the autopilot: no HEARTBEAT on --master {self.cfg.master} for "
+                 f"{now - self._waiting_since_s:.0f} s; check that the autopilot (or companion-sitl) runs, that "
+                 "--master names its port or device, and that nothing else holds that port", level="warning")
+
     def tick(self, now: float) -> None:
+        self._say_what_we_wait_for(now)
         while not self._planner_lines.empty():
             text, level, gcs = self._planner_lines.get_nowait()
             self.log(text, level=level, gcs=gcs)

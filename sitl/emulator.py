@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.mission.spec import DEFAULT_DANGER_CLEARANCE_M
 from sitl.autopilot.autopilot import Autopilot, BatteryReading, Estimate
 from sitl.autopilot.interface import MavlinkInterface
 from sitl.autopilot.params import Params, read_param_file, write_param_file
@@ -34,8 +35,9 @@ from sitl.world_unknown import UnknownWorld
 #: ArduSub autotest home (Tools/autotest/ardusub.py): lat, lon (deg), altitude 0 m, heading 185 deg.
 DEFAULT_HOME = GeoOrigin(lat_deg=33.810313, lon_deg=-118.393867, alt_m=0.0)
 DEFAULT_HEADING_DEG = 185.0
-DEFAULT_DANGER_CLEARANCE_M = 0.5  # as companion.mission.spec's default for a mission without the key
 FRAME_CONFIG = {"vectored": 1, "vectored_6dof": 2}
+#: Changed parameters are written to the --params file this long (vehicle time, s) after the first change.
+PARAM_SAVE_DELAY_S = 2.0
 
 
 class Device(Protocol):
@@ -67,7 +69,7 @@ class EmulatorConfig:
     heading_deg: float | None = None
     physics_hz: float = 400.0
     control_hz: float = 100.0
-    danger_clearance_m: float | None = None  # None: the mission's [vehicle] danger_clearance_m, else 0.5 m
+    danger_clearance_m: float | None = None  # None: the mission's [vehicle] danger_clearance_m, else the missions' default
     unix_time_at_boot_s: float = 0.0
     param_overrides: dict[str, float] = field(default_factory=dict)
     #: set from boot (on top of the mission file's ``[disturbances]``; its fields win where set)
@@ -110,7 +112,8 @@ class Emulator:
                 danger = spec.danger_clearance_m
             # The true world: the map file's obstacles (those hidden from the companion too) and
             # the [world] ones its map lacks (sitl.world_unknown).
-            self.unknown = UnknownWorld(spec.world, half_height_m=0.5 * vehicle.height_m)
+            self.unknown = UnknownWorld(spec.world, half_height_m=0.5 * vehicle.height_m,
+                                        radius_m=vehicle.collision_radius_m)
             world = World(spec.true_grid(), unknown=self.unknown)
             seabed = spec.world.seabed
             if seabed.grid_m is None and seabed.slope_north == 0.0 and seabed.slope_east == 0.0:
@@ -174,6 +177,7 @@ class Emulator:
         self._moving_world = self.unknown is not None and self.unknown.moving
         self._battery_count = -1  # the simulation's slow-update count of the reading (none yet)
         self._battery_reading = BatteryReading()
+        self._params_dirty_since: float | None = None  # vehicle time of the first unsaved PARAM_SET
         self.ap.update(0.0, self.control_dt, self.estimate(), self.battery_reading())
 
     @property
@@ -181,7 +185,16 @@ class Emulator:
         return self.sim.time_s
 
     def _param_saved(self, name: str, value: float) -> None:
-        write_param_file(self.config.params_file, self.params)
+        # Written PARAM_SAVE_DELAY_S of vehicle time after the first change (and at exit), not per
+        # PARAM_SET: a flood of them must not rewrite the file hundreds of times a second.
+        if self._params_dirty_since is None:
+            self._params_dirty_since = self.time_s
+
+    def save_params(self) -> None:
+        """Write changed parameters to the ``--params`` file now (nothing when none changed)."""
+        if self._params_dirty_since is not None:
+            self._params_dirty_since = None
+            write_param_file(self.config.params_file, self.params)
 
     def estimate(self) -> Estimate:
         """The autopilot's view: the noisy sensors, positions shifted to the EKF origin (home) and
@@ -227,6 +240,8 @@ class Emulator:
         """Advance one control period: due disturbance steps, autopilot on the current sensors,
         physics sub-steps with the PWMs held, then due telemetry. Returns messages to send."""
         sim = self.sim
+        if self._params_dirty_since is not None and sim.time_s - self._params_dirty_since >= PARAM_SAVE_DELAY_S:
+            self.save_params()
         pending = self._disturbance_steps
         while pending and pending[0].at_s <= sim.time_s + 1e-9:
             sim.apply(pending.pop(0).change)

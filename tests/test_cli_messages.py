@@ -9,7 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from cli_harness import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
@@ -101,6 +100,18 @@ def test_plan_prints_every_file_it_wrote(tmp_path):
     assert plot.is_file() and wpl.is_file() and qgc.is_file()
 
 
+def test_plan_counts_the_items_each_exported_file_holds(tmp_path):
+    import json
+
+    wpl, qgc = tmp_path / "m.waypoints", tmp_path / "m.plan"
+    proc = _cli("plan", "simple-20", "--algorithm", "astar", "--export-waypoints", str(wpl), "--export-plan", str(qgc))
+    assert proc.returncode == 0, proc.stderr
+    said = {line.split(":")[0]: int(line.split("(")[1].split(",")[1].split()[0]) for line in proc.stdout.splitlines()
+            if line.startswith(("waypoints: ", "plan: "))}
+    assert said["waypoints"] == len(wpl.read_text().splitlines()) - 1  # less the "QGC WPL 110" line
+    assert said["plan"] == len(json.loads(qgc.read_text())["mission"]["items"])
+
+
 def test_plan_json_keeps_stdout_one_object_and_reports_files_on_stderr(tmp_path):
     plot = tmp_path / "p.png"
     proc = _cli("plan", "simple-20", "--algorithm", "astar", "--json", "--plot", str(plot))
@@ -119,10 +130,12 @@ def test_a_map_given_as_the_mission_suggests_map(tmp_path):
 
 
 def test_a_missing_mission_lists_the_shipped_ones(tmp_path):
+    # The shipped missions are the repository's missions/*.toml, read here from the folder itself.
+    shipped = ", ".join(sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "missions").glob("*.toml")))
     proc = _cli("plan", "scene-9", cwd=tmp_path)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == ("companion: error: mission file scene-9 not found (shipped missions: "
-                                   "complex-30, scene-1, scene-2, scene-3, scene-4, simple-20)")
+    assert "scene-2" in shipped
+    assert proc.stderr.strip() == f"companion: error: mission file scene-9 not found (shipped missions: {shipped})"
 
 
 def test_a_shipped_mission_by_name_from_another_folder(tmp_path):

@@ -37,6 +37,11 @@ def as_received(msg, src=(255, 190)):
 
 @lru_cache(maxsize=1)
 def guided_emulator() -> Emulator:
+    return fresh_guided_emulator()
+
+
+def fresh_guided_emulator() -> Emulator:
+    """An emulator armed in GUIDED (its own, for a test that flies it)."""
     emu = Emulator(EmulatorConfig(seed=3))
     emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 2989,
                                                           0, 0, 0, 0, 0)))
@@ -195,6 +200,106 @@ def test_the_emulator_process_survives_garbage_and_a_flood_and_still_answers():
     assert "Traceback" not in proc.stderr
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="needs Linux /proc")
+def test_a_flood_from_3000_addresses_leaves_the_emulator_neither_busy_nor_deaf():
+    """Garbage and valid heartbeats from 3000 loopback addresses: afterwards the emulator (real
+    time) sends its telemetry to a bounded number of peers, so it is not busy, and still answers."""
+    from sitl_harness import Gcs, SitlProcess
+
+    proc = SitlProcess(speedup=1.0)
+    gcs = Gcs(proc.port, speedup=1.0)
+    good = bytes(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(M.MAVLink(None, 255, 190)))
+    try:
+        assert gcs.wait_heartbeat(20) is not None
+        for i in range(3000):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.sendto(b"\x00" if i % 2 else good, ("127.0.0.1", proc.port))
+            if i % 50 == 49:
+                time.sleep(0.005)  # let it read: a full socket buffer would drop the rest
+        time.sleep(0.5)
+        cpu0, t0 = _cpu_s(proc.proc.pid), time.monotonic()
+        time.sleep(2.0)
+        busy = (_cpu_s(proc.proc.pid) - cpu0) / (time.monotonic() - t0)
+        assert busy < 0.2, f"the emulator used {busy:.0%} of a core after the flood"
+        gcs.flush()
+        ack = None
+        for _ in range(3):
+            ack = gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            if ack is not None:
+                break
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    finally:
+        gcs.close()
+        summary = proc.stop()
+    assert summary is not None and summary["link"]["peers_refused"] > 0
+
+
 if os.environ.get("UWC_FUZZ_FRAMES"):  # opt-in long run: UWC_FUZZ_FRAMES=1000000 pytest -k long_fuzz
     def test_long_fuzz():
         assert fuzz(int(os.environ["UWC_FUZZ_FRAMES"]), seed=0, mission=MISSION).crashes == []
+
+
+# -- absurd but well-formed mission values: what ArduSub does with them --------------------------------------
+def _upload(emu, items) -> int:
+    """Upload ``items`` ((frame, command, p1, p2, x, y, z) after home) to the emulator; the MISSION_ACK type."""
+    emu.handle(as_received(M.MAVLink_mission_count_message(1, 1, len(items) + 1, 0)))
+    out = emu.handle(as_received(M.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0)))
+    for seq, (frame, command, p1, p2, x, y, z) in enumerate(items, start=1):
+        out = emu.handle(as_received(M.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, command, 0, 1, p1, p2, 0, 0, x, y, z, 0)))
+    acks = [m for m in out if m.get_type() == "MISSION_ACK"]
+    return acks[-1].type if acks else -1
+
+
+@pytest.mark.parametrize("z, result", [(1e6, M.MAV_MISSION_INVALID_PARAM7), (-83000.0, M.MAV_MISSION_INVALID_PARAM7),
+                                       (-5000.0, M.MAV_MISSION_ACCEPTED), (82999.0, M.MAV_MISSION_ACCEPTED)])
+def test_waypoint_altitudes_beyond_what_a_location_holds_are_refused_as_ardupilot_does(z, result):
+    """AP_Mission refuses |alt| >= 83 km (LOCATION_ALT_MAX_M) with INVALID_PARAM7 and stores the rest."""
+    emu = Emulator(EmulatorConfig(seed=4))
+    lat, lon = int(emu.ap.home.lat_deg * 1e7), int(emu.ap.home.lon_deg * 1e7)
+    assert _upload(emu, [(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 0, lat, lon, z)]) == result
+
+
+def test_an_absurd_speed_and_depth_in_auto_end_at_the_thrusters_limit_and_the_seabed():
+    """DO_CHANGE_SPEED 1e9 m/s is taken (ArduSub's WPNav has no upper bound) and a waypoint at
+    5000 m depth is stored: the emulated vehicle goes no faster than its thrusters allow and
+    stops on the seabed, with every state value finite."""
+    emu = fresh_guided_emulator()
+    north = emu.ap.home.lat_deg + 20.0 / 111_320.0
+    lat, lon = int(north * 1e7), int(emu.ap.home.lon_deg * 1e7)
+    assert _upload(emu, [(M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 1, 1e9, 0, 0, 0),
+                         (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 0, lat, lon, -5000.0)]) \
+        == M.MAV_MISSION_ACCEPTED
+    emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 3, 0, 0, 0, 0, 0)))
+    fastest, deepest = 0.0, 0.0
+    while emu.time_s < 150.0:
+        for m in emu.step():
+            if m.get_type() == "LOCAL_POSITION_NED":
+                assert all(math.isfinite(v) for v in (m.x, m.y, m.z, m.vx, m.vy, m.vz))
+                fastest, deepest = max(fastest, math.hypot(m.vx, m.vy)), max(deepest, m.z)
+    assert emu.ap.wp_speed_cm_s == pytest.approx(1e11)
+    assert 0.3 < fastest < 3.0  # a BlueROV2 Heavy tops out near 1.5 m/s
+    assert 40.0 < deepest <= 50.0  # the emulator's seabed is at 50 m
+
+
+def test_a_speed_under_wpnav_minimum_is_accepted_and_ignored_as_ardupilot_does():
+    emu = fresh_guided_emulator()
+    before = emu.ap.wp_speed_cm_s
+    out = emu.handle(as_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 0.1, -1,
+                                                                0, 0, 0, 0)))
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
+    assert emu.ap.wp_speed_cm_s == before
+
+
+def test_rc_channels_report_the_override_the_vehicle_applies_not_the_raw_value():
+    emu = fresh_guided_emulator()
+    emu.handle(as_received(M.MAVLink_rc_channels_override_message(1, 1, 50000, 1, 1500, 1700, 65535, 65535, 65535,
+                                                                   65535)))
+    rc = emu.link.build(M.MAVLINK_MSG_ID_RC_CHANNELS, emu.time_s)
+    assert (rc.chan1_raw, rc.chan2_raw, rc.chan3_raw, rc.chan4_raw) == (1900, 1100, 1500, 1700)

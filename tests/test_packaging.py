@@ -26,6 +26,8 @@ from pathlib import Path
 import pytest
 from mission_helpers import write_mission
 
+from companion.mavlink.ports import free_udp_port
+
 REPO = Path(__file__).resolve().parents[1]
 _IGNORE = shutil.ignore_patterns(".git", ".venv*", "build", "dist", "*.egg-info", "__pycache__", "logs", "out",
                                  ".pytest_cache")
@@ -104,10 +106,40 @@ def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_t
                    "dangerous passes", "min clearance"):
         assert figure in proc.stdout
     logs = sorted(p.name for p in (tmp_path / "rel-logs").iterdir())
-    assert any(n.endswith("-demo-scene-2.mcap") for n in logs), logs
-    assert any(n.endswith("-sitl-truth.mcap") for n in logs), logs  # the emulator child ran in our folder
-    assert (tmp_path / "rel-out" / "demo-scene-2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "plot: rel-out/demo-scene-2.png" in proc.stdout
+    log = next(n for n in logs if n.endswith("-demo-scene-2.mcap"))
+    truth = next(n for n in logs if n.endswith("-sitl-truth.mcap"))  # the emulator child ran in our folder
+    # The summary names both logs and what to run next; the picture is named as the log, so a second
+    # demo does not overwrite the first one's.
+    assert f"log: rel-logs/{log}" in proc.stdout and f"ground truth: rel-logs/{truth}" in proc.stdout
+    assert f"companion log plot rel-logs/{log} --out out/plots --truth rel-logs/{truth}" in proc.stdout
+    assert "Foxglove" in proc.stdout and "127.0.0.1:14550" in proc.stdout
+    picture = f"rel-out/{log[:-len('.mcap')]}.png"
+    assert (tmp_path / picture).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"plot: {picture}" in proc.stdout
+    # What the summary says to run next runs, from the user's folder, on the logs just written.
+    for args in (["log", "info", f"rel-logs/{log}"],
+                 ["log", "plot", f"rel-logs/{log}", "--out", "out/plots", "--truth", f"rel-logs/{truth}"],
+                 ["replay", f"rel-logs/{log}", "--to", f"udpout:127.0.0.1:{free_udp_port()}", "--speed", "20",
+                  "--quiet"]):
+        tool = _companion(installed, *args, cwd=tmp_path)
+        assert tool.returncode == 0 and "Traceback" not in tool.stderr, (args, tool.stderr[-1500:])
+    assert (tmp_path / "out" / "plots" / "track.png").is_file()
+
+
+def test_installed_emulator_and_companion_run_from_an_empty_folder(installed, tmp_path):
+    for program in ("companion", "companion-sitl"):
+        version = subprocess.run([str(installed / program), "--version"], capture_output=True, text=True,
+                                 cwd=tmp_path, env=_env(), timeout=60)
+        assert version.returncode == 0 and version.stdout.startswith(f"{program} "), version.stderr
+    sitl = subprocess.run([str(installed / "companion-sitl"), "--listen", f"127.0.0.1:{free_udp_port()}",
+                           "--speedup", "max", "--duration", "2"], capture_output=True, text=True, cwd=tmp_path,
+                          env=_env(), timeout=120)
+    assert sitl.returncode == 0 and '"time_s"' in sitl.stdout.splitlines()[-1], sitl.stderr[-1500:]
+    # No autopilot answers: the shipped mission is planned, then the wait ends as a failed mission.
+    run = _companion(installed, "run", "--mission", "scene-2", "--master", f"udpout:127.0.0.1:{free_udp_port()}",
+                     "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--once", "--connect-timeout", "0.5",
+                     "--no-log", cwd=tmp_path)
+    assert run.returncode == 1 and "planned with" in run.stderr and "Traceback" not in run.stderr, run.stderr
 
 
 def test_installed_bench_planning_finds_the_shipped_missions(installed, tmp_path):
@@ -153,7 +185,7 @@ def test_installed_bench_runs_from_an_empty_folder(installed, tmp_path, bench):
 
 
 def test_installed_bench_missions_without_names_flies_every_shipped_mission(installed, tmp_path):
-    # Flying all of them (36 flights) is `pytest --slow`'s job (tests/test_missions.py); here: which
+    # Flying all of them (36 flights) is `pytest --slow`'s job (tests/test_planning_clearance.py); here: which
     # files a bare `bench missions` picks once installed, the same list the demo resolves names from.
     code = ("from lab.bench.missions import chosen_missions; from companion.mission.shipped import mission_names; "
             "from pathlib import Path; m = chosen_missions([]); print(sorted(Path(p).stem for p in m) == mission_names(), "

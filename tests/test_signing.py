@@ -15,6 +15,7 @@ from companion.mavlink.router import Router
 from companion.mavlink.signing import (Signing, SigningKey, SigningState, log_safe, signing_from_options,
                                        signing_timestamp, strip_signature)
 from companion.mavlink.heartbeat import companion_heartbeat
+from lab.processes import stop_process
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -163,6 +164,7 @@ def test_logs_never_see_the_key_or_signatures(tmp_path):
     lines: list[str] = []
     router.on_frame = lambda peer, msg, raw, t, direction: logged.append(raw)
     router.report_refusals(lines.append)
+    router.on_setup_signing = lambda peer, msg, raw: True  # a policy that forwards it (the router alone never does)
     mav = gcs_mav(KEY)
     try:
         new_key = bytes(range(200, 232))
@@ -410,12 +412,7 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
         assert _param(gcs) is not None
     finally:
         if mavproxy is not None:
-            mavproxy.terminate()
-            try:
-                mavproxy.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                mavproxy.kill()
-                mavproxy.communicate()
+            stop_process(mavproxy)
         gcs.close()
         proc.stop()
 
@@ -426,6 +423,9 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
     ("companion", ["run", "--gcs-sysid", "0"], "--gcs-sysid must be 1..255"),
     ("companion", ["run", "--signing-state", "x.json"], "need --signing-key"),
     ("sitl", ["--signing-passphrase", ""], "must not be empty"),
+    ("companion", ["signing", "setup", "--master", "udpout:nowhere:1", "--key", "pyproject.toml"],
+     "expected 64 hexadecimal characters"),
+    ("companion", ["signing", "setup", "--master", "bogus", "--key", "/nonexistent/dir/key"], "cannot write the key file"),
 ])
 def test_bad_signing_and_commander_flags_give_one_line_and_exit_2(module, args, words):
     from cli_harness import run_cli
@@ -477,7 +477,7 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
 
     from sitl_harness import SitlProcess
 
-    from companion.mavlink.link import new_parser
+    from lab.bench.security import param_answered
 
     keyfile = tmp_path / "key"
     KEY.save(keyfile)
@@ -490,17 +490,7 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
         return frame(mav, M.MAVLink_param_request_read_message(1, 1, b"WPNAV_RADIUS", -1))
 
     def answered(proc, raw: bytes, timeout_s: float = 2.0) -> bool:
-        parser = new_parser()
-        deadline = time.monotonic() + timeout_s
-        sock.sendto(raw, ("127.0.0.1", proc.port))
-        while time.monotonic() < deadline:
-            try:
-                data = sock.recv(65535)
-            except socket.timeout:
-                continue
-            if any(m.get_type() == "PARAM_VALUE" for m in parser.parse_buffer(data) or []):
-                return True
-        return False
+        return param_answered(sock, proc.port, raw, timeout_s)
 
     first = SitlProcess("--signing-key", str(keyfile), speedup=20.0)
     try:
@@ -516,9 +506,158 @@ def test_frames_replayed_after_a_sigkill_restart_are_refused(tmp_path):
     try:
         assert second.wait_started() is not None
         assert not answered(second, recorded, 3.0)
-        mav.signing.timestamp += 11 * 100_000  # a sender whose clock is past the crash margin
+        mav.signing.timestamp = signing_timestamp(time.time()) + 11 * 100_000  # a clock past the crash margin
         assert answered(second, request(), 5.0)
     finally:
         summary = second.stop()
         sock.close()
     assert summary["link"]["bad_signature"] >= 1
+
+
+class _Through:
+    """A ground station -> companion (thread) -> emulator (process) rig; keys optional."""
+
+    def __init__(self, tmp_path, key: SigningKey | None, gcs_key: SigningKey | None = None) -> None:
+        import threading
+
+        from pymavlink import mavutil
+        from sitl_harness import SitlProcess, free_udp_port
+
+        from companion.runtime import Companion, CompanionConfig
+
+        args = ()
+        signing = None
+        if key is not None:
+            self.keyfile = tmp_path / "key"
+            key.save(self.keyfile)
+            (tmp_path / "sitl-key").write_text(key.secret.hex())
+            args = ("--signing-key", str(tmp_path / "sitl-key"), "--signing-state", str(tmp_path / "sitl.ts"))
+            signing = signing_from_options(key_file=str(self.keyfile), passphrase=None,
+                                           state_file=str(tmp_path / "comp.ts"), allow_unsigned=None, program="t")
+        self.emulator = SitlProcess(*args, speedup=20.0)
+        listen = free_udp_port()
+        self.lines: list[str] = []
+        self.companion = Companion(CompanionConfig(master=f"udpout:127.0.0.1:{self.emulator.port}", gcs=(),
+                                                   gcs_listen=(f"udpin:{listen}",), signing=signing),
+                                   log=self.lines.append)
+        self.worker = threading.Thread(target=self.companion.run, daemon=True)
+        self.worker.start()
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=255, source_component=190,
+                                              dialect="ardupilotmega")
+        if gcs_key is not None:
+            self.gcs.setup_signing(gcs_key.secret, sign_outgoing=True)
+
+    def wait(self, mtype, cond, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            m = self.gcs.recv_match(type=mtype, blocking=True, timeout=0.1)
+            if m is not None and cond(m):
+                return m
+        return None
+
+    def param(self, timeout_s=5.0):
+        for _ in range(max(1, int(timeout_s))):
+            self.gcs.mav.param_request_read_send(1, 1, b"WPNAV_RADIUS", -1)
+            m = self.wait("PARAM_VALUE", lambda m: m.param_id == "WPNAV_RADIUS", 1.0)
+            if m is not None:
+                return m
+        return None
+
+    def close(self):
+        self.gcs.close()
+        self.companion.stop()
+        self.worker.join(10)
+        self.emulator.stop()
+
+
+def test_setup_signing_through_a_companion_that_does_not_sign_is_refused(tmp_path):
+    """One SETUP_SIGNING from a peer must not key the autopilot behind an unsigned companion (it
+    would lock the companion and every ground station out)."""
+    rig = _Through(tmp_path, None)
+    try:
+        assert rig.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1, 30) is not None
+        assert rig.param() is not None
+        rig.gcs.mav.setup_signing_send(1, 1, list(OTHER.secret), signing_timestamp(time.time()))
+        text = rig.wait("STATUSTEXT", lambda m: "SETUP_SIGNING" in m.text, 5)
+        assert text is not None and "refused" in text.text
+        time.sleep(0.3)
+        assert rig.param() is not None  # the emulator still answers unsigned requests: no key was set
+    finally:
+        rig.close()
+
+
+def test_a_signed_setup_signing_from_the_gcs_rekeys_the_emulator_and_the_companion(tmp_path):
+    rig = _Through(tmp_path, KEY, gcs_key=KEY)
+    try:
+        assert rig.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1 and rig.companion.state.custom_mode
+                        is not None, 30) is not None
+        assert rig.param() is not None
+        rig.gcs.mav.setup_signing_send(1, 1, list(OTHER.secret), signing_timestamp(time.time()))
+        deadline = time.monotonic() + 5  # said with the new key already: read in the companion's log
+        while time.monotonic() < deadline and not any("forwarded" in line for line in rig.lines):
+            time.sleep(0.05)
+        assert any("SETUP_SIGNING from 255: forwarded" in line for line in rig.lines), rig.lines
+        rig.gcs.setup_signing(OTHER.secret, sign_outgoing=True)
+        assert rig.param() is not None  # companion and emulator both took the new key
+        assert SigningKey.from_file(rig.keyfile) == OTHER
+        c = rig.companion.router.master.counters  # frames in flight at the switch may be refused, no more
+        bad, heard = c.bad_signature, c.frames_in
+        time.sleep(0.5)
+        assert c.bad_signature == bad and c.frames_in > heard  # the companion was not locked out
+    finally:
+        rig.close()
+
+
+def test_signing_setup_keys_the_autopilot_in_one_step(tmp_path):
+    """`companion signing setup --master CONN --key FILE`: a new key written, the autopilot keyed
+    and checked; then it refuses unsigned requests and answers signed ones."""
+    import subprocess
+    import sys
+
+    from sitl_harness import REPO, SitlProcess
+
+    proc = SitlProcess(speedup=20.0)
+    keyfile = tmp_path / "vehicle.key"
+    try:
+        done = subprocess.run([sys.executable, "-m", "companion", "signing", "setup", "--master",
+                               f"udpout:127.0.0.1:{proc.port}", "--key", str(keyfile)], cwd=REPO,
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert "signs with the key" in done.stdout and "new key written" in done.stdout
+        key = SigningKey.from_file(keyfile)
+        assert key.secret.hex() not in done.stdout + done.stderr
+        assert oct(os.stat(keyfile).st_mode & 0o777) == "0o600"
+        unsigned, signed = _signed_gcs(proc.port, None), _signed_gcs(proc.port, key)
+        try:
+            assert signed.wait_heartbeat(20) is not None
+            assert _param(signed) is not None
+            assert _param(unsigned, 2.0) is None
+        finally:
+            unsigned.close()
+            signed.close()
+    finally:
+        proc.stop()
+
+
+def test_an_unsigned_radio_status_makes_no_stranger_a_peer_of_a_signing_link(tmp_path):
+    """RADIO_STATUS passes unsigned, but on a signing link only a signed frame makes a sender a
+    peer: an unsigned listener gets no telemetry."""
+    import socket
+
+    from companion.mavlink.link import DatagramLink
+
+    link = DatagramLink.udp("gcs-listen", ("127.0.0.1", 0), signing=Signing(KEY, SigningState()))
+    radio = frame(gcs_mav(None, sysid=51), M.MAVLink_radio_status_message(200, 190, 100, 10, 10, 0, 0))
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(radio, link.address)
+            time.sleep(0.05)
+            assert link.read() == [] and link.peers == []
+            s.sendto(hb(gcs_mav(KEY)), link.address)  # heard signed: now a peer, its radio's frames pass
+            s.sendto(radio, link.address)
+            time.sleep(0.05)
+            assert [m.get_type() for _, m, _, _ in link.read()] == ["HEARTBEAT", "RADIO_STATUS"]
+            assert len(link.peers) == 1
+    finally:
+        link.close()

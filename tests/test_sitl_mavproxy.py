@@ -12,6 +12,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from lab.processes import stop_process
 from test_sitl_missions import download
 
 M = mavlink
@@ -31,18 +32,23 @@ def _mavproxy() -> str | None:
     return str(local) if local.exists() else None
 
 
-@pytest.mark.sitl_speedup(5)
-def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
+def _start_mavproxy(port: int, tmp_path: Path, stdout=subprocess.PIPE) -> subprocess.Popen:
+    """Headless MAVProxy on ``port`` (skips the test when it is not installed)."""
     exe = _mavproxy()
     if exe is None:
         pytest.skip("mavproxy.py not found (pip install MAVProxy, in the 'test' extra)")
+    return subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{port}", "--nowait",
+                             "--state-basedir", str(tmp_path / "mavproxy")],
+                            stdin=subprocess.PIPE, stdout=stdout, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+
+
+@pytest.mark.sitl_speedup(5)
+def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
     proc, observer = sitl
     wpl = tmp_path / "mission.txt"
     wpl.write_text(WPL)
-    mp = subprocess.Popen([sys.executable, exe, "--master", f"udpout:127.0.0.1:{proc.port}", "--nowait",
-                           "--state-basedir", str(tmp_path / "mavproxy")],
-                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          cwd=tmp_path)
+    mp = _start_mavproxy(proc.port, tmp_path)
     try:
         def say(line: str) -> None:
             mp.stdin.write(line + "\n")
@@ -74,9 +80,70 @@ def test_mavproxy_sets_mode_arms_and_loads_a_mission(sitl, tmp_path):
         assert [(i.command, i.frame) for i in items[1:]] == [(16, 3), (16, 3), (178, 3)]
         assert items[1].x == 338104000 and items[2].y == -1183938000 and items[2].z == pytest.approx(-2.0)
     finally:
-        mp.terminate()
-        try:
-            mp.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            mp.kill()
-            mp.communicate()
+        stop_process(mp)
+
+
+@pytest.mark.sitl_speedup(1)
+def test_mavproxy_connects_without_a_fence_breach_and_gets_the_parameters_after_one_ftp_refusal(sitl, tmp_path):
+    proc, _ = sitl
+    mp = _start_mavproxy(proc.port, tmp_path)
+    lines: list[str] = []
+    try:
+        t0 = time.monotonic()
+        deadline = t0 + 60
+        got = None
+        while time.monotonic() < deadline:  # MAVProxy tries MAVFTP first, then PARAM_REQUEST_LIST
+            line = mp.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if line.startswith("Received ") and "parameters" in line:
+                got = time.monotonic() - t0
+                break
+        assert got is not None, "".join(lines[-30:])
+        # ArduPilot's geofence health bit is set unless a fence is breached (we emulate none):
+        # a cleared bit made MAVProxy say "fence breach" on every connect.
+        assert not any("fence breach" in ln for ln in lines), "".join(lines)
+        # The FTP refusal comes at once: no "FTP: request timed out" (twice, ~13 s, before the NAK).
+        assert not any("timed out" in ln for ln in lines), "".join(lines)
+    finally:
+        stop_process(mp)
+
+
+def test_mavproxy_sends_the_companion_a_goal_with_the_documented_long_user_1_form(tmp_path):
+    """docs/user-guide.md and the README: `set target_component 191`, `long USER_1 0 0 0 0 LAT LON DEPTH`."""
+    import os
+
+    from companion.mavlink.ports import free_udp_port
+    from lab.launch import EmulatorProcess
+
+    vehicle, listen = free_udp_port(), free_udp_port()
+    emulator = EmulatorProcess("--mission", "scene-2", port=vehicle, speedup=5.0)
+    companion = subprocess.Popen([sys.executable, "-m", "companion", "run", "--master", f"udpout:127.0.0.1:{vehicle}",
+                                  "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--gcs-listen",
+                                  f"udpin:127.0.0.1:{listen}", "--mission", "scene-2", "--no-log"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                 env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    mp = None
+    try:
+        deadline = time.monotonic() + 120
+        line = ""
+        while time.monotonic() < deadline and "mission complete" not in line:  # USER_1 waits for it
+            line = companion.stderr.readline()
+            assert line, "the companion ended early"
+        mp = _start_mavproxy(listen, tmp_path, stdout=(tmp_path / "mavproxy.txt").open("w"))
+        mp.stdin.write("set target_component 191\nlong USER_1 0 0 0 0 33.8103693 -118.3938535 2.0\n")
+        mp.stdin.flush()
+        said = ""
+        while time.monotonic() < deadline and "USER_1 goal" not in said:
+            said = companion.stderr.readline()
+        assert "USER_1 goal 33.81036" in said and "depth 2 m" in said, said
+        acked = time.monotonic() + 10
+        while time.monotonic() < acked and "COMMAND_ACK: USER_1" not in (tmp_path / "mavproxy.txt").read_text():
+            time.sleep(0.1)  # MAVProxy prints the ACK as it reads it
+    finally:
+        for proc in (mp, companion):
+            if proc is not None:
+                stop_process(proc)
+        emulator.stop()
+    assert "COMMAND_ACK: USER_1: ACCEPTED" in (tmp_path / "mavproxy.txt").read_text()

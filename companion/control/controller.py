@@ -24,7 +24,7 @@ class ControlSnapshot:
     differentiator; measurement; error = tracked_reference - measurement (wrapped for angles);
     output: the (saturated) effort sent; eso: observer states (z1, z2, z3) for ADRC, () for PID;
     disturbance: estimated total disturbance in measurement units / s^2 (0 for PID);
-    saturated: the output hit its limit.
+    saturated: the output hit its limit. raw_output: the effort before that limit (NaN: unknown).
     """
 
     reference: float
@@ -35,6 +35,7 @@ class ControlSnapshot:
     eso: tuple[float, ...] = ()
     disturbance: float = 0.0
     saturated: bool = False
+    raw_output: float = math.nan
 
 
 @runtime_checkable
@@ -63,6 +64,21 @@ class Controller(Protocol):
         ...
 
 
+class StepBase:
+    """What every controller's ``update`` starts with (needs ``gains.angle``, ``_started``,
+    ``_unwrap``, ``reset``): :meth:`_begin`."""
+
+    def _begin(self, reference: float, measurement: float, dt: float) -> float | None:
+        """Check the step's inputs (a bad dt raises :class:`ControlError`); None when the reference or
+        the measurement is not finite (neutral output, state untouched); else start the controller
+        at the measurement on its first step and return the measurement, unwrapped for angles."""
+        if not step_inputs_usable(reference, measurement, dt):
+            return None
+        if not self._started:
+            self.reset(measurement)
+        return self._unwrap.update(measurement) if self.gains.angle else measurement
+
+
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi) (rad)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
@@ -84,7 +100,7 @@ def step_snapshot(reference: float, tracked: float, measurement: float, y: float
     err = tracked - y
     return ControlSnapshot(reference=reference, tracked_reference=wrap_pi(tracked) if angle else tracked,
                            measurement=measurement, error=wrap_pi(err) if angle else err, output=output, eso=eso,
-                           disturbance=disturbance, saturated=output != raw)
+                           disturbance=disturbance, saturated=output != raw, raw_output=raw)
 
 
 def check_dt(dt: float) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from companion.errors import LinkError
+from companion.errors import LinkError, ParameterError
 from companion.mavlink.link import mavlink
 
 OWN_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
@@ -25,12 +25,12 @@ NON_VEHICLE_TYPES = frozenset({
 
 def is_autopilot_heartbeat(msg: mavlink.MAVLink_message) -> bool:
     """True for a HEARTBEAT sent by a flight controller (not a GCS, companion, gimbal ...)."""
-    return (msg.get_type() == "HEARTBEAT" and msg.type not in NON_VEHICLE_TYPES
-            and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
+    return bool(msg.get_type() == "HEARTBEAT" and msg.type not in NON_VEHICLE_TYPES
+                and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
 
 
 def is_gcs_heartbeat(msg: mavlink.MAVLink_message) -> bool:
-    return msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS
+    return bool(msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS)
 
 
 def check_own_sysid(own_sysid: int, gcs_sysids: set[int] | frozenset[int]) -> None:
@@ -72,7 +72,7 @@ class HeartbeatMonitor:
 
     def __init__(self, *, timeout_s: float = 3.0) -> None:
         if not timeout_s > 0:
-            raise ValueError(f"heartbeat timeout must be positive, got {timeout_s}")
+            raise ParameterError(f"heartbeat timeout must be positive, got {timeout_s}")
         self.timeout_s = timeout_s
         self.last_s: float | None = None
         self.alive = False

@@ -10,8 +10,9 @@ gives back-pressure: if the writer cannot keep up, ``record_frame`` waits instea
 
 Crash safety is better than in-process: if the companion is killed (even SIGKILL) the writer sees
 the pipe close, writes what it has and the summary, and exits, so only the last <= 20 ms are lost.
-The writer ignores SIGINT/SIGTERM (a Ctrl-C or ``systemctl stop`` reaches the whole process group)
-and stops when its input closes.
+The writer is started with SIGINT/SIGTERM blocked and ignores them (a Ctrl-C or ``systemctl stop``
+reaches the whole process group, even while the writer is still importing) and stops when its input
+closes.
 
 Log times are stamped in the parent with its injected clock; the child never reads a clock for
 log times.
@@ -38,7 +39,7 @@ import companion
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import LogFileError, RecordingError
-from companion.recording.recorder import Recorder
+from companion.recording.recorder import DEFAULT_MAX_LOG_BYTES, Recorder
 from companion.recording.naming import reserve_log_path
 
 _FRAME = struct.Struct("<BQHI")  # kind 1, log time ns, link/direction id, length; then the frame
@@ -59,21 +60,23 @@ class ProcessRecorder:
     def __init__(self, log_dir: str | Path = "logs", *, name: str = "", path: str | Path | None = None,
                  clock: Callable[[], int] = time.time_ns, chunk_size: int = 64 * 1024,
                  flush_interval_s: float = 0.5, compression: str = "zstd", ship_interval_s: float = 0.02,
-                 metadata: Mapping[str, str] | None = None) -> None:
+                 metadata: Mapping[str, str] | None = None, max_bytes: int | None = DEFAULT_MAX_LOG_BYTES) -> None:
         self._clock = clock
         self.start_ns = int(clock())
         self.path = Path(path) if path is not None else reserve_log_path(log_dir, name, self.start_ns)
         config = {"path": str(self.path), "name": name, "start_ns": self.start_ns, "chunk_size": chunk_size,
-                  "flush_interval_s": flush_interval_s, "compression": compression,
+                  "flush_interval_s": flush_interval_s, "compression": compression, "max_bytes": max_bytes,
                   "metadata": {str(k): str(v) for k, v in (metadata or {}).items()}}
         env = dict(os.environ)
         root = str(Path(companion.__file__).resolve().parents[1])
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         try:
-            self._proc = subprocess.Popen([sys.executable, "-m", "companion.recording.process", json.dumps(config)],
-                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
-        except OSError as exc:
-            raise LogFileError(f"cannot start the log writer process: {exc.strerror or exc}") from None
+            self._proc = _spawn_writer([sys.executable, "-m", "companion.recording.process", json.dumps(config)], env)
+        except BaseException as exc:
+            _remove_if_empty(self.path)  # reserved above; no writer will ever fill it
+            if isinstance(exc, OSError):
+                raise LogFileError(f"cannot start the log writer process: {exc.strerror or exc}") from None
+            raise
         self._fd = self._proc.stdin.fileno()
         try:
             import fcntl
@@ -203,9 +206,9 @@ class ProcessRecorder:
         self._call("record_mission", rows, t_ns=t_ns, mission_type=mission_type)
 
     def record_control(self, axis: str, reference: float, measurement: float, eso: Sequence[float],
-                       output: float, t_ns: int | None = None) -> None:
+                       output: float, t_ns: int | None = None, *, detail: Mapping[str, Any] | None = None) -> None:
         self._call("record_control", axis, float(reference), float(measurement), [float(x) for x in eso],
-                   float(output), t_ns=t_ns)
+                   float(output), t_ns=t_ns, detail=dict(detail) if detail else None)
 
     def record_planner(self, *, result: Any = None, algorithm: str = "", grid: Any = None,
                        path_cells: Sequence[Sequence[int]] | None = None,
@@ -250,6 +253,33 @@ class ProcessRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _spawn_writer(argv: list[str], env: dict[str, str]) -> subprocess.Popen:
+    """Start the writer with SIGINT and SIGTERM blocked from its first instruction on.
+
+    A Ctrl-C reaches the whole process group; one that arrived while the writer was still
+    importing (its first ~0.5 s) killed it with a KeyboardInterrupt traceback and left the log
+    empty. Blocked here, the mask passes through fork and exec, and the writer stops only when
+    its input closes. The parent blocks them just for the fork (a signal that comes meanwhile
+    waits and is delivered after, not lost)."""
+    kw: dict[str, Any] = dict(stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
+    if not hasattr(signal, "pthread_sigmask"):
+        return subprocess.Popen(argv, **kw)
+    stop = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    try:
+        return subprocess.Popen(argv, **kw)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _remove_if_empty(path: Path) -> None:
+    try:
+        if path.stat().st_size == 0:
+            path.unlink()
+    except OSError:
+        pass
 
 
 # --- the writer process -------------------------------------------------------------------------
@@ -323,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     last_t = [int(config["start_ns"])]
     rec = Recorder(path=config["path"], name=config.get("name", ""), clock=lambda: last_t[0],
                    chunk_size=int(config["chunk_size"]), flush_interval_s=float(config["flush_interval_s"]),
-                   compression=config["compression"], background_flush=False, metadata=config.get("metadata"))
+                   compression=config["compression"], background_flush=False, metadata=config.get("metadata"),
+                   max_bytes=config.get("max_bytes", DEFAULT_MAX_LOG_BYTES))
     code = 0
     try:
         _serve(rec, config, sys.stdin.fileno(), last_t)
@@ -331,7 +362,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion: log writer error: {type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
     rec.close()
-    print(json.dumps({"frames": rec.frames_recorded, "messages": rec.messages_written}), flush=True)
+    try:
+        print(json.dumps({"frames": rec.frames_recorded, "messages": rec.messages_written}), flush=True)
+    except BrokenPipeError:
+        # The companion is gone (kill -9): nobody reads the figures; the file is finished all the same.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush must not raise again
     return code
 
 

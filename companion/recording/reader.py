@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,11 @@ from companion.errors import LogFileError
 from companion.recording.rawframe import frame_bytes
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Largest chunk (uncompressed bytes) and record the reader takes: the recorder writes 64 KiB
+#: chunks and ``log repair`` 1 MiB ones. A crafted 35 kB file whose zstd chunk unpacks to GBs is
+#: refused instead of read: zstd's own frame size is checked too (python-zstandard allocates what a
+#: frame header declares, whatever the chunk record says).
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
 RAW_PREFIX = "mavlink_raw/"
 MAVLINK_PREFIX = "mavlink/"
 
@@ -44,7 +50,11 @@ class LogMessage(NamedTuple):
     encoding: str
 
     def json(self) -> Any:
-        return json.loads(self.data)
+        """The payload as JSON; a payload that is not (a crafted or damaged log) is a LogFileError."""
+        try:
+            return json.loads(self.data)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise LogFileError(f"a {self.topic} record is not valid JSON ({exc})") from None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,6 +75,8 @@ class LogReader:
         self.complete = False
         self.damage: str = ""
         """Why reading stopped early in an incomplete file ('' if it was only missing its footer)."""
+        self.cut_at: int | None = None
+        """Where a truncated file's last whole record ends (bytes), None if it ends between records."""
         self._summary = None
         self._range = (0, 0)
         self._channels: dict[int, Channel] = {}
@@ -80,33 +92,61 @@ class LogReader:
         except (McapError, OSError, ValueError, StopIteration, EOFError, Exception):  # noqa: BLE001
             self._summary = None
         if self.complete:
+            self._check_chunks()
             self._channels = dict(self._summary.channels)
             self._schemas = dict(self._summary.schemas)
             self._counts = dict(self._summary.statistics.channel_message_counts)
         else:
             self._scan()
 
+    def _check_chunks(self) -> None:
+        """Refuse (LogFileError) a complete file with a chunk the reader would not unpack within
+        :data:`MAX_CHUNK_BYTES`: by its index, and for zstd by its frame header as well."""
+        with open(self.path, "rb") as f:
+            for ci in self._summary.chunk_indexes:
+                _check_chunk_size(f"{self.path}: chunk at byte {ci.chunk_start_offset}", ci.compression,
+                                  ci.uncompressed_size)
+                if ci.compression != "zstd":
+                    continue
+                # records start after opcode, length, start/end times, sizes, crc and the compression string
+                f.seek(ci.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(ci.compression.encode()) + 8)
+                _check_zstd_frame(self.path, ci.chunk_start_offset, f.read(18), ci.uncompressed_size)
+
     def _records(self) -> Iterator[Message | Channel | Schema | Metadata]:
         """Records of a file without a valid footer, read linearly; message records come chunk by
         chunk, sorted by log time within each chunk. Stops at the end of the file, at the footer or
         at the first damaged record (setting :attr:`damage`)."""
+        read_to = 0  # end of the last whole record: where a cut-short file stops making sense
+        error = ""
         try:
             with open(self.path, "rb") as f:
                 for record in StreamReader(f, emit_chunks=True, validate_crcs=True,
-                                           record_size_limit=1 << 30).records:
+                                           record_size_limit=MAX_CHUNK_BYTES).records:
+                    read_to = f.tell()
                     if isinstance(record, Chunk):
-                        inner = breakup_chunk(record, validate_crc=True)
+                        inner = breakup_chunk(_decompressed(record, self.path), validate_crc=True)
                         messages = [r for r in inner if isinstance(r, Message)]
                         yield from (r for r in inner if not isinstance(r, Message))
                         messages.sort(key=lambda m: m.log_time)
                         yield from messages
                     elif isinstance(record, (Message, Channel, Schema, Metadata)):
                         yield record
+        except LogFileError:
+            raise
         except McapError as exc:
             if "EndOfFile" not in type(exc).__name__:
-                self.damage = str(exc) or type(exc).__name__
-        except Exception as exc:  # noqa: BLE001 - zstd/lz4/struct errors on damaged bytes
-            self.damage = f"{type(exc).__name__}: {exc}"
+                error = str(exc) or type(exc).__name__
+        except struct.error:
+            pass  # a record's header cut short: the same as the end of the file within a record
+        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors on damaged bytes
+            error = f"{type(exc).__name__}: {exc}"
+        size = self.path.stat().st_size
+        if error:
+            self.damage = f"damaged at byte {read_to} of {size} ({error})"
+        elif 0 < read_to < size:
+            self.cut_at = read_to
+            self.damage = (f"cut short at byte {read_to} of {size} (the last {size - read_to} bytes are an "
+                           "incomplete record)")
 
     def _scan(self) -> None:
         """First pass over a file without footer: channels, schemas, counts and time range (the
@@ -245,6 +285,51 @@ class LogReader:
             yield m.log_time_ns, m.topic.rsplit("/", 1)[-1], d
 
 
+def _check_chunk_size(where: str, compression: str, size: int) -> None:
+    """``where``: "FILE: chunk at byte N" or "FILE: a chunk"."""
+    if compression not in ("", "zstd", "lz4"):
+        raise LogFileError(f"{where} uses compression {compression!r} (not zstd, lz4 or none)")
+    if not 0 <= size <= MAX_CHUNK_BYTES:
+        raise LogFileError(f"{where} holds {size / 1e6:.0f} MB uncompressed, more than the reader's "
+                           f"{MAX_CHUNK_BYTES >> 20} MiB limit (a crafted or foreign file?)")
+
+
+def _check_zstd_frame(path: Path, offset: int, head: bytes, declared: int) -> None:
+    import zstandard
+
+    try:
+        size = zstandard.frame_content_size(head)
+    except zstandard.ZstdError:
+        raise LogFileError(f"{path}: chunk at byte {offset}: damaged zstd frame") from None
+    if size > declared:  # -1: the frame does not say; decompression is then bounded by ``declared``
+        raise LogFileError(f"{path}: chunk at byte {offset}: its zstd frame unpacks to {size / 1e6:.0f} MB, not the "
+                           f"{declared} bytes the chunk declares (a crafted file?)")
+
+
+def _decompressed(chunk: Chunk, path: Path) -> Chunk:
+    """``chunk`` with its records unpacked, at most its declared size (and :data:`MAX_CHUNK_BYTES`)."""
+    _check_chunk_size(f"{path}: a chunk", chunk.compression, chunk.uncompressed_size)
+    limit = chunk.uncompressed_size
+    if chunk.compression == "zstd":
+        import io
+
+        import zstandard
+
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+            data = r.read(limit + 1)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+    else:
+        return chunk
+    if len(data) > limit:
+        raise LogFileError(f"{path}: a chunk unpacks to more than the {limit} bytes it declares (a crafted file?)")
+    from dataclasses import replace
+
+    return replace(chunk, compression="", data=data)
+
+
 def _check_file(path: Path) -> None:
     if not path.exists():
         raise LogFileError(f"{path}: no such file")
@@ -361,29 +446,36 @@ def _mission_item(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def vehicle_mission(log: LogReader) -> list[dict[str, Any]]:
-    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1.
+    """The vehicle's (mission_type 0) mission items as MISSION_ITEM_INT field dicts, seq 0..n-1:
+    the last one :func:`vehicle_missions` finds ([] if none)."""
+    timeline = vehicle_missions(log)
+    return timeline[-1][1] if timeline else []
 
-    The last explicit ``/vehicle/mission`` record wins; else the latest complete set of
+
+def vehicle_missions(log: LogReader) -> list[tuple[int, list[dict[str, Any]]]]:
+    """Every mission the vehicle held during the log, as (log time ns it was known from, items).
+
+    The explicit ``/vehicle/mission`` records when there are any; else each complete set of
     MISSION_ITEM_INT frames seen in either direction (an upload or a download) after its
-    MISSION_COUNT.
+    MISSION_COUNT, timed at its last item (a MISSION_COUNT of 0 is an empty mission).
     """
-    explicit = None
-    for m in log.iter_messages(["/vehicle/mission"]):
-        explicit = m.json()
-    if explicit is not None:
-        return [_mission_item(item) for item in explicit.get("items", [])]
-    best: list[dict[str, Any]] = []
+    explicit = [(m.log_time_ns, [_mission_item(item) for item in m.json().get("items", [])])
+                for m in log.iter_messages(["/vehicle/mission"])]
+    if explicit:
+        return explicit
+    timeline: list[tuple[int, list[dict[str, Any]]]] = []
     count: int | None = None
     items: dict[int, dict[str, Any]] = {}
-    for _, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
+    for t, name, d in log.mavlink_messages(["MISSION_COUNT", "MISSION_ITEM_INT"]):
         if (d.get("mission_type") or 0) != 0:
             continue
         if name == "MISSION_COUNT":
             count, items = int(d["count"]), {}
             if count == 0:
-                best = []
+                timeline.append((t, []))
             continue
         items[int(d["seq"])] = _mission_item(d)
         if count is not None and len(items) == count and all(i in items for i in range(count)):
-            best = [items[i] for i in range(count)]
-    return best
+            timeline.append((t, [items[i] for i in range(count)]))
+            count = None  # a repeated item (a retry) does not make a second mission
+    return timeline

@@ -16,10 +16,12 @@ from typing import Callable
 
 import numpy as np
 
+from companion.errors import ParameterError
 from companion.executors import EXECUTORS
 from companion.executors.base import ExecutorSettings, Route
 from companion.mavlink.link import mavlink
 from companion.vehicle_state import VehicleState
+from lab.errors import HarnessError
 
 COMPANION = (1, 191)
 VEHICLE = (1, 1)
@@ -46,7 +48,7 @@ class Wire:
         dec = self._dec
         out = dec.parse_char(raw)
         if out is None or dec.buf_len() != 0:
-            raise RuntimeError(f"{msg.get_type()} did not survive the wire")
+            raise HarnessError(f"{msg.get_type()} did not survive the wire")
         return out
 
 
@@ -230,7 +232,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     from sitl.emulator import Emulator, EmulatorConfig
 
     if spec.executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
+        raise ParameterError(f"unknown executor {spec.executor!r}; choose one of {', '.join(EXECUTORS)}")
     mission = mission_for(spec.mission, spec.vehicle, spec.speed_m_s)
     route, _, planned_len = plan_route(spec, mission)
     emu = Emulator(EmulatorConfig(mission_file=Path(spec.mission), vehicle=spec.vehicle, seed=spec.seed,
@@ -253,8 +255,13 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     ls = Lockstep(emu, on_step=on_step)
     ls.origin = mission.origin
     cls = EXECUTORS[spec.executor]
+    kw = {}
+    if spec.executor == "adrc":
+        from companion.executors.adrc import AdrcSettings
+
+        kw["adrc"] = AdrcSettings(vehicle=spec.vehicle)  # the vehicle's b0, limits and speed feed-forward
     ex = cls(ls.state, plan=lambda st: route, mission_origin=mission.origin, link_alive=ls.link_alive,
-             settings=ExecutorSettings(mission_timeout_s=spec.max_s))
+             settings=ExecutorSettings(mission_timeout_s=spec.max_s), **kw)
     cpu0 = time.process_time()
     ls.start(ex)
     ls.run(spec.max_s + 60.0)

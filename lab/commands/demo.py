@@ -52,12 +52,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from companion.mavlink.ports import free_udp_port
+    from companion.mission.shipped import looks_like_map
     from companion.mission.spec import load_mission
     from lab.launch import EmulatorProcess
 
     if args.mission_arg and args.mission and args.mission_arg != args.mission:
         raise UsageError(f"two missions given: {args.mission_arg} and --mission {args.mission}")
-    mission = load_mission(args.mission_arg or args.mission or DEFAULT_MISSION)  # bad mission: exit 2 first
+    given = args.mission_arg or args.mission or DEFAULT_MISSION
+    if looks_like_map(given):
+        raise UsageError(f"{given} is a map, not a mission: the demo flies a mission file (a TOML naming the map, "
+                         f"start and goal: docs/configuration.md); to plan on the bare map: "
+                         f"companion plan --map {given} --start ROW,COL --goal ROW,COL")
+    mission = load_mission(given)  # bad mission: exit 2 first
     mission_file = str(mission.path.resolve())  # what the companion and the emulator child both load
     port = free_udp_port()
     # The emulator starts first, before our own heavy imports: its start-up (imports, and on a first
@@ -65,15 +71,22 @@ def run(args: argparse.Namespace) -> int:
     # its vehicle's clock at boot until we connect, so nothing drifts while we plan, even at a speed-up.
     # Its ground-truth MCAP goes beside the companion's log (same folder, same clock).
     truth = () if args.no_log else ("--log-dir", str(Path(args.log_dir).resolve()))
+    # A world the map lacks obstacles of ([world], docs/sonar.md): the emulator serves its Ping360
+    # and the companion flies with it, replanning (ADRC does not replan: it flies the map's plan).
+    sonar = None
+    if mission.world.differs_from_map and args.execute in ("auto", "guided"):
+        sonar = free_udp_port()
     emulator = EmulatorProcess("--mission", mission_file, "--seed", str(args.seed), *truth, "--wait-for-connection",
-                               port=port, speedup=speedup_text(args.speedup))
+                               *(("--sonar", str(sonar)) if sonar else ()), port=port, speedup=speedup_text(args.speedup))
     try:
-        companion, recorder, listen = _make_companion(args, mission, port, emulator)
+        companion, recorder, listen = _make_companion(args, mission, port, emulator, sonar)
     except BaseException:
         emulator.stop()
         raise
-    print(f"demo: emulator on udp 127.0.0.1:{port} (speed-up {speedup_text(args.speedup)}), mission {mission.name}, "
-          f"{args.execute.upper()}; ground stations: {args.gcs}" + (f", {listen[0]}" if listen else ""), flush=True)
+    print(f"demo: mission {mission.name}, {args.execute.upper()}, emulator at speed-up {speedup_text(args.speedup)}"
+          f"{f'; the map lacks obstacles: flying with the emulated Ping360 on udp {sonar}, replanning' if sonar else ''}",
+          flush=True)
+    print(ports_line(port, args.gcs, listen), flush=True)
     # The companion's 20 s heartbeat wait starts when it runs: let a first start's kernel compile
     # (seconds on a busy machine) end before it; a dead emulator ends this wait at once.
     emulator.wait_started(timeout_s=120.0)
@@ -99,47 +112,52 @@ def run(args: argparse.Namespace) -> int:
         tail = "; ".join(emulator.errors[-3:])
         raise CompanionError(f"demo: the companion ended without a mission report{': ' + tail if tail else ''}")
     print(format_summary(report, summary, wall, recorder))
-    plot_path = Path(args.out) / f"demo-{mission.name}.png"
+    # Named as the log (start time, -2 ...), so a second demo keeps the first one's picture.
+    stem = Path(recorder.path).stem if recorder is not None and getattr(recorder, "path", None) else \
+        f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-demo-{mission.name}"
+    plot_path = Path(args.out) / f"{stem}.png"
     try:
         plot_demo(mission, report, plot_path, events=(summary or {}).get("events") or ())
         print(f"plot: {plot_path}")
     except OSError as exc:
         print(f"demo: cannot write the plot {plot_path}: {exc}", file=sys.stderr)
+    print(next_steps(recorder, summary))
     return 0 if report.success else 1
 
 
-#: The demo's warm-up in parts that can compile side by side, each in its own process (numba's
-#: cache takes concurrent writers: each file is written whole). "controllers" needs only numpy and
-#: numba; "planner" and "physics" need scipy too.
-WARM_UP_PARTS = ("controllers", "planner", "physics")
+def ports_line(emulator_port: int, gcs: str, listen: tuple[str, ...]) -> str:
+    """Which UDP ports the demo uses, and how a ground station reaches it."""
+    text = (f"demo: ports: emulator on udp 127.0.0.1:{emulator_port} (a free port, ours only); "
+            f"the companion sends to {gcs}" + (" (QGroundControl listens there)" if gcs.endswith(":14550") else ""))
+    if listen:
+        host_port = listen[0].split(":", 1)[1]
+        host, _, port_no = host_port.rpartition(":")
+        text += f" and listens on {listen[0]} (mavproxy.py --master=udpout:{host or '127.0.0.1'}:{port_no})"
+    return text
 
 
-def warm_up(*parts: str, mission_name: str = DEFAULT_MISSION) -> None:
-    """Compile (or load from numba's cache) what a first ``companion demo`` run compiles, by doing
-    it: plan the mission (the planner's kernels, with exactly its argument types) and build what an
-    emulator start builds (:mod:`sitl.warm_up`). No ``parts``: all of :data:`WARM_UP_PARTS`.
-    ``make demo`` runs the parts beside pip while pip installs the rest."""
-    from sitl import warm_up as emulator_kernels
-
-    unknown = set(parts) - set(WARM_UP_PARTS)
-    if unknown:
-        raise ValueError(f"unknown warm-up part(s) {', '.join(sorted(unknown))}; "
-                         f"choose from {', '.join(WARM_UP_PARTS)}")
-    for part in parts or WARM_UP_PARTS:
-        if part == "controllers":
-            emulator_kernels.controllers()
-        elif part == "physics":
-            emulator_kernels.physics()
-        else:
-            from companion.mission.spec import load_mission
-            from companion.planning.registry import plan
-
-            mission = load_mission(mission_name)
-            grid = mission.safe_grid(mission.start, mission.goal).grid  # the grid the companion plans on
-            plan(grid, mission.start, mission.goal, mission.algorithm, params=dict(mission.planner))
+def _shown(path: str | Path) -> str:
+    """``path`` relative to the current folder when it lies below it (as the user named the folder)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
-def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
+def next_steps(recorder, emu: EmulatorSummary | None) -> str:
+    """What to open next: the logs in Foxglove, their plots."""
+    log = getattr(recorder, "path", None) if recorder is not None else None
+    truth = (emu or {}).get("truth_log")
+    truth = _shown(truth) if truth else None
+    if log is None:
+        return "next: run without --no-log to get an MCAP log to open in Foxglove or plot"
+    lines = ["next: open the logs in Foxglove (File > Open local file) or plot them:",
+             f"  companion log plot {log} --out out/plots" + (f" --truth {truth}" if truth else ""),
+             f"  companion log info {log}"]
+    return "\n".join(lines)
+
+
+def _make_companion(args: argparse.Namespace, mission, port: int, emulator, sonar: int | None = None):
     """The companion for the emulator on ``port`` (it plans when made: a bad mission raises here),
     its recorder (None with --no-log) and the listening ground-station links."""
     from companion.commands.run import open_recorder
@@ -148,7 +166,7 @@ def _make_companion(args: argparse.Namespace, mission, port: int, emulator):
     listen = () if args.gcs_listen in ("", "none") else (args.gcs_listen,)
     config = CompanionConfig(master=f"udpout:127.0.0.1:{port}", gcs=(args.gcs,), gcs_listen=listen,
                              mission=str(mission.path.resolve()), execute=args.execute, once=True,
-                             mission_timeout_s=args.timeout)
+                             mission_timeout_s=args.timeout, sonar=f"127.0.0.1:{sonar}" if sonar else None)
     recorder = None if args.no_log else open_recorder(args.log_dir, name=f"demo-{mission.name}")
     try:
         # It watches the emulator child: a dead autopilot fails the mission at once, with its words.
@@ -183,7 +201,9 @@ def format_summary(report, emu: EmulatorSummary | None, wall_s: float, recorder=
            f"{_fmt(emu.get('collision_radius_m'), ' m')})" if 'min_clearance_m' in emu else ""),
     ]
     if recorder is not None and getattr(recorder, "path", None):
-        lines.append(f"log: {recorder.path}")
+        lines.append(f"log: {recorder.path} (the companion's: MAVLink, planner, control)")
+    if emu.get("truth_log"):
+        lines.append(f"ground truth: {_shown(emu['truth_log'])} (the emulator's: true pose, current, thrust, power)")
     if not emu:
         lines.append("(the emulator printed no JSON summary)")
     return "\n".join(lines)

@@ -20,8 +20,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lab.testing.link_cut import DEFAULT_MISSION, REPO
+from lab.errors import HarnessError
+from lab.testing.link_cut import DEFAULT_MISSION
 from lab.testing.wait import wait_until
+
+#: Where ``python -m companion`` runs: the folder holding this ``companion`` package (a checkout or site-packages).
+REPO = Path(__file__).resolve().parents[2]
 
 COUNTERS = "/companion/link_counters"
 
@@ -58,7 +62,7 @@ def _start(port: int, log_dir: Path, mission: str) -> tuple[subprocess.Popen, qu
     proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--master", f"udpout:127.0.0.1:{port}",
                              "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--mission", mission,
                              "--execute", "auto", "--once", "--log-dir", str(log_dir)],
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=log_dir.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # its own process group: the log writer is in it too
     err: queue.Queue = queue.Queue()
     threading.Thread(target=_pump, args=(proc.stderr, err), daemon=True).start()
@@ -73,11 +77,11 @@ def _until(err: queue.Queue, seen: list[str], text: str, timeout_s: float) -> No
         except queue.Empty:
             break
         if line is None:
-            raise RuntimeError("the companion ended early:\n" + "".join(seen))
+            raise HarnessError("the companion ended early:\n" + "".join(seen))
         seen.append(line)
         if text in line:
             return
-    raise RuntimeError(f"no {text!r} in {timeout_s:g} s:\n" + "".join(seen))
+    raise HarnessError(f"no {text!r} in {timeout_s:g} s:\n" + "".join(seen))
 
 
 def counters_on_disk(log_dir: Path) -> bool:
@@ -120,19 +124,19 @@ def kill_and_restart(work_dir: str | Path, *, mission: str = DEFAULT_MISSION, sp
         # an emulator still starting then (or one that could not bind its port) failed the run as
         # "no heartbeat". Its startup line says its socket is bound.
         if emulator.wait_started(timeout_s) is None:
-            raise RuntimeError(f"the emulator did not start: {emulator.exit_reason() or 'no startup line'}")
+            raise HarnessError(f"the emulator did not start: {emulator.exit_reason() or 'no startup line'}")
         proc, err = _start(emulator.port, first, mission)
         seen: list[str] = []
         try:
             _until(err, seen, kill_at, timeout_s)
             # Recorded while running: the point of periodic counters.
             if not wait_until(lambda: counters_on_disk(first), 30, poll_s=0.2):
-                raise RuntimeError("no link counters reached the log while the companion ran")
+                raise HarnessError("no link counters reached the log while the companion ran")
         finally:
             _kill_group(proc)  # the companion and its log writer, mid-mission
         out.killed_log = next(first.glob("*.mcap"))
         info = subprocess.run([sys.executable, "-m", "companion", "log", "info", str(out.killed_log), "--json"],
-                              cwd=REPO, capture_output=True, text=True, timeout=60)
+                              cwd=out.killed_log.parent, capture_output=True, text=True, timeout=60)
         out.info_code = info.returncode
         out.info = json.loads(info.stdout) if info.returncode == 0 else {"error": info.stderr.strip()}
 
