@@ -116,3 +116,23 @@ def test_a_documented_command_is_accepted_and_the_quick_ones_run(page, line, arg
         code = exc.code
     err = capsys.readouterr().err
     assert code == 0, f"{page}:{line}: {shlex.join(argv)}\n{err[-1500:]}"
+
+
+def _options(parser) -> set[str]:
+    return {opt for action in parser._actions for opt in action.option_strings
+            if opt.startswith("--") and opt != "--help"}
+
+
+def test_the_user_guide_names_every_option_of_companion_run_and_of_the_emulator():
+    import argparse
+
+    from companion.argtypes import OneLineParser
+    from companion.commands.run import register
+    from sitl.__main__ import build_parser as sitl_parser
+
+    sub = OneLineParser(prog="companion").add_subparsers()
+    register(sub)
+    run = next(p for p in sub.choices.values() if isinstance(p, argparse.ArgumentParser))
+    guide = (REPO / "docs" / "user-guide.md").read_text()
+    missing = sorted(o for o in _options(run) | _options(sitl_parser()) if f"`{o}" not in guide)
+    assert not missing, missing
