@@ -119,6 +119,8 @@ def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_t
     # What the summary says to run next runs, from the user's folder, on the logs just written.
     for args in (["log", "info", f"rel-logs/{log}"],
                  ["log", "plot", f"rel-logs/{log}", "--out", "out/plots", "--truth", f"rel-logs/{truth}"],
+                 ["log", "export", f"rel-logs/{log}", "--tlog", "out/run.tlog", "--csv", "out/csv"],
+                 ["log", "repair", f"rel-logs/{log}", "--out", "out/copy.mcap"],
                  ["replay", f"rel-logs/{log}", "--to", f"udpout:127.0.0.1:{free_udp_port()}", "--speed", "20",
                   "--quiet"]):
         tool = _companion(installed, *args, cwd=tmp_path)
