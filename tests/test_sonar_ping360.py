@@ -155,3 +155,17 @@ def test_the_device_refuses_bad_settings_with_a_nack():
     (mid, body), = _frames(out)
     assert mid == D.COMMON_NACK and b"number_of_samples 5000" in body
     assert dev.poll(10.0) == [] and p is not None
+
+
+def test_a_sonar_port_that_is_taken_or_wrong_is_one_line_and_exit_2():
+    import subprocess
+    import sys
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        for arg, words in ((str(taken.getsockname()[1]), "cannot listen there"), ("nope", "is not a number")):
+            p = subprocess.run([sys.executable, "-m", "sitl", "--sonar", arg, "--duration", "1"], capture_output=True,
+                               text=True, timeout=60, cwd=REPO)
+            assert p.returncode == 2, p.stderr
+            lines = p.stderr.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("companion-sitl: error: --sonar") and words in lines[0]
