@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.errors import ParameterError
+
 
 @dataclass(frozen=True, kw_only=True)
 class LosParams:
@@ -25,9 +27,9 @@ class LosParams:
 
     def __post_init__(self) -> None:
         if not (self.lookahead_m > 0 and math.isfinite(self.lookahead_m)):
-            raise ValueError(f"look-ahead must be a positive number of metres, got {self.lookahead_m}")
+            raise ParameterError(f"look-ahead must be a positive number of metres, got {self.lookahead_m}")
         if not (self.acceptance_radius_m > 0 and math.isfinite(self.acceptance_radius_m)):
-            raise ValueError(f"acceptance radius must be a positive number of metres, got {self.acceptance_radius_m}")
+            raise ParameterError(f"acceptance radius must be a positive number of metres, got {self.acceptance_radius_m}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,7 +144,7 @@ class LosGuidance:
     def __init__(self, points_ne, params: LosParams = LosParams()) -> None:
         pts = np.asarray(points_ne, dtype=float).reshape(-1, 2)
         if len(pts) == 0:
-            raise ValueError("guidance needs at least one path point")
+            raise ParameterError("guidance needs at least one path point")
         # Zero-length legs (repeated points) carry no direction: drop them.
         keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9]) if len(pts) > 1 else [True]
         self.points = pts[np.asarray(keep, dtype=bool)]

@@ -22,6 +22,8 @@ import numpy as np
 from brping import definitions as D
 from brping.pingmessage import PingMessage, PingParser
 
+from companion.errors import ParameterError
+
 SPEED_OF_SOUND_M_S = 1500.0
 SAMPLE_TICK_S = 25e-9
 PING_MESSAGES = (D.PING360_DEVICE_DATA, D.PING360_AUTO_DEVICE_DATA)
@@ -60,13 +62,13 @@ class ScanSettings:
 
     def __post_init__(self) -> None:
         if not 0.75 <= self.range_m <= 50.0:
-            raise ValueError(f"sonar range must be 0.75..50 m, got {self.range_m}")
+            raise ParameterError(f"sonar range must be 0.75..50 m, got {self.range_m}")
         if not 1 <= self.step_grad <= 10:
-            raise ValueError(f"sonar step must be 1..10 gradians, got {self.step_grad}")
+            raise ParameterError(f"sonar step must be 1..10 gradians, got {self.step_grad}")
         if not 200 <= self.number_of_samples <= 1200:
-            raise ValueError(f"sonar samples must be 200..1200, got {self.number_of_samples}")
+            raise ParameterError(f"sonar samples must be 200..1200, got {self.number_of_samples}")
         if not 0 < self.sector_deg <= 360:
-            raise ValueError(f"sonar sector must be within 0..360 degrees, got {self.sector_deg}")
+            raise ParameterError(f"sonar sector must be within 0..360 degrees, got {self.sector_deg}")
 
     @property
     def sample_period_ticks(self) -> int:

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from companion.errors import NoPathError
+from companion.errors import NoPathError, ParameterError
 from companion.planning.grid import MOVE_COST, MOVES, SQRT2, Cell, GridMap
 from companion.planning.result import PlanResult
 
@@ -143,7 +143,7 @@ class DStarLite:
         """The vehicle is at ``start`` and the map is now ``grid`` (same shape); returns how many
         vertices had an edge change."""
         if grid.shape != (self.rows, self.cols):
-            raise ValueError(f"grid shape changed from {(self.rows, self.cols)} to {grid.shape}")
+            raise ParameterError(f"grid shape changed from {(self.rows, self.cols)} to {grid.shape}")
         start = (int(start[0]), int(start[1]))
         old_start = self.start
         self.start = start

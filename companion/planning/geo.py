@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.errors import ParameterError
+
 WGS84_A = 6378137.0  # semi-major axis, m
 WGS84_F = 1.0 / 298.257223563
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
@@ -36,9 +38,9 @@ class GeoOrigin:
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.lat_deg <= 90.0) or not np.isfinite(self.lat_deg):
-            raise ValueError(f"origin latitude {self.lat_deg} is outside -90..90 degrees")
+            raise ParameterError(f"origin latitude {self.lat_deg} is outside -90..90 degrees")
         if not (-180.0 <= self.lon_deg <= 180.0) or not np.isfinite(self.lon_deg):
-            raise ValueError(f"origin longitude {self.lon_deg} is outside -180..180 degrees")
+            raise ParameterError(f"origin longitude {self.lon_deg} is outside -180..180 degrees")
 
 
 def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):

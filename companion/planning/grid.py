@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from companion.errors import InvalidEndpointError, MapError
+from companion.errors import InvalidEndpointError, MapError, ParameterError
 from companion.planning.geo import GeoOrigin
 
 Cell = tuple[int, int]
@@ -311,8 +311,8 @@ def parse_cell(text: str, what: str = "cell") -> Cell:
     """``"ROW,COL"`` -> (row, col); raises ValueError with a readable message."""
     parts = text.replace(" ", "").split(",")
     if len(parts) != 2:
-        raise ValueError(f"{what} must be ROW,COL, got {text!r}")
+        raise ParameterError(f"{what} must be ROW,COL, got {text!r}")
     try:
         return int(parts[0]), int(parts[1])
     except ValueError:
-        raise ValueError(f"{what} must be two integers ROW,COL, got {text!r}") from None
+        raise ParameterError(f"{what} must be two integers ROW,COL, got {text!r}") from None

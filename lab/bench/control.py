@@ -50,7 +50,7 @@ from companion.control.controller import Controller, wrap_pi
 from companion.control.deadband import deadband_inverse
 from companion.control.plant import AXIS_EFFORT
 from companion.control.rc_override import AxisEfforts, override_channels
-from companion.errors import UsageError
+from companion.errors import ParameterError, UsageError
 from lab.errors import HarnessError
 from sitl.disturbances import Disturbances
 
@@ -280,7 +280,7 @@ def disturbance_for(axis: str, name: str, heading_rad: float) -> tuple[Disturban
         return None, Disturbances(payload_kg=PAYLOAD_KG)
     if name == "cop_moment":
         return None, Disturbances(cop_offset_m=COP_OFFSET_M)
-    raise ValueError(f"unknown disturbance {name!r}")
+    raise ParameterError(f"unknown disturbance {name!r}")
 
 
 def fly(axis: str, kind: str, name: str, controllers: dict[str, Controller] | None, *, seed: int,
