@@ -51,3 +51,16 @@ def test_both_programs_tell_their_version():
     assert _run("--version").stdout.strip() == f"companion {__version__}"
     sitl = _run("--version", module="sitl")
     assert sitl.returncode == 0 and sitl.stdout.startswith(f"companion-sitl {__version__} (imitates ArduSub V4.")
+
+
+def test_every_benchmark_listed_runs_and_a_benches_helper_module_is_no_benchmark():
+    import importlib
+
+    from lab.commands.bench import _names
+
+    names = _names()
+    assert "control" in names and "control_id" not in names  # control_id identifies loops for control
+    for name in names:
+        assert callable(getattr(importlib.import_module(f"lab.bench.{name}"), "register", None)), name
+    proc = _run("bench", "control_id")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "invalid choice" in proc.stderr, proc.stderr

@@ -164,6 +164,7 @@ BENCH_QUICKEST = {
                  "simple-20"),
     "recording": (["--frames", "2000", "--runs", "1"], "messages/s"),
     "reliability": (["--only", "upload", "--tries", "1", "--loss", "0", "--table", "uploads"], "mission upload"),
+    "replanning": (["unknown-wall", "--generated", "0", "--modes", "auto", "--no-pictures"], "1/1 completed"),
     "replay": (["--frames", "50", "--span", "1", "--speed", "4"], "50/50 frames"),
     "sitl": (["--duration", "5", "--trials", "0"], "peak memory"),
     "trials": (["--max-s", "10"], "fingerprint"),

@@ -9,15 +9,34 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import re
+from pathlib import Path
 
 from companion.argtypes import OneLineParser
 from companion.errors import UsageError
 
 
 def _names() -> list[str]:
+    """The benchmarks: the modules of :mod:`lab.bench` that define ``register`` (others there are
+    their helpers, e.g. ``control_id`` for ``control``). Read from the source, not imported, so
+    listing them stays as fast as ``companion --help`` must be."""
     import lab.bench as bench
 
-    return sorted(info.name for info in pkgutil.iter_modules(bench.__path__) if not info.name.startswith("_"))
+    names = []
+    for info in pkgutil.iter_modules(bench.__path__):
+        if info.name.startswith("_"):
+            continue
+        spec = info.module_finder.find_spec(info.name, None)
+        origin = Path(spec.origin) if spec is not None and spec.origin else None
+        if info.ispkg and origin is not None:
+            origin = origin.parent / "__init__.py"
+        try:
+            source = origin.read_text(encoding="utf-8") if origin is not None else ""
+        except OSError:
+            source = ""
+        if re.search(r"^def register\(", source, re.M):
+            names.append(info.name)
+    return sorted(names)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
