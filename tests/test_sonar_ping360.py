@@ -96,28 +96,46 @@ def test_frames_on_the_wire_have_the_protocols_ids_lengths_and_checksums(sonar):
         assert b"1234" in body
 
 
-def test_auto_transmit_sweeps_the_sector_at_the_real_scan_rate(sonar):
+def test_auto_transmit_sweeps_the_sector_back_and_forth(sonar):
     p = Ping360()
     p.connect_udp("127.0.0.1", sonar)
     assert p.initialize()
     samples, period = 600, sample_period_for(10.0, 600)
     p.control_auto_transmit(0, 0, 32, period, 750, samples, 380, 20, 4, 0)  # -20..+20 grad, 4 grad steps
-    angles, times = [], []
+    angles = []
     deadline = time.monotonic() + 10.0
     while len(angles) < 14 and time.monotonic() < deadline:
         m = p.wait_message([D.PING360_AUTO_DEVICE_DATA], 2.0)
         if m is not None:
             assert m.data_length == samples and m.start_angle == 380 and m.stop_angle == 20 and m.num_steps == 4
             angles.append(m.angle)
-            times.append(time.monotonic())
     p.control_motor_off()
     assert len(angles) == 14
     steps = [((b - a + 200) % 400) - 200 for a, b in zip(angles, angles[1:])]
     assert set(np.abs(steps)) == {4} and any(s > 0 for s in steps) and any(s < 0 for s in steps)  # back and forth
     assert all((a - 380) % 400 <= 40 for a in angles)
-    per_ping = np.median(np.diff(times))
-    expected = ping_duration_s(PingGeometry(angle_grad=0, number_of_samples=samples, sample_period_ticks=period), 4)
-    assert per_ping == pytest.approx(expected, rel=0.35)  # wall clock at 1x, a loaded machine
+
+
+def test_the_device_pings_at_the_real_scan_rate_in_vehicle_time():
+    """Sans-I/O on a stepped clock (100 Hz, as the emulator steps it): the pings of a sector scan
+    come one ping duration apart (19 ms + 6.1 ms per gradian + the listening time)."""
+    from companion.perception.ping360_client import ScanSettings, auto_transmit_message
+
+    dev = Ping360Device(lambda g: np.zeros(g.number_of_samples, dtype=np.uint8))
+    scan = ScanSettings(range_m=15.0, sector_deg=120.0, step_grad=4, number_of_samples=400)
+    dev.receive(auto_transmit_message(scan), 0.0)
+    times = []
+    for k in range(1, 1001):  # 10 s
+        if dev.poll(k / 100.0):
+            times.append(k / 100.0)
+    g = PingGeometry(angle_grad=0, number_of_samples=400, sample_period_ticks=scan.sample_period_ticks)
+    expected = ping_duration_s(g, 4)
+    assert expected == pytest.approx(0.019 + 4 * 0.0061 + 0.02, abs=0.001)
+    first = ping_duration_s(g, 67)  # the head turns from 0 to the sector's start (333) first
+    assert times[0] == pytest.approx(first, abs=0.011)
+    # Steps of 4 gradians, shorter (hence quicker) ones onto the sector's ends: 150..154 pings.
+    assert 0 <= len(times) - (1 + int((10.0 - first) / expected)) <= 4
+    assert np.mean(np.diff(times)) == pytest.approx(expected, abs=0.002)
 
 
 def test_a_full_turn_at_50_m_takes_as_long_as_a_real_ping360():

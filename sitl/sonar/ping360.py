@@ -270,14 +270,16 @@ class Ping360Device:
         span = (hi - lo) % GRADIANS
         if span == 0 or span + a.num_steps >= GRADIANS:  # the whole circle: round and round
             return (angle + a.num_steps) % GRADIANS
-        offset = (angle - lo) % GRADIANS + self._direction * a.num_steps
+        here = (angle - lo) % GRADIANS
+        offset = here + self._direction * a.num_steps
+        # At a sector's end the head stops on the end angle itself, then turns back.
         if offset > span:
+            offset = span if here < span else span - a.num_steps
             self._direction = -1
-            offset = span - (offset - span)
         elif offset < 0:
+            offset = 0 if here > 0 else a.num_steps
             self._direction = 1
-            offset = -offset
-        return (lo + offset) % GRADIANS
+        return (lo + max(0, min(offset, span))) % GRADIANS
 
 
 def _steps(a: int, b: int) -> int:
