@@ -119,6 +119,8 @@ def test_installed_demo_flies_by_name_prints_its_summary_and_writes_logs_under_t
     # What the summary says to run next runs, from the user's folder, on the logs just written.
     for args in (["log", "info", f"rel-logs/{log}"],
                  ["log", "plot", f"rel-logs/{log}", "--out", "out/plots", "--truth", f"rel-logs/{truth}"],
+                 ["log", "export", f"rel-logs/{log}", "--tlog", "out/run.tlog", "--csv", "out/csv"],
+                 ["log", "repair", f"rel-logs/{log}", "--out", "out/copy.mcap"],
                  ["replay", f"rel-logs/{log}", "--to", f"udpout:127.0.0.1:{free_udp_port()}", "--speed", "20",
                   "--quiet"]):
         tool = _companion(installed, *args, cwd=tmp_path)
@@ -162,6 +164,7 @@ BENCH_QUICKEST = {
                  "simple-20"),
     "recording": (["--frames", "2000", "--runs", "1"], "messages/s"),
     "reliability": (["--only", "upload", "--tries", "1", "--loss", "0", "--table", "uploads"], "mission upload"),
+    "replanning": (["unknown-wall", "--generated", "0", "--modes", "auto", "--no-pictures"], "1/1 completed"),
     "replay": (["--frames", "50", "--span", "1", "--speed", "4"], "50/50 frames"),
     "sitl": (["--duration", "5", "--trials", "0"], "peak memory"),
     "trials": (["--max-s", "10"], "fingerprint"),
