@@ -74,12 +74,13 @@ CLAIM_METRICS = (("lost ants", "lost_ants", "lost_ants"), ("iteration", "converg
 #: why the literal APF-AC falls short where it does (from the ablation and the per-map rows)
 SHORTFALL = (
     "Why: on simple-20 every planner ends on the A* length, so the length ordering cannot be strict there."
-    " On complex-30 eq. 12's L_jg is the improved field's descent length; where the descent deadlocks it"
-    " is unknown until STEP 7's matrix S holds a walked distance, so the early ants wander round the"
-    " concave traps guided by the pheromone and the angle term alone. The ant-by-ant STEP 6 and the"
-    " per-step eq. 12 ranking also cost run time that our ACO's static weight table does not pay; the"
-    " paper's times are MATLAB's. Parameters were tuned on the generated tuning set only"
-    " (docs/planning.md), never on these maps."
+    " On complex-30 the concave traps sit where the improved field's descents from the start end, so"
+    " eq. 12's L_jg is unknown on much of the way until STEP 7's matrix S holds walked distances; the"
+    " early ants wander round the traps guided by pheromone and the angle term alone, while IACO's band"
+    " of pheromone on the start-goal line and its greedy q0 steps find the corridor sooner. Run time: the"
+    " ant-by-ant STEP 6 and the per-iteration store update cost what ACO's static weight table does not;"
+    " the paper's times are MATLAB's. Parameters were tuned on the generated tuning set only"
+    " (docs/planning.md), never on these maps; the generated test set's table is the like-for-like result."
 )
 
 #: APF-AC ingredients switched off one at a time (the ablation table)
