@@ -32,26 +32,26 @@ import threading
 import time
 from concurrent.futures import Future
 from collections import deque
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
+from companion.config import EXECUTE_CHOICES, CompanionConfig, MissionReport  # noqa: F401 (re-exported)
 from companion.errors import CompanionError, LinkError
-from companion.executors import EXECUTORS, GCS_LOSS_ACTIONS, OVERRIDE_MESSAGES
-from companion.executors.base import (BASE_STREAMS_HZ, GCS_TOOK_CONTROL, LINK_LOSS_ACTIONS, Executor,
-                                     ExecutorSettings)
+from companion.executors import EXECUTORS
+from companion.executors.base import BASE_STREAMS_HZ, GCS_TOOK_CONTROL, Executor
 from companion.executors.hold import HoldExecutor
+from companion.gcs_commands import answer, goal_of
 from companion.mavlink.heartbeat import (OWN_COMPONENT, HeartbeatMonitor, Periodic,
                                          companion_heartbeat, is_autopilot_heartbeat, is_gcs_heartbeat)
-from companion.mavlink.link import Link, Peer, mavlink
+from companion.mavlink.link import BaseLink, Link, Peer, mavlink
 from companion.mavlink.param_fetch import ParamFetch, param_name
 from companion.mavlink.router import COUNTERS_TOPIC, Decision, Router, target_of
+from companion.mavlink.statustext import statustext_chunks  # noqa: F401 (re-exported)
 from companion.routes import RoutePlanner, check_path  # noqa: F401 (check_path: re-exported)
 from companion.vehicle_state import MODE_NAMES, MODES, VehicleState  # noqa: F401 (MODES: re-exported)
 
 if TYPE_CHECKING:
     from companion.recording.api import LogRecorder
 
-EXECUTE_CHOICES = tuple(EXECUTORS)
 STREAMS_HZ = BASE_STREAMS_HZ
 #: Pilot-input messages: sent under the override system id (the autopilot's SYSID_MYGCS), never ours.
 PILOT_INPUT_TYPES = frozenset({"RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"})
@@ -66,120 +66,21 @@ OPERATOR_STOPS = frozenset({GCS_TOOK_CONTROL, USER2_ABORT})
 COUNTERS_PERIOD_S = 1.0
 
 
-def statustext_chunks(severity: int, text: str, text_id: int) -> list:
-    """STATUSTEXT frames for ``text``: one if it fits in 50 bytes, else MAVLink 2 chunks sharing
-    ``text_id`` (1..65535) with rising ``chunk_seq``, the last one shorter than 50 bytes (a NUL
-    ends it; an empty chunk when the text fills whole chunks), as QGroundControl reassembles."""
-    raw = text.encode("utf-8", "replace")
-    if len(raw) <= 50:
-        return [mavlink.MAVLink_statustext_message(severity, raw)]
-    parts = [raw[i:i + 50] for i in range(0, len(raw), 50)][:256]  # chunk_seq is one byte
-    if len(parts[-1]) == 50 and len(parts) < 256:
-        parts.append(b"")
-    return [mavlink.MAVLink_statustext_message(severity, p, text_id, i) for i, p in enumerate(parts)]
-
-
-@dataclass(frozen=True, kw_only=True)
-class CompanionConfig:
-    """Everything ``companion run`` takes (flags and TOML config use these names)."""
-
-    master: str = "udpout:127.0.0.1:14551"
-    gcs: tuple[str, ...] = ("udpout:127.0.0.1:14550",)
-    gcs_listen: tuple[str, ...] = ()
-    mission: str | None = None
-    execute: str = "auto"
-    once: bool = False
-    set_origin: bool = False
-    sysid: int = 1  # used until the vehicle's heartbeat tells its system id
-    heartbeat_timeout_s: float = 3.0
-    setpoint_rate_hz: float = 10.0
-    lookahead_m: float = 2.0
-    position_timeout_s: float = 8.0
-    connect_timeout_s: float = 20.0
-    mission_timeout_s: float = 900.0
-    # adrc: pilot input under the autopilot's SYSID_MYGCS, and what to do when the real GCS goes quiet.
-    override_sysid: int | None = None  # None: the GCS id below (the autopilot's SYSID_MYGCS), else 255
-    override_message: str = "rc"
-    control_rate_hz: float = 50.0
-    controller: str = "ladrc"
-    vehicle: str = "bluerov2-heavy"  # whose control constants (companion.control.vehicles)
-    gcs_loss_action: str = "hold"
-    gcs_timeout_s: float = 5.0
-    on_link_loss: str = "resume"  # GUIDED/ADRC when the autopilot link is back: resume or hold position
-    statustext: bool = True
-    signing: Any = None  # companion.mavlink.signing.Signing for every link (None: no signing)
-    gcs_sysid: int | None = 255  # commands to component 191 only from this system (None: anyone)
-    # An operator's stop of the startup mission is kept here across restarts (None: not kept).
-    state_file: str | None = None
-    fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
-    sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
-
-    def __post_init__(self) -> None:
-        if self.execute not in EXECUTE_CHOICES:
-            raise CompanionError(f"--execute must be one of {', '.join(EXECUTE_CHOICES)}, got {self.execute!r}")
-        for name in ("heartbeat_timeout_s", "setpoint_rate_hz", "lookahead_m", "position_timeout_s",
-                     "connect_timeout_s", "mission_timeout_s", "control_rate_hz", "gcs_timeout_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and math.isfinite(v)):
-                flag = name.rsplit("_", 1)[0].replace("_", "-")  # heartbeat_timeout_s -> --heartbeat-timeout
-                raise CompanionError(f"--{flag} must be a positive number, got {v!r}")
-        if isinstance(self.sysid, bool) or not (isinstance(self.sysid, int) and 1 <= self.sysid <= 254):
-            raise CompanionError(f"--sysid must be 1..254, got {self.sysid!r}")
-        pilot = self.pilot_sysid
-        if isinstance(pilot, bool) or not (isinstance(pilot, int) and 1 <= pilot <= 255):
-            raise CompanionError(f"--override-sysid must be 1..255, got {pilot!r}")
-        if pilot == self.sysid:
-            raise CompanionError(f"--override-sysid {pilot} is the vehicle's system id; use the "
-                                 "autopilot's SYSID_MYGCS (default 255)")
-        if self.override_message not in OVERRIDE_MESSAGES:
-            raise CompanionError(f"--override-message must be one of {', '.join(OVERRIDE_MESSAGES)}, "
-                                 f"got {self.override_message!r}")
-        if self.on_link_loss not in LINK_LOSS_ACTIONS:
-            raise CompanionError(f"--on-link-loss must be one of {', '.join(LINK_LOSS_ACTIONS)}, "
-                                 f"got {self.on_link_loss!r}")
-        from companion.control.vehicles import VEHICLES
-
-        if self.vehicle not in VEHICLES:
-            raise CompanionError(f"--vehicle must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
-        if self.gcs_loss_action not in GCS_LOSS_ACTIONS:
-            raise CompanionError(f"--gcs-loss-action must be one of {', '.join(GCS_LOSS_ACTIONS)}, "
-                                 f"got {self.gcs_loss_action!r}")
-        from companion.executors.adrc import CONTROLLERS
-
-        if self.controller not in CONTROLLERS:
-            raise CompanionError(f"--controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
-        if self.once and not self.mission:
-            # Without a mission there is nothing to finish: --once would route forever.
-            raise CompanionError("--once needs --mission FILE (it exits when that mission is done)")
-
-    @property
-    def pilot_sysid(self) -> int:
-        """System id for adrc's pilot input and the GCS it watches: one SYSID_MYGCS with --gcs-sysid."""
-        if self.override_sysid is not None:
-            return self.override_sysid
-        return self.gcs_sysid if self.gcs_sysid is not None else 255
-
-    def executor_settings(self) -> ExecutorSettings:
-        return ExecutorSettings(connect_timeout_s=self.connect_timeout_s if self.once else math.inf,
-                                position_timeout_s=self.position_timeout_s, mission_timeout_s=self.mission_timeout_s,
-                                set_origin=self.set_origin, setpoint_rate_hz=self.setpoint_rate_hz,
-                                lookahead_m=self.lookahead_m, on_link_loss=self.on_link_loss)
-
-
-@dataclass(frozen=True, kw_only=True)
-class MissionReport:
-    """Outcome of one executed goal (for ``--once`` exit codes and the demo summary)."""
-
-    success: bool
-    reason: str
-    mode: str
-    algorithm: str = ""
-    planner: dict[str, Any] = field(default_factory=dict)
-    waypoints_ne: tuple[tuple[float, float], ...] = ()
-    track_ne: tuple[tuple[float, float, float], ...] = ()
-    mission_time_s: float | None = None
-    min_clearance_m: float | None = None
-    result: int | None = None  # MAV_RESULT of the refused command that ended it, if one did
+def open_links(config: CompanionConfig) -> list[BaseLink]:
+    """The links ``config`` names: the autopilot's (``master``) first, then the ground stations'
+    (``gcs``, ``gcs_listen``); all closed again if one cannot be opened (LinkError)."""
+    links: list[BaseLink] = []
+    try:
+        links.append(Link("master", config.master, signing=config.signing))
+        for i, conn in enumerate(config.gcs):
+            links.append(Link("gcs" if i == 0 else f"gcs{i + 1}", conn, signing=config.signing))
+        for i, conn in enumerate(config.gcs_listen):
+            links.append(Link("gcs-listen" if i == 0 else f"gcs-listen{i + 1}", conn, signing=config.signing))
+    except LinkError:
+        for link in links:
+            link.close()
+        raise
+    return links
 
 
 class Companion:
@@ -187,8 +88,12 @@ class Companion:
 
     def __init__(self, config: CompanionConfig, *, clock: Callable[[], float] = time.monotonic,
                  recorder: LogRecorder | None = None, log: Callable[[str], None] | None = None,
-                 autopilot_exit: Callable[[], str | None] | None = None) -> None:
+                 autopilot_exit: Callable[[], str | None] | None = None,
+                 links: Sequence[BaseLink] | None = None) -> None:
         """``clock`` (s) drives every timeout and rate; frames are stamped by the links with UTC time.
+
+        ``links``: the autopilot's link first, then the ground stations' (e.g. in-memory pairs in a
+        test); None opens what ``config`` names (:func:`open_links`).
 
         ``autopilot_exit`` (when the autopilot is our child process, as in ``companion demo``)
         returns None while it runs, else why it ended: the loop then fails the mission with that
@@ -210,19 +115,8 @@ class Companion:
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
         self._sonar = self._sonar_setup(config)
-        links: list[Link] = []
-        try:
-            master = Link("master", config.master, signing=config.signing)
-            links.append(master)
-            for i, conn in enumerate(config.gcs):
-                links.append(Link("gcs" if i == 0 else f"gcs{i + 1}", conn, signing=config.signing))
-            for i, conn in enumerate(config.gcs_listen):
-                links.append(Link("gcs-listen" if i == 0 else f"gcs-listen{i + 1}", conn, signing=config.signing))
-        except LinkError:
-            for link in links:
-                link.close()
-            raise
-        self.router = Router(master, links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
+        links = list(links) if links is not None else open_links(config)
+        self.router = Router(links[0], links[1:], sysid=config.sysid, gcs_sysid=config.gcs_sysid)
         self.router.on_message = self._on_message
         self.router.on_setup_signing = self._setup_signing_allowed
         self.router.report_refusals(lambda text: self.log(text, level="warning"))
@@ -328,7 +222,7 @@ class Companion:
             return
         # From a ground station.
         if decision.local and mtype in ("COMMAND_LONG", "COMMAND_INT") and target_of(msg)[1] == OWN_COMPONENT:
-            self._on_own_command(msg, mtype)
+            self._on_own_command(msg)
             return
         ex = self.executor
         if ex is None or ex.done:
@@ -462,41 +356,19 @@ class Companion:
     def flying(self) -> bool:
         return self.executor is not None and not self.executor.done and not isinstance(self.executor, HoldExecutor)
 
-    def _on_own_command(self, msg: mavlink.MAVLink_message, mtype: str) -> None:
-        cmd = msg.command
-        if cmd == mavlink.MAV_CMD_USER_1:
-            if mtype == "COMMAND_INT":
-                lat, lon, depth = msg.x / 1e7, msg.y / 1e7, float(msg.z)
-            else:
-                lat, lon, depth = float(msg.param5), float(msg.param6), float(msg.param7)
-            if self.mission is None:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
-                self.log("USER_1 goal refused: no mission/map loaded (start with --mission FILE)", level="warning",
-                         gcs=True)
-                return
-            why = self.routes.goal_refusal(lat, lon, depth)  # a bad goal is refused whatever is running
-            if why is not None:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
-                self.log(f"USER_1 goal refused: {why}", level="warning", gcs=True)
-                return
-            if self.flying:
-                self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
-                self.log("USER_1 goal refused: a mission is running (send USER_2 to abort first)", level="warning",
-                         gcs=True)
-                return
-            self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
-            self.log(f"USER_1 goal {lat:.7f},{lon:.7f} depth {depth:g} m: planning", gcs=True)
-            self.start_executor((lat, lon, None if not math.isfinite(depth) else depth))
-        elif cmd == mavlink.MAV_CMD_USER_2:
-            running = self.flying
-            self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
-            self.log("USER_2 abort: holding position" if running else "USER_2 abort: nothing running", gcs=True)
-            if running:
-                self._send(self.executor.stop(USER2_ABORT, neutral=True))
-                self._finish_executor()
-                self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
-        else:
-            self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
+    def _on_own_command(self, msg: mavlink.MAVLink_message) -> None:
+        """USER_1 / USER_2 / others to component 191, as :func:`companion.gcs_commands.answer` decides."""
+        reply = answer(msg.command, goal_of(msg) if msg.command == mavlink.MAV_CMD_USER_1 else (0.0, 0.0, 0.0),
+                       refusal=self.routes.goal_refusal if self.routes is not None else None, flying=self.flying)
+        self._ack(msg, reply.result)
+        if reply.text:
+            self.log(reply.text, level=reply.level, gcs=True)
+        if reply.abort:
+            self._send(self.executor.stop(USER2_ABORT, neutral=True))
+            self._finish_executor()
+            self._start(HoldExecutor(self.state, settings=self.cfg.executor_settings(), log=self._executor_log))
+        if reply.fly is not None:
+            self.start_executor(reply.fly)
 
     # -- outgoing --------------------------------------------------------------------------------
     def send(self, msg: mavlink.MAVLink_message) -> None:

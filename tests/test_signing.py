@@ -407,6 +407,10 @@ def test_mavproxy_signing_setup_keys_the_emulator(tmp_path):
         while time.monotonic() < deadline and not gcs.conn.mav.signing.goodsig_count:
             gcs.recv("HEARTBEAT", 0.5)  # the emulator signs with the new key once it has it
         assert gcs.conn.mav.signing.goodsig_count > 0
+        stop_process(mavproxy)  # its job is done; its own parameter download would answer _param too
+        mavproxy = None
+        time.sleep(0.3)
+        gcs.flush()
         assert _param(gcs, 2.0) is None  # unsigned: dropped now
         gcs.mav.signing.sign_outgoing = True
         assert _param(gcs) is not None

@@ -294,7 +294,7 @@ def huge_datagram() -> tuple[str, bool]:
     link = DatagramLink.udp("gcs-listen", ("127.0.0.1", 0))
     mav = M.MAVLink(None, 255, 190)
     frames = []
-    for i in range(3000):
+    for _ in range(3000):
         frames.append(bytes(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav)))
         mav.seq = (mav.seq + 1) % 256
     datagram = b"".join(frames)[:65000]
