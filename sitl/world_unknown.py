@@ -15,6 +15,7 @@ exact for the shapes (circles and rotated rectangles in plan), vectorised over r
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -94,7 +95,7 @@ class UnknownWorld:
             best = np.where(visible & (t < best), t, best)
         return best
 
-    def seabed_depth_m(self, north_m, east_m):
+    def seabed_depth_m(self, north_m: Any, east_m: Any) -> Any:
         """Seabed depth (m) below each point (floats or arrays)."""
         return self.seabed.depth_at(north_m, east_m)
 

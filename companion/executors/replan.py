@@ -215,7 +215,7 @@ class Replanner:
         """Sensed obstacle cells the map does not have (farther than a cell from its obstacles)."""
         return np.asarray(sensed, dtype=bool) & ~self._known_near
 
-    def conflict(self, points_ne, north_m: float, east_m: float, sensed: np.ndarray) -> Conflict | None:
+    def conflict(self, points_ne: Any, north_m: float, east_m: float, sensed: np.ndarray) -> Conflict | None:
         """The first point of the path ahead closer than the keep distance (vehicle radius +
         danger gap) to a sensed obstacle the map lacks, or None."""
         new = self.sensed_new(sensed) & ~self.planned_new
@@ -238,7 +238,8 @@ class Replanner:
         return Conflict(north_m=float(ahead[i, 0]), east_m=float(ahead[i, 1]), clearance_m=float(max(d[i], 0.0)),
                         ahead_m=float(dist[i]))
 
-    def plan(self, north_m: float, east_m: float, sensed: np.ndarray, goal_cell, depth_m: float):
+    def plan(self, north_m: float, east_m: float, sensed: np.ndarray, goal_cell: tuple[int, int],
+             depth_m: float) -> tuple[Any, Any, float]:
         """A new path from the vehicle's position to ``goal_cell`` on the map with the sensed
         obstacles: (PlanResult, WaypointPlan, milliseconds). Raises PlanningError."""
         from companion.planning.clearance import safe_grid
