@@ -335,24 +335,54 @@ EDGES = [(cls, f, ok, bad) for cls in (AcoParams, IacoParams, ApfAcParams, ApfAc
                             ("angle_floor", 0.0, -1.0), ("beta_floor", 1.0, 1.01), ("beta_floor", 0.0, -0.01))]
 
 
+LABEL = {AcoParams: "aco", IacoParams: "iaco", ApfAcParams: "apf-ac", ApfAcGeodesicParams: "apf-ac-geodesic"}
+
+
 @pytest.mark.parametrize("cls,name,ok,bad", EDGES, ids=lambda v: getattr(v, "__name__", str(v)))
 def test_parameter_checks_draw_the_line_where_documented(cls, name, ok, bad):
     assert getattr(cls(**{name: ok}), name) == ok
-    with pytest.raises(PlanningError, match=f"{name} must be"):
+    with pytest.raises(PlanningError, match=f"^{LABEL[cls]} {name} must be"):  # names the planner and field
         cls(**{name: bad})
 
 
-@pytest.mark.parametrize("cls", [IacoParams, ApfAcParams])
+@pytest.mark.parametrize("cls", [IacoParams, ApfAcParams, ApfAcGeodesicParams])
 def test_tau_bounds_must_be_ordered(cls):
-    with pytest.raises(PlanningError, match="tau_min must be below tau_max"):
+    with pytest.raises(PlanningError, match=f"^{LABEL[cls]} tau_min must be below tau_max$"):
         cls(tau_min=2.0, tau_max=2.0)
 
 
 @pytest.mark.parametrize("name,value", [("decay", "x"), ("trap_tail", "x"), ("learn_distances", True),
                                         ("elite", "x"), ("pheromone", "x")])
 def test_apf_ac_readings_name_their_choices(name, value):
-    with pytest.raises(PlanningError, match=f"{name} must be one of"):
+    with pytest.raises(PlanningError, match=f"^apf-ac {name} must be one of"):
         ApfAcParams(**{name: value})
+
+
+@pytest.mark.parametrize("name", ["aco", "iaco", "apf-ac"])
+def test_every_ant_planner_reports_its_step_limit_run_time_and_lost_ants(name, simple20):
+    import time
+
+    from companion.planning.colony import default_max_steps
+
+    grid, start, goal = simple20
+    t0 = time.perf_counter()
+    r = PLANNERS[name](grid, start, goal, 0)
+    assert 0.0 < r.runtime_s <= time.perf_counter() - t0
+    assert r.step_limit == default_max_steps(grid)
+    # 3 moves cannot reach a goal ~20 cells away: every ant of every iteration is lost
+    short = PLANNERS[name](grid, start, goal, 0, ants=5, max_steps=3)
+    assert short.lost_ants == 5 * FEW and short.step_limit == 3 and not short.success
+
+
+def test_aco_heuristic_is_the_inverse_goal_distance_floored_at_a_tenth():
+    from companion.planning.colony import inverse_goal_distance
+
+    grid = make_grid(np.zeros((1, 4), dtype=bool))
+    graph = build_graph(grid, (0, 0), (0, 3))
+    eta = inverse_goal_distance(graph, grid.shape, (0, 3))
+    E, W = 2, 6
+    assert eta[0, E] == pytest.approx(1 / 2) and eta[1, E] == pytest.approx(1 / 1) and eta[2, E] == pytest.approx(10.0)
+    assert eta[3, W] == pytest.approx(1.0) and eta[1, W] == pytest.approx(1 / 3) and eta[0, W] == 0.0
 
 
 def test_the_walk_engine_is_what_was_asked_for():

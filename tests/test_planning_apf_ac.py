@@ -21,7 +21,7 @@ from companion.planning.apf_ac import (
     ApfAcParams,
     angle_term,
     apf_distance,
-    global_update,
+    elite_edges,
     goal_distance_field,
     initial_pheromone,
     iteration_beta,
@@ -30,9 +30,10 @@ from companion.planning.apf_ac import (
 )
 from companion.planning.apf_ac_geodesic import geodesic_descent
 from companion.planning.astar import plan_astar
-from companion.planning.colony import STOP, ColonyRecord, build_graph, walks_from_moves
+from companion.planning.colony import STOP, ColonyRecord, build_graph, edge_amounts, walks_from_moves
 from companion.planning.grid import MOVE_COST, make_grid, validate_path
 from companion.planning.iaco import IacoParams, plan_iaco
+from companion.planning.pheromone import DensePheromone
 from companion.planning.registry import plan
 
 from conftest import MISSIONS
@@ -69,7 +70,7 @@ def complex30():
 def _walk(graph, tau, l_field, uniforms, *, angle=None, local=True, learn=2, s_dist=None, psi=2.0, punish=1.0,
           beta=8.0, detour_scale=10.0, ranking=1, fn=None):
     """One iteration of the compiled APF-AC walk (``fn``: its Python source instead); returns the
-    ant buffers and the batch accumulators (reward, punishment)."""
+    ant buffers, the batch accumulators (reward, punishment) and eq. 4's deposit."""
     ants, steps = uniforms.shape[1], uniforms.shape[0]
     n1 = graph.done + 1
     buf = kernels.ant_buffers(ants, steps, n1, graph.done)
@@ -80,7 +81,7 @@ def _walk(graph, tau, l_field, uniforms, *, angle=None, local=True, learn=2, s_d
                                np.asarray(l_field, dtype=float), graph.start, graph.goal, graph.done)
     rule = kernels.ApfAcRule(1.0, beta, ranking, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0, 1)
     (fn or kernels.apf_ac_ants)(problem, rule, kernels.dense_pheromone(tau, reward, pun, deposit), buf, uniforms, 0)
-    return buf, reward, pun
+    return buf, reward, pun, deposit
 
 
 def test_step3_initial_pheromone_is_highest_on_the_start_goal_line():
@@ -188,7 +189,7 @@ def test_eq1_first_move_frequencies_match_the_hand_computed_probabilities():
     u = np.random.default_rng(1).random((12, 20000)) * (1 - 1e-12)
     l_field = np.append(goal_distance_field(grid, (2, 2), params).ravel(), np.inf)
     # 20000 ants, no local update (psi = punish = 0) and no STEP 7: every ant sees the same eq. 1
-    buf, _, _ = _walk(graph, tau, l_field, u, angle=angle_term(grid, (2, 2), params, graph), learn=0, psi=0.0,
+    buf, _, _, _ = _walk(graph, tau, l_field, u, angle=angle_term(grid, (2, 2), params, graph), learn=0, psi=0.0,
                       punish=0.0, detour_scale=1.0)
     share_se = float(np.mean(buf.moves[:, 0] == SE))
     assert share_se == pytest.approx(p_se, abs=0.01)
@@ -213,8 +214,9 @@ def test_step6_the_next_ant_walks_on_the_pheromone_the_last_lost_ant_left():
     # 0.9: on the untouched table that is west too (0.9 >= 0.811); after ant 0's punishment w_W =
     # 0.001 x 0.2326 and west needs u >= 0.99977, so ant 1 goes east and arrives
     u = np.array([[1 - 1e-12, 0.9]] * 4)
-    buf, _, _ = _walk(graph, tau, CORRIDOR_L, u)
+    buf, _, _, deposit = _walk(graph, tau, CORRIDOR_L, u)
     assert list(buf.moves[:, 0]) == [W, E] and list(buf.arrived) == [False, True]
+    assert deposit[1, E] == 1.0 and deposit.sum() == 1.0  # eq. 4: Q / L_k of the arrived ant only
     assert tau[1, W] == pytest.approx(0.001)  # eq. 10
     assert tau[1, E] == pytest.approx(1.0 + 2.0 / 1.0)  # eq. 9: + Psi / L_k
     assert buf.s_dist[1] == 1.0 and math.isinf(buf.s_dist[0])  # STEP 7: only arrived ants write S
@@ -224,7 +226,7 @@ def test_step6_batch_mode_leaves_tau_for_eq11():
     graph = _corridor()
     tau = np.ones((graph.done + 1, 8))
     u = np.array([[1 - 1e-12, 0.9]] * 4)
-    buf, reward, pun = _walk(graph, tau, CORRIDOR_L, u, local=False)
+    buf, reward, pun, _ = _walk(graph, tau, CORRIDOR_L, u, local=False)
     assert np.all(tau == 1.0)
     assert list(buf.moves[:, 0]) == [W, W]  # the same draws, no punishment in between
     assert pun[1, W] == pytest.approx(2.0) and reward.sum() == 0.0  # two lost ants, 1/1 each
@@ -244,7 +246,7 @@ def test_step7_eq12_reads_the_walked_distances(learn, field_w, s_w, move):
     s = np.full(graph.done + 1, np.inf)
     s[0] = s_w
     # one ant drawing 0.9; west wins when w_W >= w_E / 9: c_W <= 1 + 10 (9^(1/8) - 1) = 3.16
-    buf, _, _ = _walk(graph, np.ones((graph.done + 1, 8)), [field_w, 1.0, 0.0, INF], np.full((4, 1), 0.9),
+    buf, _, _, _ = _walk(graph, np.ones((graph.done + 1, 8)), [field_w, 1.0, 0.0, INF], np.full((4, 1), 0.9),
                       learn=learn, s_dist=s)
     assert buf.moves[0, 0] == move
 
@@ -256,7 +258,7 @@ def test_step7_the_next_ant_ranks_with_the_distances_the_last_ant_walked():
     # ant 0 draws 0: east (the first move with weight), arrives in 2 moves: S(0,2) = 1, S(0,1) = 2.
     # Ant 1 draws 0.4: with S, c_E = 1 + 1 = c_W = 1 + 1, equal weights, 0.4 picks east; on the
     # field alone c_E = 31 would leave east (1 / (1 + 2.9))^8 of west's weight and 0.4 picks west
-    buf, _, _ = _walk(graph, tau, [1.0, 9.0, 30.0, 0.0, INF], np.array([[0.0, 0.4]] * 6), psi=0.0)
+    buf, _, _, _ = _walk(graph, tau, [1.0, 9.0, 30.0, 0.0, INF], np.array([[0.0, 0.4]] * 6), psi=0.0)
     assert list(buf.arrived) == [True, True] and list(buf.s_dist[:3]) == [INF, 2.0, 1.0]
     assert buf.moves[1, 0] == E
 
@@ -270,24 +272,35 @@ def test_step7_matrix_s_keeps_each_cells_shortest_remaining_length():
     assert list(s[:4]) == [3.0, 2.0, 1.0, math.inf]
     learn_distances(s, walks_from_moves(build_graph(grid, (0, 2), (0, 3)), np.array([[E]], dtype=np.int8)))
     assert list(s[:4]) == [3.0, 2.0, 1.0, math.inf]  # a second walk of the same length changes nothing
+    s = np.full(graph.done + 1, np.inf)
+    learn_distances(s, walks_from_moves(build_graph(grid, (0, 2), (0, 3)), np.array([[E]], dtype=np.int8)))
+    lost = walks_from_moves(build_graph(grid, (0, 1), (0, 3)), np.array([[6]], dtype=np.int8))  # west: lost
+    learn_distances(s, lost)
+    assert list(s[:4]) == [math.inf, math.inf, 1.0, math.inf]  # a one-move arrival counts, a lost ant not
 
 
-def test_eq3_4_11_and_step8_global_update_by_hand():
+@pytest.mark.parametrize("local", [True, False])
+def test_eq3_4_11_and_step8_global_update_by_hand(local):
     grid = _open(2, 3)
     graph = build_graph(grid, (0, 0), (0, 2))
-    # ant A: east, east (length 2); ant B: south-east, north-east (length 2 sqrt 2)
-    walks = walks_from_moves(graph, np.array([[E, E], [SE, 1]], dtype=np.int8))
+    # ant A: east, east (length 2); ant B: south-east, north-east (length 2 sqrt 2); ant C: south, lost
+    walks = walks_from_moves(graph, np.array([[E, E], [SE, 1], [S, STOP]], dtype=np.int8))
     params = ApfAcParams(rho=0.2, q=1.0, psi=2.0, punish=0.5, elite="iteration", tau_min=0.001)
-    tau = np.ones((graph.done + 1, 8))
+    store = DensePheromone(np.ones((graph.done + 1, 8)))
+    # what the walk sums for eq. 4 (the kernel's deposit, checked in the STEP 6 test): Q / L_k, arrived only
+    store.deposit[:] = edge_amounts(graph, walks, np.where(walks.arrived, params.q / walks.lengths, 0.0))
+    store.punish[0, S] = 0.3  # eq. 10's batch sum for C's edge (a batch adds it in eq. 11)
     record = ColonyRecord(graph, "apf-ac")
     record.add(1, walks)
-    global_update(tau, graph, walks, record, params, None)
+    store.update(params, local, elite_edges(walks, record, params))
+    tau = store.table
     # A (best): 0.8 + Q/2 + Psi/2; B (worst): 0.8 + Q/(2 sqrt2) - punish/(2 sqrt2); untouched: 0.8
     assert tau[0, E] == pytest.approx(0.8 + 0.5 + 1.0)
     assert tau[1, E] == pytest.approx(0.8 + 0.5 + 1.0)
     assert tau[0, SE] == pytest.approx(0.8 + 0.5 / (2 * R2))
     assert tau[4, 1] == pytest.approx(0.8 + 0.5 / (2 * R2))
-    assert tau[0, S] == pytest.approx(0.8)
+    assert tau[0, S] == pytest.approx(0.8 if local else 0.8 - 0.3)  # ant by ant, STEP 6 already applied it
+    assert tau[1, S] == pytest.approx(0.8)
 
 
 #: every exact shortest-path routine the planner could reach for (scipy's csgraph, ours)
@@ -412,7 +425,7 @@ def test_compiled_apf_ac_walk_matches_its_python_source():
     outs = []
     for fn in (kernels.apf_ac_ants, kernels.apf_ac_ants.py_func):
         tau = initial_pheromone(grid, start, goal, params, graph)
-        buf, _, _ = _walk(graph, tau, l_field, u, angle=angle, psi=5.0, fn=fn)
+        buf, _, _, _ = _walk(graph, tau, l_field, u, angle=angle, psi=5.0, fn=fn)
         outs.append((buf, tau))
     (b1, t1), (b2, t2) = outs
     assert np.array_equal(b1.moves, b2.moves) and np.array_equal(b1.steps, b2.steps)

@@ -142,13 +142,15 @@ def test_aco_matches_its_oracle(params):
 @pytest.mark.parametrize("params", [
     IacoParams(ants=12, iterations=6),
     IacoParams(ants=10, iterations=5, alpha=2.0, beta=3.0, rho=0.5, q=2.0, sigma=2.0, tau0=0.005, kappa=2.0,
-               band_width=1.5, tau_min=0.01, tau_max=3.0, q0_start=0.3, q0_end=0.0, gamma=1.0, turn_floor=0.3),
+               band_width=1.5, tau_min=0.01, tau_max=0.3, q0_start=0.3, q0_end=0.0, gamma=1.0, turn_floor=0.3),
+    IacoParams(ants=12, iterations=2, q0_start=0.9, q0_end=0.0),  # the q0 schedule's two ends
+    IacoParams(ants=12, iterations=1, q0_start=0.9),
 ])
 def test_iaco_matches_its_oracle(params):
     grid = _grid()
     ours = plan_iaco(grid, START, GOAL, params, np.random.default_rng(4))
     assert _planned(ours) == pytest.approx(_iaco_oracle(grid, params, np.random.default_rng(4)))
-    assert ours.lost_ants > 0 and ours.success
+    assert ours.success and (ours.lost_ants > 0 or params.iterations == 1)  # lost and arrived walks both
 
 
 def test_the_oracles_see_a_changed_parameter():

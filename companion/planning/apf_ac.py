@@ -96,11 +96,10 @@ from companion.planning.colony import (
     check_numbers,
     check_walk_memory,
     step_limit,
-    edge_amounts,
     require_reachable,
 )
 from companion.planning.grid import MOVE_COST, MOVES, Cell, GridMap
-from companion.planning.pheromone import (PHEROMONE_STORES, DensePheromone, SparsePheromone, apply_update,
+from companion.planning.pheromone import (PHEROMONE_STORES, DensePheromone, SparsePheromone,
                                           initial_capacity)
 from companion.planning.result import PlanResult
 
@@ -313,16 +312,6 @@ def elite_edges(walks: Walks, record: ColonyRecord, params: ApfAcParams) -> list
             out.append(((walks.cells[worst, :n], walks.moves[worst, :n].astype(np.int64)),
                         -params.punish / float(walks.lengths[worst])))
     return out
-
-
-def global_update(tau: np.ndarray, graph: ColonyGraph, walks: Walks, record: ColonyRecord, params: ApfAcParams,
-                  local_sum: np.ndarray | None, deposit: np.ndarray | None = None) -> None:
-    """Eq. 3/4/11 and STEP 8 on a dense table, in place: evaporation, ``Q / L_k`` (``deposit`` when
-    the kernel summed it already), the batch's local sums, best and worst ant."""
-    if deposit is None:
-        lengths = np.maximum(walks.lengths, 1e-9)
-        deposit = edge_amounts(graph, walks, np.where(walks.arrived, params.q / lengths, 0.0))
-    apply_update(tau, lambda cells: cells, params, deposit, local_sum, elite_edges(walks, record, params))
 
 
 def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng: np.random.Generator, *,
