@@ -113,6 +113,7 @@ class CompanionConfig:
     state_file: str | None = None
     fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
     sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
+    echosounder: str | None = None  # HOST:PORT of a Ping2 (UDP): its altitude to the autopilot as DISTANCE_SENSOR
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
@@ -210,6 +211,12 @@ class Companion:
             self.mission = load_mission(config.mission)
             self.routes = RoutePlanner(self.mission, log=self._route_log)
         self._sonar = self._sonar_setup(config)
+        self._echo = None
+        if config.echosounder is not None:
+            from companion.perception.ping2_client import Ping2Client
+            from companion.perception.ping360_client import parse_sonar_address
+
+            self._echo = Ping2Client(parse_sonar_address(config.echosounder))
         links: list[Link] = []
         try:
             master = Link("master", config.master, signing=config.signing)
@@ -693,6 +700,8 @@ class Companion:
             if self._sonar is not None:
                 self._sonar[0].stop()
                 self._sonar[0].close()
+            if self._echo is not None:
+                self._echo.close()
         if self.cfg.once:
             return 0 if self.reports and self.reports[-1].success else 1
         return 0
@@ -765,10 +774,22 @@ class Companion:
         if fetch is not None and not fetch.done and self.monitor.alive:
             self._send(fetch.on_tick(now))  # re-asks after 1 s of quiet; gives up after its rounds
             self._log_params_when_fetched()
+        if self._echo is not None:
+            self._forward_altitude(now)
         ex = self.executor
         if ex is not None and not ex.done and not self._stopping:
             self._send(ex.tick(now))
             self._finish_if_done()
+
+    def _forward_altitude(self, now: float) -> None:
+        """The Ping2's newest reading to the autopilot as DISTANCE_SENSOR (as BlueOS does)."""
+        from companion.perception.ping2_client import distance_sensor
+
+        readings = self._echo.poll(now)
+        if readings and self.monitor.alive:
+            msg = distance_sensor(readings[-1], self.state.time_boot_ms)
+            if msg is not None:
+                self.send(msg)
 
     def record_counters(self) -> None:
         """One ``/companion/link_counters`` record (every :data:`COUNTERS_PERIOD_S` and at shutdown)."""

@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-connection", action="store_true",
                    help="hold the vehicle's clock at boot until the first datagram arrives (as ArduPilot SITL "
                         "waits for its first connection), so a companion that starts late finds it unmoved")
+    p.add_argument("--echosounder", default=None, metavar="[HOST:]PORT",
+                   help="serve an emulated Ping2 echosounder (altitude above the seabed, Ping protocol over UDP) "
+                        "there, e.g. 12346 (docs/sonar.md)")
     p.add_argument("--sonar", default=None, metavar="[HOST:]PORT",
                    help="serve an emulated Ping360 (Ping protocol over UDP) there, e.g. 12345 or "
                         "127.0.0.1:12345 (docs/sonar.md)")
@@ -142,6 +145,13 @@ def main(argv: list[str] | None = None) -> int:
             text = args.sonar if ":" in args.sonar else f"127.0.0.1:{args.sonar}"
             sonar = SonarUdp(emulator, parse_address(text, what="--sonar"), seed=args.seed)
             emulator.devices.append(sonar)
+        echo = None
+        if args.echosounder is not None:
+            from sitl.sonar.udp import EchosounderUdp
+
+            text = args.echosounder if ":" in args.echosounder else f"127.0.0.1:{args.echosounder}"
+            echo = EchosounderUdp(emulator, parse_address(text, what="--echosounder"), seed=args.seed)
+            emulator.devices.append(echo)
         if args.log_dir is not None:
             emulator.recorder = _open_recorder(args.log_dir)
         server = UdpServer(emulator, ServerConfig(listen=listen, outs=outs, speedup=args.speedup,
@@ -164,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{', signing required' if signing is not None and signing.require else ''}"
           f"{', signing (unsigned accepted)' if signing is not None and not signing.require else ''}"
           f"{', waiting for a connection' if args.wait_for_connection else ''}"
-          f"{f', Ping360 on udp {sonar.address[0]}:{sonar.address[1]}' if sonar is not None else ''}",
+          f"{f', Ping360 on udp {sonar.address[0]}:{sonar.address[1]}' if sonar is not None else ''}"
+          f"{f', Ping2 on udp {echo.address[0]}:{echo.address[1]}' if echo is not None else ''}",
           file=sys.stderr, flush=True)
     for warning in emulator.warnings:  # after the startup line, which launchers wait for first
         print(f"companion-sitl: warning: {warning}", file=sys.stderr, flush=True)
@@ -183,11 +194,14 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         server.close()
         emulator.save_params()  # the last PARAM_SETs (saving is delayed: sitl.emulator.PARAM_SAVE_DELAY_S)
-        if sonar is not None:
-            sonar.close()
+        for device in (sonar, echo):
+            if device is not None:
+                device.close()
     summary = emulator.summary()
     if sonar is not None:
         summary["sonar"] = sonar.summary()
+    if echo is not None:
+        summary["echosounder"] = echo.summary()
     summary["wall_s"] = round(server.wall_s, 3)
     summary["cpu_s"] = round(server.cpu_s, 3)
     summary["messages_sent"] = server.sent

@@ -88,6 +88,10 @@ OPTIONS: tuple[tuple[str, type | tuple[type, ...], str, dict[str, Any], str], ..
         "metavar": "HOST:PORT",
         "help": "a Ping360 on UDP (companion-sitl --sonar; 9092 on BlueOS): guided/auto see with it and replan round "
                 "what the map lacks (the mission's [sonar] and [replan] tables; docs/sonar.md)"}, ""),
+    ("--echosounder", str, "echosounder", {
+        "metavar": "HOST:PORT",
+        "help": "a Ping2 on UDP (companion-sitl --echosounder; 9090 on BlueOS): its altitude above the seabed goes "
+                "to the autopilot as DISTANCE_SENSOR (docs/sonar.md)"}, ""),
     *((flag, typ, "", {}, "signing") for flag, typ in (  # add_signing_arguments adds them
         ("--signing-key", str), ("--signing-passphrase", str), ("--signing-state", str),
         ("--signing-allow-unsigned", bool))),
