@@ -178,13 +178,26 @@ def test_every_installed_bench_has_a_quickest_form_here(installed, tmp_path):
     assert proc.returncode == 0 and names == set(BENCH_QUICKEST), (proc.stderr, sorted(names ^ set(BENCH_QUICKEST)))
 
 
-@pytest.mark.parametrize("bench", sorted(BENCH_QUICKEST))
+#: Benches whose quickest form takes over a minute on a loaded 2-core machine (control identifies
+#: every axis first: 83 s at load 9): flown with ``pytest --slow``; by default they only load and parse
+#: from the installed package (they read no file of the checkout).
+SLOW_BENCHES = {"control"}
+
+
+@pytest.mark.parametrize("bench", [pytest.param(b, marks=pytest.mark.slow) if b in SLOW_BENCHES else b
+                                   for b in sorted(BENCH_QUICKEST)])
 def test_installed_bench_runs_from_an_empty_folder(installed, tmp_path, bench):
     args, shown = BENCH_QUICKEST[bench]
     proc = _companion(installed, "bench", bench, *args, cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
     assert shown in proc.stdout, proc.stdout[-2000:]
+
+
+@pytest.mark.parametrize("bench", sorted(SLOW_BENCHES))
+def test_installed_slow_bench_loads_and_parses_from_an_empty_folder(installed, tmp_path, bench):
+    proc = _companion(installed, "bench", bench, "--help", cwd=tmp_path)
+    assert proc.returncode == 0 and f"usage: companion bench {bench}" in proc.stdout, proc.stderr[-2000:]
 
 
 def test_installed_bench_missions_without_names_flies_every_shipped_mission(installed, tmp_path):
