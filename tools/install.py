@@ -138,10 +138,15 @@ def main(argv: list[str]) -> int:
         command = [*uv, "pip", "install", "--quiet", "--python", python, *uv_args, *args]
         return subprocess.run(command, env={**os.environ, **uv_env}).returncode
     print(f"set-up: pip installs {what} into {venv} ({reason})", flush=True)
-    if subprocess.run([python, "-m", "pip", "--version"], capture_output=True).returncode != 0:
-        subprocess.run([python, "-m", "ensurepip", "--default-pip"], check=True, capture_output=True)
+    pip = python_with_pip()
+    if pip and subprocess.run([pip, "-m", "pip", "--python", python, "--version"], capture_output=True).returncode == 0:
+        run_pip = [pip, "-m", "pip", "--python", python]  # this pip, installing into the venv (pip >= 22.3)
+    else:
+        if subprocess.run([python, "-m", "pip", "--version"], capture_output=True).returncode != 0:
+            subprocess.run([python, "-m", "ensurepip", "--default-pip"], check=True, capture_output=True)
+        run_pip = [python, "-m", "pip"]
     # -qq: warnings about the configured indexes too; errors still show
-    return subprocess.run([python, "-m", "pip", "install", "-qq", "--disable-pip-version-check", *args]).returncode
+    return subprocess.run([*run_pip, "install", "-qq", "--disable-pip-version-check", *args]).returncode
 
 
 if __name__ == "__main__":
