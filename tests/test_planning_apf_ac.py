@@ -30,7 +30,7 @@ from companion.planning.apf_ac import (
 )
 from companion.planning.apf_ac_geodesic import geodesic_descent
 from companion.planning.astar import plan_astar
-from companion.planning.colony import STOP, ColonyRecord, build_graph, walks_from_moves
+from companion.planning.colony import ColonyRecord, build_graph, walks_from_moves
 from companion.planning.grid import MOVE_COST, make_grid, validate_path
 from companion.planning.iaco import IacoParams, plan_iaco
 from companion.planning.registry import plan
