@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.sparse.csgraph as csgraph
 
+from companion.errors import PlanningError
 from companion.mission.spec import load_mission
 from companion.planning import astar, colony, kernels
 from companion.planning.aco import AcoParams, plan_aco
@@ -29,7 +30,7 @@ from companion.planning.apf_ac import (
 )
 from companion.planning.apf_ac_geodesic import geodesic_descent
 from companion.planning.astar import plan_astar
-from companion.planning.colony import STOP, ColonyRecord, build_graph, walks_from_moves
+from companion.planning.colony import ColonyRecord, build_graph, walks_from_moves
 from companion.planning.grid import MOVE_COST, make_grid, validate_path
 from companion.planning.iaco import IacoParams, plan_iaco
 from companion.planning.registry import plan
@@ -66,18 +67,18 @@ def complex30():
 
 
 def _walk(graph, tau, l_field, uniforms, *, angle=None, local=True, learn=2, s_dist=None, psi=2.0, punish=1.0,
-          beta=8.0, detour_scale=10.0, fn=None):
+          beta=8.0, detour_scale=10.0, ranking=1, fn=None):
     """One iteration of the compiled APF-AC walk (``fn``: its Python source instead); returns the
     ant buffers and the batch accumulators (reward, punishment)."""
     ants, steps = uniforms.shape[1], uniforms.shape[0]
     n1 = graph.done + 1
-    buf = kernels.AntBuffers(np.full((ants, steps), STOP, dtype=np.int8), np.full((ants, steps), graph.done),
-                             np.zeros(ants, dtype=np.int64), np.zeros(ants, dtype=bool), np.zeros(ants),
-                             np.zeros(n1, dtype=np.int64), np.full(n1, np.inf) if s_dist is None else s_dist)
+    buf = kernels.ant_buffers(ants, steps, n1, graph.done)
+    if s_dist is not None:
+        buf = buf._replace(s_dist=s_dist)
     reward, pun, deposit = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
     problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, np.where(graph.legal, 1.0, 0.0) if angle is None else angle,
                                np.asarray(l_field, dtype=float), graph.start, graph.goal, graph.done)
-    rule = kernels.ApfAcRule(1.0, beta, 1, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0)
+    rule = kernels.ApfAcRule(1.0, beta, ranking, detour_scale, local, learn, psi, punish, 0.001, 20.0, 1.0, 1)
     (fn or kernels.apf_ac_ants)(problem, rule, kernels.dense_pheromone(tau, reward, pun, deposit), buf, uniforms, 0)
     return buf, reward, pun
 
@@ -248,6 +249,18 @@ def test_step7_eq12_reads_the_walked_distances(learn, field_w, s_w, move):
     assert buf.moves[0, 0] == move
 
 
+def test_step7_the_next_ant_ranks_with_the_distances_the_last_ant_walked():
+    # 1 x 4 corridor, start (0, 1), goal (0, 3); made-up field: west (0, 0) 1, east (0, 2) 30
+    graph = build_graph(_open(1, 4), (0, 1), (0, 3))
+    tau = np.ones((graph.done + 1, 8))
+    # ant 0 draws 0: east (the first move with weight), arrives in 2 moves: S(0,2) = 1, S(0,1) = 2.
+    # Ant 1 draws 0.4: with S, c_E = 1 + 1 = c_W = 1 + 1, equal weights, 0.4 picks east; on the
+    # field alone c_E = 31 would leave east (1 / (1 + 2.9))^8 of west's weight and 0.4 picks west
+    buf, _, _ = _walk(graph, tau, [1.0, 9.0, 30.0, 0.0, INF], np.array([[0.0, 0.4]] * 6), psi=0.0)
+    assert list(buf.arrived) == [True, True] and list(buf.s_dist[:3]) == [INF, 2.0, 1.0]
+    assert buf.moves[1, 0] == E
+
+
 def test_step7_matrix_s_keeps_each_cells_shortest_remaining_length():
     grid = _open(1, 4)
     graph = build_graph(grid, (0, 0), (0, 3))
@@ -327,7 +340,8 @@ def test_default_apf_ac_gets_what_aco_gets(complex30):
 
 
 @pytest.mark.parametrize("other", [{"learn_distances": "off"}, {"learn_distances": "min"},
-                                   {"local_update": "iteration"}])
+                                   {"local_update": "iteration"}, {"ranking": "printed"}, {"elite": "so-far"},
+                                   {"trap_tail": "straight"}, {"goal_distance": "euclidean"}, {"kappa": 0.0}])
 def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
     from companion.planning.mapgen import generate_map
 
@@ -335,9 +349,10 @@ def test_step6_and_step7_readings_change_the_plan_on_a_trap_map(other):
     assert m.kind == "trap"
 
     def run(**kw):
-        # constant beta: with 5 iterations the decay would leave the heuristic almost nothing
-        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0, **kw),
-                           np.random.default_rng(0))
+        # constant beta (with 8 iterations the decay would leave the heuristic almost nothing) and a
+        # sharp ranking, so that ants arrive within 8 iterations and S gets walked distances
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=8, beta_floor=1.0,
+                                                                detour_scale=5.0, **kw), np.random.default_rng(0))
 
     a, b = run(), run(**other)
     assert (a.lost_ants, a.ant_steps) != (b.lost_ants, b.ant_steps)
@@ -404,3 +419,30 @@ def test_compiled_apf_ac_walk_matches_its_python_source():
     assert np.array_equal(b1.arrived, b2.arrived)
     assert np.allclose(t1, t2) and np.array_equal(b1.s_dist, b2.s_dist)
     assert b1.arrived.any() and not b1.arrived.all()  # some ants arrive, some are lost: both branches ran
+
+
+def test_in_batch_mode_step7_still_learns_after_each_iteration():
+    from companion.planning.mapgen import generate_map
+
+    m = generate_map(1002)
+
+    def run(**kw):
+        return plan_apf_ac(m.grid, m.start, m.goal, ApfAcParams(ants=20, iterations=5, beta_floor=1.0,
+                                                                detour_scale=5.0, local_update="iteration", **kw),
+                           np.random.default_rng(0))
+
+    a, b = run(), run(learn_distances="off")
+    assert (a.lost_ants, a.ant_steps) != (b.lost_ants, b.ant_steps)
+
+
+@pytest.mark.parametrize("pheromone", ["dense", "sparse"])
+def test_run_time_is_the_calls_own_and_ants_by_the_billion_are_refused(pheromone):
+    import time
+
+    grid = _trap()
+    t0 = time.perf_counter()
+    r = plan_apf_ac(grid, (4, 0), TRAP_GOAL, ApfAcParams(ants=5, iterations=3, pheromone=pheromone),
+                    np.random.default_rng(0))
+    assert 0.0 < r.runtime_s <= time.perf_counter() - t0
+    with pytest.raises(PlanningError, match="ants on 25 cells would need"):
+        plan_apf_ac(grid, (4, 0), TRAP_GOAL, ApfAcParams(ants=10**9, pheromone=pheromone), np.random.default_rng(0))

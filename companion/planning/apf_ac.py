@@ -32,7 +32,10 @@ silent or contradicts itself, every choice is a parameter):
   uses it as printed over the allowed (non-tabu) candidates. With 8 candidates tens of cells from
   the goal it is ~7/8 for every move, so even beta = 8 barely separates them;
   ``ranking="best"`` (*choice*) keeps the same quantity c = l_ij + L_jg but measures it against the
-  best allowed candidate, ``1 / (1 + (c_ij - min_s c_is) / detour_scale)``.
+  best legal neighbour, ``1 / (1 + (c_ij - min_s c_is) / detour_scale)``; the tabu list still removes
+  visited candidates from eq. 1. Measured against the best *legal* neighbour the row of a cell does
+  not depend on the ant, so the compiled walk caches ``eta^beta`` per cell until beta (each
+  iteration) or a neighbour's L_jg (STEP 7) changes: 7x less kernel time than ranking every step.
 * eq. 12's decay ``exp(N_cmax / N_c - 1)`` multiplies every candidate of a step alike, so it cancels
   in eq. 1, and the xi the text describes ("By setting xi, the inflection point position can be
   adjusted") is not in the formula. ``decay="printed"`` applies it as printed (no effect);
@@ -63,7 +66,7 @@ silent or contradicts itself, every choice is a parameter):
   the path of the worst ant is updated according to formula (10)": ``tau <- (1 - rho) tau + sum_k
   Q / L_k`` over arrived ants, then ``+psi / L_best`` on the best ant and ``-punish / L_worst`` on
   the iteration's longest arrived ant. *choice* (``elite``): the best ant is the best-so-far path
-  (``"so-far"``, default: measured to converge earlier) or the iteration's best (``"iteration"``).
+  (``"so-far"``) or the iteration's best (``"iteration"``, default: the tuning search's choice).
   *choice*: ``tau_min <= tau <= tau_max`` after every update (the text never says how tau stays
   positive); ``tau_min = 0.001`` so punished dead-end edges really fade.
 * Defaults of the parameters the paper does not give were tuned on the generated tuning maps
@@ -108,7 +111,9 @@ LEARN_MODES = ("off", "min", "replace")
 
 @dataclass(frozen=True, kw_only=True)
 class ApfAcParams:
-    """APF-AC parameters (paper Table 1 where it gives them; lengths in cells).
+    """APF-AC parameters (paper Table 1 where it gives them; lengths in cells). The defaults of the
+    parameters the paper does not give come from a random search on the tuning maps only
+    (``companion bench planning --tune``, seeds in docs/planning-tuning.json).
 
     Attributes:
         ants, iterations, alpha, beta: eq. 1 (Table 1: 40, 100-200, 1, 8).
@@ -141,25 +146,25 @@ class ApfAcParams:
     iterations: int = 100
     alpha: float = 1.0
     beta: float = 8.0
-    xi: float = 1.5
-    beta_floor: float = 0.25
+    xi: float = 1.452
+    beta_floor: float = 0.159
     decay: Literal["exponent", "printed"] = "exponent"
-    rho: float = 0.3
+    rho: float = 0.066
     q: float = 1.0
-    psi: float = 5.0
-    punish: float = 1.0
+    psi: float = 4.312
+    punish: float = 0.209
     tau0: float = 1.0
-    kappa: float = 0.3
+    kappa: float = 0.758
     tau_min: float = 0.001
     tau_max: float = 20.0
-    angle_floor: float = 1.0
+    angle_floor: float = 0.802
     goal_distance: Literal["potential", "euclidean"] = "potential"
     trap_tail: Literal["unknown", "straight"] = "unknown"
     ranking: Literal["best", "printed"] = "best"
-    detour_scale: float = 10.0
+    detour_scale: float = 16.173
     local_update: Literal["ant", "iteration"] = "ant"
     learn_distances: Literal["replace", "min", "off"] = "replace"
-    elite: Literal["iteration", "so-far"] = "so-far"
+    elite: Literal["iteration", "so-far"] = "iteration"
     apf: ApfParams = field(default_factory=lambda: ApfParams(variant="improved"))
     max_steps: int | None = None
     pheromone: Literal["dense", "sparse"] = "dense"
@@ -347,19 +352,16 @@ def plan_apf_ac(grid: GridMap, start: Cell, goal: Cell, params: ApfAcParams, rng
                                 float(np.clip(params.tau0, params.tau_min, params.tau_max)), not local,
                                 initial_capacity(max_steps, n1))
     else:
-        store = DensePheromone(initial_pheromone(grid, start, goal, params, graph), not local)
+        store = DensePheromone(initial_pheromone(grid, start, goal, params, graph))
     ranking = 0 if params.ranking == "printed" else 1
     learn = LEARN_MODES.index(params.learn_distances)
     record = ColonyRecord(graph, "apf-ac", max_steps)
     problem = kernels.ApfAcMap(graph.neighbour, MOVE_COST, angle, l_field, graph.start, graph.goal, graph.done)
-    buf = kernels.AntBuffers(np.empty((params.ants, max_steps), dtype=np.int8),
-                             np.empty((params.ants, max_steps), dtype=np.int64), np.zeros(params.ants, dtype=np.int64),
-                             np.zeros(params.ants, dtype=bool), np.zeros(params.ants), np.zeros(n1, dtype=np.int64),
-                             np.full(n1, np.inf))
+    buf = kernels.ant_buffers(params.ants, max_steps, n1, graph.done)
     for it in range(1, params.iterations + 1):
         rule = kernels.ApfAcRule(float(params.alpha), iteration_beta(params, it), ranking, float(params.detour_scale),
                                  local, learn, float(params.psi), float(params.punish), float(params.tau_min),
-                                 float(params.tau_max), float(params.q))
+                                 float(params.tau_max), float(params.q), it)
         uniforms = rng.random((max_steps, params.ants))
         buf.moves.fill(STOP)
         buf.cells.fill(graph.done)
