@@ -64,6 +64,8 @@ _SUMMARY_SCHEMA = generic_schema("sitl.TruthSummary", "the emulator's final summ
     "wall_s": {"type": "number", "description": "wall-clock seconds of the loop"},
     "cpu_s": {"type": "number", "description": "CPU seconds of the loop"},
     "messages_sent": {"type": "integer", "description": "MAVLink messages sent"},
+    "truth_log": {"type": "string", "description": "path of this ground-truth log"},
+    "sonar": {"type": "object", "description": "the emulated Ping360's counters (with --sonar)"},
     "events": {"type": "array", "description": "each collision and dangerous pass at its closest point",
                "items": {"type": "object", "properties": {
                    "kind": {"type": "string", "description": "collision or dangerous_pass"},
