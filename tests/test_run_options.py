@@ -42,3 +42,23 @@ def test_a_flag_wins_over_the_config_file_and_sets_its_field(tmp_path):
     assert isinstance(args, argparse.Namespace)
     config, _ = build_config(args)
     assert (config.heartbeat_timeout_s, config.control_rate_hz) == (4.0, 40)
+
+
+def test_the_defaults_the_help_states_are_the_config_s():
+    """A help's "(default X)" is CompanionConfig's default for the field the option sets."""
+    import re
+
+    defaults = {f.name: f.default for f in dataclasses.fields(CompanionConfig)}
+    checked = 0
+    for flag, _, field, kwargs, _ in OPTIONS:
+        stated = re.search(r"\(default ([^)\s,;]+)", kwargs.get("help", ""))
+        if not (field and stated):
+            continue
+        default = defaults[field]
+        if default is None:  # decided at run time (a path under the log folder ...): nothing to compare
+            continue
+        default = default[0] if isinstance(default, tuple) else default
+        text = stated.group(1)
+        assert (float(text) == default) if isinstance(default, (int, float)) else (text == default), flag
+        checked += 1
+    assert checked >= 12
