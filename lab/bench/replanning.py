@@ -57,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "scenes with 30 %% hidden and --generated pools)")
     p.add_argument("--generated", type=int, default=3, metavar="N", help="generated 100 x 100 pools (default 3)")
     p.add_argument("--seed", type=int, default=1, help="first seed of the generated set and hidden shares (default 1)")
+    p.add_argument("--unknown", type=float, default=0.3, metavar="SHARE",
+                   help="share of the pool scenes' obstacles hidden from the companion ([world] unknown_share; "
+                        "default 0.3)")
     p.add_argument("--modes", default="auto,guided", help="comma-separated: auto, guided (default both)")
     p.add_argument("--planner", choices=("mission", "astar", "dstar-lite"), default=None,
                    help="replanning planner for every mission (default: each mission's [replan] planner)")
@@ -137,16 +140,17 @@ planner = "astar"
     return p
 
 
-def hidden_scene(name: str, seed: int, folder: Path) -> Path:
-    """A shipped pool scene with 30 % of its pillars hidden from the companion (``unknown_share``)."""
+def hidden_scene(name: str, seed: int, folder: Path, share: float = 0.3) -> Path:
+    """A shipped pool scene with ``share`` of its pillars hidden from the companion (``unknown_share``)."""
     from companion.mission.shipped import resolve_mission
 
     src = resolve_mission(name)
     text = src.read_text().replace('map = "maps/', f'map = "{src.parent}/maps/')
-    text = text.replace(f'name = "{name}"', f'name = "{name}-hide30"')
-    p = folder / f"{name}-hide30.toml"
+    tag = f"hide{round(share * 100):d}"
+    text = text.replace(f'name = "{name}"', f'name = "{name}-{tag}"')
+    p = folder / f"{name}-{tag}.toml"
     p.write_text(text + SONAR_TABLE + '\n[replan]\nplanner = "astar"            # not the ant colony: replans inline\n'
-                 f"\n[world]\nunknown_share = 0.3\nunknown_seed = {seed}\n")
+                 f"\n[world]\nunknown_share = {share}\nunknown_seed = {seed}\n")
     return p
 
 
@@ -312,13 +316,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--modes takes auto and/or guided, got {args.modes!r}")
     if args.generated < 0:
         raise UsageError(f"--generated must be >= 0, got {args.generated}")
+    if not 0.0 < args.unknown <= 1.0:
+        raise UsageError(f"--unknown must be a share in (0, 1], got {args.unknown}")
     with tempfile.TemporaryDirectory(prefix="bench-replanning-") as tmp:
         folder = Path(tmp)
         if args.missions:
             missions = [resolve_mission(m) for m in args.missions]
         else:
             missions = [resolve_mission(m) for m in SHIPPED]
-            missions += [hidden_scene(name, args.seed, folder) for name in SCENES]
+            missions += [hidden_scene(name, args.seed, folder, args.unknown) for name in SCENES]
             missions += [generated_mission(args.seed + i, folder) for i in range(args.generated)]
         for m in missions:
             load_mission(m)  # bad input: one line, exit 2, before any flight
