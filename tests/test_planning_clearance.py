@@ -218,6 +218,9 @@ def test_a_shipped_mission_flown_in_auto_with_a_current_has_no_dangerous_pass():
 @pytest.mark.parametrize("name", SHIPPED)
 @pytest.mark.parametrize("mode", ["auto", "guided"])
 def test_every_shipped_mission_flown_with_a_current_has_no_dangerous_pass(name, mode):
+    """The slow flight matrix (``pytest --slow`` only): every shipped mission in AUTO and GUIDED,
+    three seeds each, through real processes (``companion bench missions``'s flights); the default
+    suite flies one of them in process (above)."""
     from lab.bench.missions import fly
 
     for seed in (1, 2, 3):
