@@ -48,6 +48,7 @@ class CompanionConfig:
     state_file: str | None = None
     fly_again: bool = False  # fly the startup mission even if an operator stopped it before a restart
     sonar: str | None = None  # HOST:PORT of a Ping360 (UDP): guided/auto replan on its echoes (docs/sonar.md)
+    echosounder: str | None = None  # HOST:PORT of a Ping2 (UDP): its altitude to the autopilot as DISTANCE_SENSOR
 
     def __post_init__(self) -> None:
         if self.execute not in EXECUTE_CHOICES:
