@@ -9,6 +9,8 @@ Axes: ``yaw``, ``roll``, ``pitch`` (rad) and ``depth`` (m, positive down); outpu
 -1..1 that accelerate the measurement positively (map them with ``plant.AXIS_EFFORT``).
 """
 
+from typing import Any
+
 from companion.control.controller import ControlSnapshot, Controller
 from companion.control.ladrc import LinearADRC, LinearAdrcGains
 from companion.control.nladrc import NonlinearADRC, NonlinearAdrcGains
@@ -17,10 +19,11 @@ from companion.control.plant import AXES, AXIS_EFFORT, AxisPlant, plant_from_veh
 from companion.control.vehicles import BLUEROV2_HEAVY
 from companion.control.rc_override import AxisEfforts, override_channels
 
-CONTROLLERS = {"pid": PID, "ladrc": LinearADRC, "nladrc": NonlinearADRC}
+CONTROLLERS: dict[str, type[PID] | type[LinearADRC] | type[NonlinearADRC]] = {
+    "pid": PID, "ladrc": LinearADRC, "nladrc": NonlinearADRC}
 
 
-def make_controller(kind: str, axis: str, plant: AxisPlant | None = None, **overrides) -> Controller:
+def make_controller(kind: str, axis: str, plant: AxisPlant | None = None, **overrides: Any) -> Controller:
     """``kind`` (pid, ladrc, nladrc) with its defaults for ``axis``."""
     from companion.errors import ControlError
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.control.controller import Controller
 from companion.control.ladrc import LinearADRC, eso_gains
 from companion.control.nladrc import NonlinearADRC
 from companion.control.pid import PID, lowpass_alpha
@@ -43,7 +44,8 @@ class LoopModel:
         """P(jw) times the zero-order hold of period ``h`` (s), at ``w`` (rad/s)."""
         s = 1j * w
         zoh = (1.0 - np.exp(-s * h)) / (s * h)
-        return self.k * np.exp(-s * self.delay) * zoh / ((s * s + self.a * s + self.c) * (self.tau * s + 1.0))
+        p: np.ndarray = self.k * np.exp(-s * self.delay) * zoh / ((s * s + self.a * s + self.c) * (self.tau * s + 1.0))
+        return p
 
     def scaled(self, factor: float) -> "LoopModel":
         return LoopModel(k=self.k * factor, a=self.a, c=self.c, tau=self.tau, delay=self.delay)
@@ -54,7 +56,8 @@ def _state_space_response(phi: np.ndarray, inject: np.ndarray, out: np.ndarray, 
     n = phi.shape[0]
     mats = z[:, None, None] * np.eye(n)[None, :, :] - phi[None, :, :]
     rhs = np.broadcast_to(inject.astype(complex), (len(z), n))[:, :, None]
-    return (np.linalg.solve(mats, rhs)[:, :, 0] @ out) * z
+    u: np.ndarray = (np.linalg.solve(mats, rhs)[:, :, 0] @ out) * z
+    return u
 
 
 def ladrc_matrices(c: LinearADRC, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -95,10 +98,11 @@ def pid_response(c: PID, z: np.ndarray, h: float) -> np.ndarray:
     e = alpha_e / (1.0 - (1.0 - alpha_e) * zi)  # the error filter
     d = g.kd * alpha * (1.0 - zi) / h / (1.0 - (1.0 - alpha) * zi)
     i = g.ki * h / (1.0 - zi)
-    return -c.gain_scale * e * (g.kp + i + d)
+    u: np.ndarray = -c.gain_scale * e * (g.kp + i + d)
+    return u
 
 
-def controller_response(c, w: np.ndarray, h: float) -> np.ndarray:
+def controller_response(c: Controller, w: np.ndarray, h: float) -> np.ndarray:
     """u/y of controller ``c`` (PID, LinearADRC, NonlinearADRC) at ``w`` (rad/s), step ``h`` (s)."""
     z = np.exp(1j * w * h)
     if isinstance(c, PID):
@@ -128,12 +132,13 @@ def frequency_grid(h: float, lo: float = 0.01, n: int = 2000) -> np.ndarray:
     return np.logspace(math.log10(lo), math.log10(0.999 * math.pi / h), n)
 
 
-def loop_response(c, model: LoopModel, w: np.ndarray, h: float) -> np.ndarray:
+def loop_response(c: Controller, model: LoopModel, w: np.ndarray, h: float) -> np.ndarray:
     """L(jw) = -C P (negative feedback convention)."""
-    return -controller_response(c, w, h) * model.response(w, h)
+    loop: np.ndarray = -controller_response(c, w, h) * model.response(w, h)
+    return loop
 
 
-def margins(c, model: LoopModel, h: float, w: np.ndarray | None = None) -> Margins:
+def margins(c: Controller, model: LoopModel, h: float, w: np.ndarray | None = None) -> Margins:
     """Gain margin, phase margin and Ms of controller ``c`` on ``model`` stepped every ``h`` s."""
     w = frequency_grid(h) if w is None else w
     loop = loop_response(c, model, w, h)
@@ -161,7 +166,7 @@ def margins_of(loop: np.ndarray, w: np.ndarray) -> Margins:
     gm, wp = math.inf, math.nan
     wrapped = (phase + 2.0 * math.pi) % (2.0 * math.pi) - math.pi  # 0 at -180 deg
     low = 0.5 * wc if math.isfinite(wc) else 0.0
-    for j in np.nonzero(np.abs(np.diff(wrapped)) < math.pi)[0]:
+    for j in map(int, np.nonzero(np.abs(np.diff(wrapped)) < math.pi)[0]):
         if w[j] >= low and (wrapped[j] == 0.0 or wrapped[j] * wrapped[j + 1] < 0.0):
             f = wrapped[j] / (wrapped[j] - wrapped[j + 1]) if wrapped[j] != wrapped[j + 1] else 0.0
             g = -20.0 * (math.log10(mag[j]) + f * (math.log10(mag[j + 1]) - math.log10(mag[j])))
@@ -171,7 +176,7 @@ def margins_of(loop: np.ndarray, w: np.ndarray) -> Margins:
                    crossover_rad_s=float(wc), phase_crossover_rad_s=float(wp), ms_rad_s=float(w[i_ms]))
 
 
-def noise_gain(c, h: float, w: np.ndarray | None = None) -> float:
+def noise_gain(c: Controller, h: float, w: np.ndarray | None = None) -> float:
     """High-frequency gain of the controller from measurement to effort: max |C| over the upper
     half of the band (effort per unit measurement), what sensor noise costs in effort."""
     w = frequency_grid(h) if w is None else w
@@ -184,7 +189,7 @@ def noise_gain(c, h: float, w: np.ndarray | None = None) -> float:
 REFERENCE_RATIO = 5.0
 
 
-def make_designed(kind: str, axis: str, b0: float, bandwidth: float, shape: float):
+def make_designed(kind: str, axis: str, b0: float, bandwidth: float, shape: float) -> Controller:
     """One member of ``kind``'s design family on input gain ``b0``: ``bandwidth`` (rad/s) is the
     PID's pole-placement bandwidth (three poles at -bandwidth on y'' = b0 u) or the ADRCs' wc;
     ``shape`` is the PID's error and derivative filter cut-off (Hz) or the ADRCs' wo / wc."""

@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence, runtime_checkable
 
 from companion.errors import ControlError
+
+if TYPE_CHECKING:
+    from companion.control.reference import Unwrapper
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +71,12 @@ class StepBase:
     """What every controller's ``update`` starts with (needs ``gains.angle``, ``_started``,
     ``_unwrap``, ``reset``): :meth:`_begin`."""
 
+    # Declared for the type checker only (no class attribute: each controller sets its own).
+    gains: Any
+    _started: bool
+    _unwrap: Unwrapper
+    reset: Callable[[float], None]
+
     def _begin(self, reference: float, measurement: float, dt: float) -> float | None:
         """Check the step's inputs (a bad dt raises :class:`ControlError`); None when the reference or
         the measurement is not finite (neutral output, state untouched); else start the controller
@@ -88,7 +97,7 @@ def clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
-def check_axis(axis: str, axes) -> None:
+def check_axis(axis: str, axes: Sequence[str]) -> None:
     if axis not in axes:
         raise ControlError(f"unknown control axis {axis!r}; choose one of {', '.join(axes)}")
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from companion.control.adrc import AdrcBase
 from companion.control.controller import check_axis, check_positive, clamp
@@ -95,7 +96,7 @@ def eso_step(z: tuple[float, float, float], y: float, u: float, b0: float, h: fl
 
 # Observer bandwidths at 50 Hz over MAVLink: below the thruster lag's 13 rad/s (1 / 0.076 s), as
 # the tuning rules above ask (docs/control.md has how they were chosen and what they replaced).
-DEFAULTS: dict[str, dict] = {
+DEFAULTS: dict[str, dict[str, Any]] = {
     "yaw": dict(wo=10.0, angle=True),
     "depth": dict(wo=13.0),
     "roll": dict(wo=12.0, angle=True),
@@ -117,12 +118,12 @@ class LinearADRC(AdrcBase):
         self._l = (0.0, 0.0, 0.0)
 
     @classmethod
-    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides) -> "LinearADRC":
+    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides: Any) -> "LinearADRC":
         """Defaults for ``axis`` (yaw, depth, roll, pitch); b0 from ``plant`` (default: the BlueROV2
         Heavy of :mod:`companion.control.plant`); ``overrides`` replace single gain fields."""
         check_axis(axis, AXES)
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(DEFAULTS[axis], wc=DESIGN_BANDWIDTH[axis], b0=(plant or default_plant(axis)).b0, rate_limit=rate,
+        g: dict[str, Any] = dict(DEFAULTS[axis], wc=DESIGN_BANDWIDTH[axis], b0=(plant or default_plant(axis)).b0, rate_limit=rate,
                  accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis])
         g.update(overrides)
         return cls(LinearAdrcGains(**g))

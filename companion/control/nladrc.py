@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from companion.control.adrc import AdrcBase
 from companion.control.controller import check_axis, check_positive, clamp
@@ -78,17 +79,17 @@ class NonlinearAdrcGains:
 
     @property
     def k1(self) -> float:
-        return self.wc * self.wc * self.delta1 ** (1.0 - self.alpha1)
+        return float(self.wc * self.wc * self.delta1 ** (1.0 - self.alpha1))
 
     @property
     def k2(self) -> float:
-        return 2.0 * self.wc * self.delta2 ** (1.0 - self.alpha2)
+        return float(2.0 * self.wc * self.delta2 ** (1.0 - self.alpha2))
 
 
 # The linear ADRC's bandwidths (below the thruster lag; wo h = 0.2..0.24 for the Euler observer,
 # within its <= 0.3); the TD's speed and acceleration bounds are the axis's reference limits; fal
 # zones a few times the noise.
-DEFAULTS: dict[str, dict] = {
+DEFAULTS: dict[str, dict[str, Any]] = {
     "yaw": dict(wo=10.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
     "depth": dict(wo=13.0, delta_eso=0.02, delta1=0.05, delta2=0.1),
     "roll": dict(wo=12.0, delta_eso=0.02, delta1=0.03, delta2=0.1, angle=True),
@@ -106,12 +107,12 @@ class NonlinearADRC(AdrcBase):
         self._v = (0.0, 0.0)
 
     @classmethod
-    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides) -> "NonlinearADRC":
+    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides: Any) -> "NonlinearADRC":
         """Defaults for ``axis`` (yaw, depth, roll, pitch), b0 from ``plant`` (default BlueROV2 Heavy);
         the TD's speed and acceleration bounds are the axis's reference limits."""
         check_axis(axis, AXES)
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(DEFAULTS[axis], wc=DESIGN_BANDWIDTH[axis], b0=(plant or default_plant(axis)).b0, rate_limit=rate,
+        g: dict[str, Any] = dict(DEFAULTS[axis], wc=DESIGN_BANDWIDTH[axis], b0=(plant or default_plant(axis)).b0, rate_limit=rate,
                  r0=accel)
         g.update(overrides)
         return cls(NonlinearAdrcGains(**g))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from companion.control.controller import ControlSnapshot, StepBase, check_axis, check_positive, clamp, step_snapshot
 from companion.control.plant import AXES, REFERENCE_BANDWIDTH, REFERENCE_LIMITS, AxisPlant, default_plant
@@ -107,7 +108,7 @@ class PID(StepBase):
         self.gain_scale = self.gains.b0 / b0
 
     @classmethod
-    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides) -> "PID":
+    def for_axis(cls, axis: str, plant: AxisPlant | None = None, **overrides: Any) -> "PID":
         """A PID for ``axis`` (yaw, depth, roll, pitch) designed on the ADRCs' model: on
         y'' = b0 u the closed loop's three poles at -wc (:data:`PID_BANDWIDTH`), i.e. kp = 3 wc^2 / b0,
         ki = wc^3 / b0, kd = 3 wc / b0, with a 10 Hz derivative filter and imax = 0.5 effort;
@@ -118,13 +119,13 @@ class PID(StepBase):
         b0 = (plant or default_plant(axis)).b0
         wc = PID_BANDWIDTH[axis]
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0, imax=0.5, filt_d_hz=10.0, b0=b0,
+        g: dict[str, Any] = dict(kp=3.0 * wc * wc / b0, ki=wc ** 3 / b0, kd=3.0 * wc / b0, imax=0.5, filt_d_hz=10.0, b0=b0,
                  rate_limit=rate, accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis], angle=axis != "depth")
         g.update(overrides)
         return cls(PidGains(**g))
 
     @classmethod
-    def ardusub(cls, axis: str, plant: AxisPlant | None = None, **overrides) -> "PID":
+    def ardusub(cls, axis: str, plant: AxisPlant | None = None, **overrides: Any) -> "PID":
         """ArduSub's default gains for ``axis`` collapsed into one loop on the measurement.
 
         ArduSub's cascades collapse as follows (u = effort, e = error, v = measured rate):
@@ -138,7 +139,7 @@ class PID(StepBase):
         """
         check_axis(axis, AXES)
         rate, accel = REFERENCE_LIMITS[axis]
-        g = dict(ARDUSUB_EQUIVALENT[axis], rate_limit=rate, accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis])
+        g: dict[str, Any] = dict(ARDUSUB_EQUIVALENT[axis], rate_limit=rate, accel_limit=accel, ref_bandwidth=REFERENCE_BANDWIDTH[axis])
         if plant is not None:
             scale = default_plant(axis).b0 / plant.b0
             for k in ("kp", "ki", "kd"):
@@ -205,7 +206,7 @@ PID_BANDWIDTH: dict[str, float] = {"yaw": 2.0, "depth": 2.0, "roll": 2.0, "pitch
 # ArduSub 4.5 defaults (AC_AttitudeControl_Sub.h, AC_PosControl.cpp; ../shared/notes/physics-control.md
 # s. 6) collapsed into one loop as in PID.for_axis.
 _ANG_P = 6.0
-ARDUSUB_EQUIVALENT: dict[str, dict] = {
+ARDUSUB_EQUIVALENT: dict[str, dict[str, Any]] = {
     "roll": dict(kp=_ANG_P * 0.135, ki=_ANG_P * 0.090, kd=0.135 + 0.0036 * _ANG_P, imax=0.444, filt_d_hz=30.0,
                  angle=True),
     "pitch": dict(kp=_ANG_P * 0.135, ki=_ANG_P * 0.090, kd=0.135 + 0.0036 * _ANG_P, imax=0.444, filt_d_hz=30.0,

@@ -82,7 +82,7 @@ class SlewLimiter:
             return self.value
         a = self.accel
         if self.bandwidth is not None:
-            return self._linear(error, a, dt)
+            return self._linear(error, a, self.bandwidth, dt)
         # The speed from which braking at ``a`` in whole steps of dt stops exactly on the target:
         # n steps cover a dt^2 n (n + 1) / 2, so n = sqrt(1/4 + 2 |e| / (a dt^2)) - 1/2.
         n = math.sqrt(0.25 + 2.0 * abs(error) / (a * dt * dt)) - 0.5
@@ -102,8 +102,7 @@ class SlewLimiter:
         return self.value
 
 
-    def _linear(self, error: float, a: float, dt: float) -> float:
-        bw = self.bandwidth
+    def _linear(self, error: float, a: float, bw: float, dt: float) -> float:
         v_want = 0.5 * bw * error
         brake = math.sqrt(2.0 * a * abs(error))
         if abs(v_want) > brake:
