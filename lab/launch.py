@@ -219,7 +219,7 @@ class EmulatorProcess:
 
     def stop(self, timeout_s: float = 10.0) -> EmulatorSummary | None:
         """SIGTERM (SIGKILL after ``timeout_s``), wait, and return the summary (None without one)."""
-        stop_process(self.proc, timeout_s=timeout_s)
+        stop_process(self.proc, timeout_s=timeout_s, drain=False)  # the pump threads read its pipes
         return self._finish()
 
     def _finish(self) -> EmulatorSummary | None:

@@ -7,15 +7,17 @@ import subprocess
 from typing import Any
 
 
-def stop_process(proc: Any, *, sig: int = signal.SIGTERM, timeout_s: float = 10.0) -> bool:
+def stop_process(proc: Any, *, sig: int = signal.SIGTERM, timeout_s: float = 10.0, drain: bool = True) -> bool:
     """Send ``sig`` to ``proc`` (a :class:`subprocess.Popen` or :class:`lab.forked.ForkedProcess`) if
     it still runs and wait ``timeout_s`` s for it; SIGKILL and wait for it if it did not end. A
-    Popen's pipes are drained meanwhile (a child blocked on a full pipe would never end). True if it
-    ended without the SIGKILL; its exit status is then ``proc.returncode``."""
+    Popen's pipes are drained meanwhile (a child blocked on a full pipe would never end), unless
+    ``drain`` is False: the caller's own threads read them (draining here too would close the pipes
+    under those threads and take their last lines). True if it ended without the SIGKILL; its exit
+    status is then ``proc.returncode``."""
     if proc.poll() is not None:
         return True
-    drain = getattr(proc, "communicate", None) if (proc.stdout or proc.stderr) else None
-    wait = (lambda t: drain(timeout=t)) if drain else proc.wait
+    communicate = getattr(proc, "communicate", None) if drain and (proc.stdout or proc.stderr) else None
+    wait = (lambda t: communicate(timeout=t)) if communicate else proc.wait
     proc.send_signal(sig)
     try:
         wait(timeout_s)

@@ -76,3 +76,16 @@ def test_kill_9_of_companion_run_leaves_its_log_writer_quiet_and_the_log_readabl
     logs = list(log_dir.glob("*.mcap"))
     assert len(logs) == 1 and _logs_are_whole(log_dir) == []
     assert open_log(logs[0]).complete  # the writer finished the file: summary and footer
+
+
+def test_stopping_an_exec_launched_emulator_leaves_its_pipes_to_the_launchers_readers():
+    # `companion bench missions` printed "Exception in thread ... ValueError: I/O operation on
+    # closed file": stopping the child drained and closed its pipes under the launcher's own reader
+    # threads (a race), which also lost the lines those threads had not read yet.
+    from lab.launch import EmulatorProcess
+
+    emulator = EmulatorProcess(port=free_udp_port(), speedup="max", launch="exec")
+    emulator.wait_started(timeout_s=60)
+    assert emulator.stop() is not None
+    assert not emulator.proc.stdout.closed and not emulator.proc.stderr.closed  # only its readers touch them
+    assert emulator.stdout.splitlines()[-1].startswith('{"time_s"')  # the readers got the last line
