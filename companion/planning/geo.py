@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class GeoOrigin:
             raise ParameterError(f"origin longitude {self.lon_deg} is outside -180..180 degrees")
 
 
-def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):
+def _geodetic_to_ecef(lat_deg: Any, lon_deg: Any, alt_m: Any) -> tuple[Any, Any, Any]:
     lat = np.radians(lat_deg)
     lon = np.radians(lon_deg)
     sin_lat = np.sin(lat)
@@ -55,7 +56,7 @@ def _geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     return x, y, z
 
 
-def _ecef_to_geodetic(x, y, z):
+def _ecef_to_geodetic(x: Any, y: Any, z: Any) -> tuple[Any, Any, Any]:
     lon = np.arctan2(y, x)
     p = np.hypot(x, y)
     lat = np.arctan2(z, p * (1.0 - WGS84_E2))
@@ -87,7 +88,7 @@ def _rotation_ecef_to_ned(origin: GeoOrigin) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
+def _origin_frame(origin: GeoOrigin) -> tuple[tuple[Any, Any, Any], np.ndarray]:
     """The origin's ECEF position and its ECEF -> NED rotation (read-only): the same values on
     every call, so computed once per origin (a companion converts every position fix; a
     :class:`GeoOrigin` is frozen, hence a cache key)."""
@@ -96,13 +97,13 @@ def _origin_frame(origin: GeoOrigin) -> tuple[tuple, np.ndarray]:
     return _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m), r
 
 
-def _is_point(a, b, c) -> bool:
+def _is_point(a: Any, b: Any, c: Any) -> bool:
     """All three Python (or numpy float64) floats: one point, converted on numpy scalars instead
     of 0-d arrays (the same ufunc loops and IEEE operations, without the array overhead)."""
     return isinstance(a, float) and isinstance(b, float) and isinstance(c, float)
 
 
-def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
+def ned_to_geodetic(north_m: Any, east_m: Any, down_m: Any, origin: GeoOrigin) -> tuple[Any, Any, Any]:
     """Local NED metres -> (lat_deg, lon_deg, alt_m). Accepts scalars or arrays."""
     (x0, y0, z0), r = _origin_frame(origin)
     if _is_point(north_m, east_m, down_m):
@@ -119,7 +120,7 @@ def ned_to_geodetic(north_m, east_m, down_m, origin: GeoOrigin):
     return lat, lon, alt
 
 
-def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
+def geodetic_to_ned(lat_deg: Any, lon_deg: Any, alt_m: Any, origin: GeoOrigin) -> tuple[Any, Any, Any]:
     """(lat_deg, lon_deg, alt_m) -> local NED metres (north, east, down). Scalars or arrays."""
     (x0, y0, z0), r = _origin_frame(origin)
     point = _is_point(lat_deg, lon_deg, alt_m)
@@ -135,7 +136,7 @@ def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
     return ned[0], ned[1], ned[2]
 
 
-def cell_to_ned(row, col, rows: int, cell_size_m: float):
+def cell_to_ned(row: Any, col: Any, rows: int, cell_size_m: float) -> tuple[Any, Any]:
     """Cell centre -> (north_m, east_m) in the map's local frame (origin: south-west corner)."""
     north = (rows - np.asarray(row, float) - 0.5) * cell_size_m
     east = (np.asarray(col, float) + 0.5) * cell_size_m
@@ -144,7 +145,7 @@ def cell_to_ned(row, col, rows: int, cell_size_m: float):
     return north, east
 
 
-def ned_to_cell(north_m, east_m, rows: int, cell_size_m: float):
+def ned_to_cell(north_m: Any, east_m: Any, rows: int, cell_size_m: float) -> tuple[Any, Any]:
     """(north_m, east_m) -> the (row, col) of the cell containing that point (may be off-map)."""
     row = rows - 1 - np.floor(np.asarray(north_m, float) / cell_size_m)
     col = np.floor(np.asarray(east_m, float) / cell_size_m)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 import matplotlib
 
@@ -18,20 +18,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from companion.planning.grid import GridMap  # noqa: E402
+from companion.planning.grid import Cell, GridMap  # noqa: E402
 from companion.planning.result import PlanResult  # noqa: E402
 from companion.planning.waypoints import WaypointPlan  # noqa: E402
 
 _MAP_COLOURS = ListedColormap(["#ffffff", "#c8c8c8", "#202020"])  # free, inflated only, raw obstacle
 
 
-def _east_north(grid: GridMap, cells) -> np.ndarray:
+def _east_north(grid: GridMap, cells: Any) -> np.ndarray:
     """(n, 2) array of cell centres as (east, north) metres; ``cells`` are (row, col) pairs."""
     rc = np.asarray(cells, dtype=float).reshape(-1, 2)
     return np.column_stack([(rc[:, 1] + 0.5) * grid.cell_size_m, (grid.rows - rc[:, 0] - 0.5) * grid.cell_size_m])
 
 
-def draw_map(ax, grid: GridMap, *, cell_axes: bool = False) -> None:
+def draw_map(ax: Any, grid: GridMap, *, cell_axes: bool = False) -> None:
     """Free cells white, inflated-only cells light grey, raw obstacles black, in metres (east,
     north); with ``cell_axes`` the column and row indices as secondary axes (top, right)."""
     layer = np.where(grid.occupied, 2, np.where(grid.inflated, 1, 0))
@@ -55,7 +55,7 @@ def draw_map(ax, grid: GridMap, *, cell_axes: bool = False) -> None:
             sec.tick_params(labelsize=7)
 
 
-def _draw_result(ax, grid: GridMap, result: PlanResult, colour: str = "tab:blue") -> None:
+def _draw_result(ax: Any, grid: GridMap, result: PlanResult, colour: str = "tab:blue") -> None:
     if result.path:
         p = _east_north(grid, result.path)
         ax.plot(p[:, 0], p[:, 1], "-", color=colour, lw=1.6, label=f"{result.algorithm} cell path")
@@ -64,7 +64,7 @@ def _draw_result(ax, grid: GridMap, result: PlanResult, colour: str = "tab:blue"
         ax.plot(d[:, 0], d[:, 1], "x", color="tab:red", ms=10, mew=2.5, label="deadlock")
 
 
-def _draw_endpoints(ax, grid: GridMap, start, goal) -> None:
+def _draw_endpoints(ax: Any, grid: GridMap, start: Cell | None, goal: Cell | None) -> None:
     (se, sn), (ge, gn) = _east_north(grid, [start, goal])
     ax.plot([se], [sn], "o", color="tab:green", ms=9, label="start")
     ax.plot([ge], [gn], "*", color="tab:red", ms=14, label="goal")
@@ -76,7 +76,7 @@ def _length_text(result: PlanResult, cell_size_m: float = 1.0) -> str:
     return f"cell path {result.length * cell_size_m:.2f} m"
 
 
-def _draw_convergence(ax, result: PlanResult, cell_size_m: float = 1.0) -> None:
+def _draw_convergence(ax: Any, result: PlanResult, cell_size_m: float = 1.0) -> None:
     """Best-so-far and per-iteration best cell-path lengths, in metres."""
     it = np.arange(1, len(result.best_length_per_iteration) + 1)
     best = np.asarray(result.best_length_per_iteration, dtype=float) * cell_size_m
@@ -95,7 +95,7 @@ def _draw_convergence(ax, result: PlanResult, cell_size_m: float = 1.0) -> None:
 
 
 def plot_plan(grid: GridMap, result: PlanResult, waypoints: WaypointPlan | None, out_path: str | Path, *,
-              start=None, goal=None, title: str = "") -> Path:
+              start: Cell | None = None, goal: Cell | None = None, title: str = "") -> Path:
     """Map, inflated cells, path, waypoints and endpoints; a convergence panel for ant planners.
 
     ``start``/``goal`` default to the path's ends (pass them when the planner failed).
@@ -129,8 +129,8 @@ def plot_plan(grid: GridMap, result: PlanResult, waypoints: WaypointPlan | None,
     return _save(fig, out_path)
 
 
-def plot_paths(grid: GridMap, results: Mapping[str, PlanResult], out_path: str | Path, *, start=None, goal=None,
-               title: str = "") -> Path:
+def plot_paths(grid: GridMap, results: Mapping[str, PlanResult], out_path: str | Path, *, start: Cell | None = None,
+               goal: Cell | None = None, title: str = "") -> Path:
     """Several planners' paths on the same map, one panel each, side by side (paper Fig. 2/4)."""
     n = max(1, len(results))
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.6), squeeze=False)
@@ -180,18 +180,18 @@ def plot_convergence(curves: Mapping[str, np.ndarray], out_path: str | Path, *, 
 class _quiet_nan_warnings:
     """nanmean of an all-NaN column warns; an iteration before any ant arrived is expected."""
 
-    def __enter__(self):
+    def __enter__(self) -> None:
         import warnings
 
         self._ctx = warnings.catch_warnings()
         self._ctx.__enter__()
         warnings.simplefilter("ignore", RuntimeWarning)
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: Any) -> Any:
         return self._ctx.__exit__(*exc)
 
 
-def _save(fig, out_path: str | Path) -> Path:
+def _save(fig: Any, out_path: str | Path) -> Path:
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
