@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -43,7 +43,7 @@ class Waypoint:
         """Altitude relative to the surface at the origin (MAVLink relative alt): ``-depth_m``."""
         return -self.depth_m
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"cell": [int(self.cell[0]), int(self.cell[1])], "north_m": self.north_m, "east_m": self.east_m,
                 "lat": self.lat, "lon": self.lon, "depth_m": self.depth_m, "alt_m": self.alt_m}
 
@@ -69,7 +69,7 @@ class WaypointPlan:
     def cells(self) -> tuple[Cell, ...]:
         return tuple(w.cell for w in self.waypoints)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "waypoints": [w.to_json() for w in self.waypoints],
             "turns": self.turns,
@@ -80,7 +80,7 @@ class WaypointPlan:
 
 def drop_collinear(path: Sequence[Cell]) -> list[Cell]:
     """Keep start, goal and the points where the direction changes (exact, integer cells)."""
-    pts = [tuple(map(int, p)) for p in path]
+    pts = [(int(p[0]), int(p[1])) for p in path]
     if len(pts) <= 2:
         return pts
     out = [pts[0]]
@@ -143,7 +143,7 @@ def shortcut(grid: GridMap, points: Sequence[Cell]) -> list[Cell]:
     worse than the cell path it came from. Scans forward and stops at the first point out of
     sight, so the cost stays about linear in the path length.
     """
-    pts = [tuple(map(int, p)) for p in points]
+    pts = [(int(p[0]), int(p[1])) for p in points]
     if len(pts) <= 2:
         return pts
     edges = _ObstacleEdges(grid)
@@ -178,21 +178,23 @@ def count_turns(points: Sequence[Cell]) -> int:
     return int(np.count_nonzero((np.abs(cross) > _EPS) | (dot <= 0)))
 
 
-def _point_box_distance(px: np.ndarray, py: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
+def _point_box_distance(px: Any, py: Any, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
     """Distance from points to unit squares centred at (bx, by); broadcasts."""
     dx = np.maximum(np.abs(px - bx) - 0.5, 0.0)
     dy = np.maximum(np.abs(py - by) - 0.5, 0.0)
-    return np.hypot(dx, dy)
+    dist: np.ndarray = np.hypot(dx, dy)
+    return dist
 
 
-def _point_segment_distance(px, py, ax, ay, bx, by) -> np.ndarray:
+def _point_segment_distance(px: np.ndarray, py: np.ndarray, ax: float, ay: float, bx: float, by: float) -> np.ndarray:
     vx, vy = bx - ax, by - ay
     vv = vx * vx + vy * vy
     t = np.clip(((px - ax) * vx + (py - ay) * vy) / vv, 0.0, 1.0) if vv > 0 else np.zeros_like(px)
-    return np.hypot(px - (ax + t * vx), py - (ay + t * vy))
+    dist: np.ndarray = np.hypot(px - (ax + t * vx), py - (ay + t * vy))
+    return dist
 
 
-def _segment_hits_boxes(ax, ay, bx, by, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+def _segment_hits_boxes(ax: float, ay: float, bx: float, by: float, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
     """Liang-Barsky: does segment a-b meet the closed unit squares centred at (cx, cy)?"""
     t0 = np.zeros_like(cx)
     t1 = np.ones_like(cx)
@@ -252,7 +254,7 @@ def polyline_clearance(grid: GridMap, points: Sequence[Cell]) -> float:
     The map border is not an obstacle; ``inf`` when the map has no obstacles.
     """
     edges = _ObstacleEdges(grid)
-    pts = [tuple(map(int, p)) for p in points]
+    pts = [(int(p[0]), int(p[1])) for p in points]
     if len(pts) == 1:
         pts = pts * 2
     best = min((edges.segment_distance(a, b) for a, b in zip(pts, pts[1:])), default=math.inf)
@@ -269,7 +271,7 @@ def make_waypoints(grid: GridMap, path: Sequence[Cell], *, depth_m: float, simpl
         raise PlanningError("cannot make waypoints from an empty path")
     if not (math.isfinite(depth_m) and depth_m >= 0):
         raise PlanningError(f"waypoint depth must be a non-negative number of metres, got {depth_m}")
-    cells = [tuple(map(int, p)) for p in path]
+    cells = [(int(p[0]), int(p[1])) for p in path]
     if simplify:
         # The second pass drops shortcut ends that happen to lie on one straight line.
         cells = drop_collinear(shortcut(grid, drop_collinear(cells)))
@@ -277,6 +279,8 @@ def make_waypoints(grid: GridMap, path: Sequence[Cell], *, depth_m: float, simpl
     north, east = cell_to_ned(arr[:, 0], arr[:, 1], grid.rows, grid.cell_size_m)
     north = np.atleast_1d(north)
     east = np.atleast_1d(east)
+    lats: list[float | None]
+    lons: list[float | None]
     if grid.origin is not None:
         lat, lon, _ = ned_to_geodetic(north, east, np.zeros_like(north), grid.origin)
         lats = [float(v) for v in np.atleast_1d(lat)]
