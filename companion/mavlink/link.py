@@ -44,6 +44,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from companion.errors import LinkError
 from companion.mavlink.signing import signed_frame
 
+#: A socket address: (host, port), or (host, port, flowinfo, scope_id) for IPv6.
+Address = tuple[Any, ...]
+
 #: The dialect module every part of the companion uses (MAVLink 2 framing, ardupilotmega).
 mavlink = mavlink2
 
@@ -65,7 +68,7 @@ class Peer:
     """One remote end of a link: ``link`` name plus the peer's address (None: the link's only peer)."""
 
     link: str
-    addr: tuple | None = None
+    addr: Address | None = None
 
     def __str__(self) -> str:
         if self.addr is None:
@@ -126,7 +129,7 @@ def parse_endpoint(conn: str) -> Endpoint:
     raise LinkError(f"bad connection string {conn!r}: use {CONNECTION_FORMS} (e.g. /dev/ttyACM0:115200)")
 
 
-def port_in_use_message(what: str, addr: tuple, exc: OSError) -> str:
+def port_in_use_message(what: str, addr: Address, exc: OSError) -> str:
     """One line for a failed bind of ``addr`` (host, port), naming the port."""
     if exc.errno == errno.EADDRINUSE:
         return (f"cannot listen on {addr[0]}:{addr[1]} ({what}): the port is in use by another program "
@@ -134,7 +137,7 @@ def port_in_use_message(what: str, addr: tuple, exc: OSError) -> str:
     return f"cannot listen on {addr[0]}:{addr[1]} ({what}): {exc.strerror or exc}"
 
 
-def open_connection(name: str, conn: str | Endpoint, **kwargs: Any):
+def open_connection(name: str, conn: str | Endpoint, **kwargs: Any) -> Any:
     """Check ``conn`` (see :func:`parse_endpoint`) and open it with ``mavutil.mavlink_connection``.
 
     The one place every link of every command is opened (``companion run`` links, ``companion
@@ -260,9 +263,9 @@ class BaseLink:
         # One parser: a stream link has one peer, and a datagram holds whole frames (what is left
         # of one is dropped), so senders cannot interleave inside the parser.
         self._parser = parser_factory()
-        self._peers: dict[tuple | None, Peer] = {}
-        self._heard_s: dict[tuple | None, float] = {}  # learned peers -> last accepted frame (link clock)
-        self._fixed: set[tuple | None] = set()  # peers that never expire (the only one, --out peers)
+        self._peers: dict[Address | None, Peer] = {}
+        self._heard_s: dict[Address | None, float] = {}  # learned peers -> last accepted frame (link clock)
+        self._fixed: set[Address | None] = set()  # peers that never expire (the only one, --out peers)
         self.max_peers = MAX_PEERS
         self.peer_timeout_s = PEER_TIMEOUT_S
 
@@ -287,7 +290,7 @@ class BaseLink:
     def set_source(self, sysid: int, compid: int) -> None:
         self.encoder.srcSystem, self.encoder.srcComponent = sysid, compid
 
-    def pack(self, msg, *, force_mavlink1: bool = False, encoder: mavlink2.MAVLink | None = None) -> bytes:
+    def pack(self, msg: Any, *, force_mavlink1: bool = False, encoder: mavlink2.MAVLink | None = None) -> bytes:
         """Encode ``msg`` as this link's source (or as ``encoder``'s, a second identity on the same
         link), advancing that source's sequence number, and sign it when the link signs."""
         enc = self.encoder if encoder is None else encoder
@@ -298,7 +301,7 @@ class BaseLink:
         return raw
 
     # -- peers -----------------------------------------------------------------------------------
-    def add_fixed_peer(self, addr: tuple | None) -> Peer:
+    def add_fixed_peer(self, addr: Address | None) -> Peer:
         """A peer that is always sent to and never expires (a connected link's only one, ``--out``)."""
         peer = self._peers.get(addr) or Peer(self.name, addr)
         self._peers[addr] = peer
@@ -306,7 +309,7 @@ class BaseLink:
         self._heard_s.pop(addr, None)
         return peer
 
-    def _admit(self, addr: tuple | None, t: float) -> Peer | None:
+    def _admit(self, addr: Address | None, t: float) -> Peer | None:
         """A new peer for ``addr`` (its first accepted frame), or None when the link is full."""
         if len(self._peers) >= self.max_peers:
             self.expire(t)
@@ -327,7 +330,7 @@ class BaseLink:
         return out
 
     # -- reading ---------------------------------------------------------------------------------
-    def _parse(self, data: bytes) -> list:
+    def _parse(self, data: bytes) -> list[Any]:
         """The frames in ``data`` (BAD_DATA included), at most MAX_FRAMES_PER_DATAGRAM from a datagram."""
         parser = self._parser
         msgs = []
@@ -349,7 +352,7 @@ class BaseLink:
             parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
         return msgs
 
-    def ingest(self, data: bytes, addr: tuple | None = None, t: float | None = None) -> list[Frame]:
+    def ingest(self, data: bytes, addr: Address | None = None, t: float | None = None) -> list[Frame]:
         """Parse received bytes from ``addr``: good frames out, everything else counted. Only an
         accepted frame (CRC, and signature when the link signs) makes ``addr`` a peer."""
         t = self.clock() if t is None else t
@@ -360,7 +363,7 @@ class BaseLink:
             c.bad_crc += 1
             return []
         peer = self._peers.get(addr)
-        out = []
+        out: list[Frame] = []
         signing = self.signing
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
@@ -393,7 +396,7 @@ class BaseLink:
             self._heard_s[addr] = t
         return out
 
-    def _recv_datagrams(self) -> list[tuple[bytes, tuple | None]]:
+    def _recv_datagrams(self) -> list[tuple[bytes, Address | None]]:
         raise NotImplementedError
 
     def read(self) -> list[Frame]:
@@ -443,7 +446,7 @@ class Link(BaseLink):
         self._udp_server = ep.kind == "udpin"
         self._udp = ep.kind in ("udpin", "udpout")
         self.datagrams = self._udp
-        self.peer_address: tuple | None = None  # udpout: the one address it talks to and hears
+        self.peer_address: Address | None = None  # udpout: the one address it talks to and hears
         if ep.kind == "udpout":
             self._connect_udpout()
         elif ep.kind == "udpin":
@@ -486,15 +489,16 @@ class Link(BaseLink):
         """File descriptor to wait on with select (None when not open yet, e.g. a lost serial port)."""
         if self.endpoint.kind == "tcpin":
             port = getattr(self.conn, "port", None)
-            return port.fileno() if port is not None else self.conn.listen.fileno()
+            return int(port.fileno() if port is not None else self.conn.listen.fileno())
         if self.endpoint.kind in ("udpin", "udpout", "tcp"):
             try:
-                return self.conn.port.fileno()
+                return int(self.conn.port.fileno())
             except (OSError, AttributeError):
                 return None
-        return self.conn.fd
+        fd = self.conn.fd
+        return None if fd is None else int(fd)
 
-    def _recv_one(self) -> tuple[bytes, tuple | None]:
+    def _recv_one(self) -> tuple[bytes, Address | None]:
         if self._udp:
             try:
                 data, addr = self.conn.port.recvfrom(UDP_MAX)
@@ -509,7 +513,7 @@ class Link(BaseLink):
         data = self.conn.recv(4096)
         return (bytes(data) if data else b""), None
 
-    def _recv_datagrams(self) -> list[tuple[bytes, tuple | None]]:
+    def _recv_datagrams(self) -> list[tuple[bytes, Address | None]]:
         out = []
         for _ in range(64):  # bounded so one busy link cannot starve the others
             try:
@@ -552,7 +556,7 @@ class DatagramLink(BaseLink):
     :func:`memory_pair` end) has the single peer ``None``.
     """
 
-    def __init__(self, name: str, sock: socket.socket, *, fixed_peers: Iterable[tuple] = (),
+    def __init__(self, name: str, sock: socket.socket, *, fixed_peers: Iterable[Address] = (),
                  connected: bool = False, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self.sock = sock
@@ -579,8 +583,9 @@ class DatagramLink(BaseLink):
         return cls(name, sock, **kwargs)
 
     @property
-    def address(self) -> tuple:
-        return self.sock.getsockname()
+    def address(self) -> Address:
+        addr: Address = self.sock.getsockname()
+        return addr
 
     def fileno(self) -> int | None:
         try:
@@ -588,7 +593,7 @@ class DatagramLink(BaseLink):
         except OSError:
             return None
 
-    def _recv_datagrams(self) -> list[tuple[bytes, tuple | None]]:
+    def _recv_datagrams(self) -> list[tuple[bytes, Address | None]]:
         out = []
         for _ in range(256):  # bounded: a flood cannot starve the caller's loop
             try:

@@ -19,15 +19,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from companion.errors import NoPathError
-from companion.planning.geo import cell_to_ned
+from companion.planning.geo import GeoOrigin, cell_to_ned
 from companion.planning.grid import MOVE_COST, MOVES, Cell, GridMap, make_grid
+
+if TYPE_CHECKING:
+    from companion.planning.result import PlanResult
 
 _EPS = 1e-9
 
@@ -97,7 +100,7 @@ def _connected(grid: GridMap, start: Cell, goal: Cell) -> bool:
 
 
 def safe_grid(occupied: np.ndarray, start: Cell, goal: Cell, *, cell_size_m: float, inflation_m: float,
-              min_inflation_m: float, keep_m: float | None = None, origin=None, name: str = "") -> SafeGrid:
+              min_inflation_m: float, keep_m: float | None = None, origin: GeoOrigin | None = None, name: str = "") -> SafeGrid:
     """The planner grid for start -> goal (cells) that keeps ``inflation_m`` where space allows.
 
     ``min_inflation_m`` (the vehicle radius) is the least clearance the fallback accepts;
@@ -193,10 +196,10 @@ class ObstacleDistance:
         k = min(16, len(self.centres))
         dc, idx = self._tree.query(pts, k=k)
         dc, idx = dc.reshape(len(pts), k), idx.reshape(len(pts), k)
-        out = self._square_distance(pts[:, None, :], self.centres[idx]).min(axis=1)
+        out: np.ndarray = self._square_distance(pts[:, None, :], self.centres[idx]).min(axis=1)
         # Any square nearer than the nearest centre's has its centre within dc0 + sqrt(2)/2; where
         # the k found do not cover that ball, ask the tree for all of it.
-        unsure = np.flatnonzero(dc[:, -1] <= dc[:, 0] + math.sqrt(0.5) + 1e-9) if k < len(self.centres) else []
+        unsure: Any = np.flatnonzero(dc[:, -1] <= dc[:, 0] + math.sqrt(0.5) + 1e-9) if k < len(self.centres) else []
         for i in unsure:
             near = self._tree.query_ball_point(pts[i], dc[i, 0] + math.sqrt(0.5) + 1e-9)
             out[i] = self._square_distance(pts[i], self.centres[near]).min()
@@ -205,7 +208,8 @@ class ObstacleDistance:
     @staticmethod
     def _square_distance(p: np.ndarray, centres: np.ndarray) -> np.ndarray:
         d = np.maximum(np.abs(p - centres) - 0.5, 0.0)
-        return np.hypot(d[..., 0], d[..., 1])
+        dist: np.ndarray = np.hypot(d[..., 0], d[..., 1])
+        return dist
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -223,7 +227,7 @@ class ClosePass:
     from_m: float
     to_m: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"north_m": round(self.north_m, 3), "east_m": round(self.east_m, 3),
                 "cell": [int(self.cell[0]), int(self.cell[1])], "hull_gap_m": round(self.hull_gap_m, 3),
                 "from_m": round(self.from_m, 3), "to_m": round(self.to_m, 3)}
@@ -295,7 +299,7 @@ def close_passes(grid: GridMap, points: Sequence[Cell], *, vehicle_radius_m: flo
                      min_hull_gap_m=min_gap, close_passes=tuple(found))
 
 
-def with_gap_report(result, report: GapReport):
+def with_gap_report(result: PlanResult, report: GapReport) -> PlanResult:
     """``result`` (a :class:`~companion.planning.result.PlanResult`) carrying ``report``'s figures."""
     return replace(result, min_hull_gap_m=report.min_hull_gap_m,
                    close_passes=tuple(p.to_json() for p in report.close_passes))

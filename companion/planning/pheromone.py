@@ -27,6 +27,7 @@ sparse 8 (slot) + 8 (background) bytes per cell, and per stored row 64 (pheromon
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from companion.planning.kernels import PheromoneArrays, dense_pheromone
 PHEROMONE_STORES = ("dense", "sparse")
 
 
-def apply_update(table: np.ndarray, rows, params, deposit: np.ndarray, local_sum: np.ndarray | None,
+def apply_update(table: np.ndarray, rows: Any, params: Any, deposit: np.ndarray, local_sum: np.ndarray | None,
                  elite: list[tuple[tuple[np.ndarray, np.ndarray], float]]) -> None:
     """Eq. 3/4/11 + STEP 8 on ``table`` in place: evaporation, the deposit, the batch's local sums,
     then ``amount`` along each elite path's edges (cells -> table rows by ``rows``), clipped."""
@@ -77,7 +78,7 @@ class DensePheromone:
             self.reward.fill(0.0)
             self.punish.fill(0.0)
 
-    def update(self, params, local: bool, elite) -> None:
+    def update(self, params: Any, local: bool, elite: Any) -> None:
         apply_update(self.table, self.rows, params, self.deposit, None if local else self.reward - self.punish, elite)
 
     def dense(self) -> np.ndarray:
@@ -142,7 +143,8 @@ class SparsePheromone:
         self.peak_bytes = max(self.peak_bytes, self.nbytes)
 
     def rows(self, cells: np.ndarray) -> np.ndarray:
-        return self.slot[cells]
+        slots: np.ndarray = self.slot[cells]
+        return slots
 
     def arrays(self) -> "PheromoneArrays":
         """The arrays the compiled walk reads and writes (they change when the store grows)."""
@@ -166,7 +168,7 @@ class SparsePheromone:
     def clear(self, batch: bool) -> None:
         pass  # the accumulators are zeroed as they are spent (update)
 
-    def update(self, params, local: bool, elite) -> None:
+    def update(self, params: Any, local: bool, elite: Any) -> None:
         """The dense update on the stored rows and on the background, then release the rows that
         are background again."""
         for (cells, _), _ in elite:
