@@ -110,3 +110,20 @@ def test_an_interpreter_older_than_requires_python_is_refused_in_one_line_before
     version = "%d.%d" % sys.version_info[:2]
     assert f"make: {sys.executable} is Python {version}; uw-companion needs 3.99 or newer" in proc.stderr
     assert not (tmp_path / ".venv").exists()
+
+
+def test_where_uv_cannot_be_installed_pip_does_the_install(tmp_path):
+    base = getattr(sys, "_base_executable", sys.executable)
+    if install.find_uv(base) is not None:
+        pytest.skip("uv is installed beside the base interpreter")
+    # no-index with a folder that holds no uv wheel: pip cannot fetch uv, so pip installs the probe
+    _wheel(tmp_path / "wheels")
+    (tmp_path / "pip.conf").write_text(f"[global]\nno-index = true\nfind-links = {tmp_path / 'wheels'}\n")
+    proc = subprocess.run([base, str(REPO / "tools" / "install.py"), str(tmp_path / "venv"), "uwc-probe"],
+                          env={**{k: v for k, v in os.environ.items() if not k.startswith(("PIP_", "UV_"))},
+                               "PIP_CONFIG_FILE": str(tmp_path / "pip.conf"), "PATH": os.defpath},
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == (f"set-up: pip installs uwc-probe into {tmp_path / 'venv'} "
+                                            "(uv could not be installed)")
+    assert _probe(tmp_path) == "42"
