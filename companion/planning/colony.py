@@ -81,7 +81,7 @@ class ColonyGraph:
 
     def per_move(self, values: np.ndarray, fill: float = 0.0) -> np.ndarray:
         """Look up a per-cell ``[rows, cols]`` array at every move's target: ``[cells + 1, 8]``."""
-        out = values[self.target_rc[..., 0], self.target_rc[..., 1]].astype(float)
+        out: np.ndarray = values[self.target_rc[..., 0], self.target_rc[..., 1]].astype(float)
         out[~self.legal] = fill
         return out
 
@@ -302,19 +302,21 @@ def edge_amounts(graph: ColonyGraph, walks: Walks, per_ant: np.ndarray) -> np.nd
         from companion.planning import kernels
 
         out = np.zeros((graph.done + 1, 8))
-        return kernels.edge_sum(walks.cells, walks.moves, walks.steps, np.asarray(per_ant, dtype=float), out)
+        summed: np.ndarray = kernels.edge_sum(walks.cells, walks.moves, walks.steps, np.asarray(per_ant, dtype=float),
+                                              out)
+        return summed
     moving = walks.moves != STOP
     amount = np.broadcast_to(np.asarray(per_ant, dtype=float)[:, None], walks.moves.shape)
     sel = moving & (amount != 0.0)
     idx = walks.cells[sel] * 8 + walks.moves[sel].astype(np.int64)
-    out = np.bincount(idx, weights=amount[sel], minlength=(graph.done + 1) * 8)
-    return out.reshape(graph.done + 1, 8)
+    counts = np.bincount(idx, weights=amount[sel], minlength=(graph.done + 1) * 8)
+    return counts.reshape(graph.done + 1, 8)
 
 
 def weight_table(graph: ColonyGraph, tau: np.ndarray, eta_beta: np.ndarray, alpha: float) -> np.ndarray:
     """Eq. 1's numerator ``tau^alpha * eta^beta`` (``eta_beta`` already raised to beta) with zero on
     illegal moves and on the goal and ``done`` rows."""
-    w = (tau if alpha == 1.0 else tau**alpha) * eta_beta
+    w: np.ndarray = (tau if alpha == 1.0 else tau**alpha) * eta_beta
     w[~graph.legal] = 0.0
     w[graph.goal] = 0.0
     w[graph.done] = 0.0
@@ -343,9 +345,9 @@ def check_common(ants: int, iterations: int, alpha: float, beta: float, rho: flo
             raise PlanningError(f"{what} {name} must be a positive integer, got {v!r}")
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
         raise PlanningError(f"{what} max_steps must be a positive integer, got {max_steps!r}")
-    for name, v in (("alpha", alpha), ("beta", beta)):
-        if not _number(v) or v < 0:
-            raise PlanningError(f"{what} {name} must be a non-negative number, got {v!r}")
+    for name, number in (("alpha", alpha), ("beta", beta)):
+        if not _number(number) or number < 0:
+            raise PlanningError(f"{what} {name} must be a non-negative number, got {number!r}")
     if not (_number(rho) and 0 < rho < 1):
         raise PlanningError(f"{what} rho must be in (0, 1), got {rho!r}")
 
