@@ -244,10 +244,14 @@ def test_log_info_on_a_crafted_file_is_one_line_with_bounded_memory(tmp_path):
                     "from test_recording_reader import _zstd_bomb; "
                     f"_zstd_bomb(Path({str(path)!r}), megabytes=1024, lie=True, truncate=True)"],
                    check=True, timeout=120, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    child = subprocess.Popen([sys.executable, "-m", "companion", "log", "info", str(path)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-    _, err = child.stdout.read(), child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)  # this child's own peak memory
-    child.returncode = os.waitstatus_to_exitcode(status)
+    # Peak memory of `companion log info` alone: Linux carries the memory high-water mark of the
+    # process that execs into the new program (a vfork child shares this worker's hundreds of MB), so
+    # a small interpreter forks the command and reports its ru_maxrss.
+    measure = ("import os, sys\npid = os.fork()\nif pid == 0:\n    os.execv(sys.executable, [sys.executable, '-m', "
+               f"'companion', 'log', 'info', {str(path)!r}])\n"
+               "_, status, usage = os.wait4(pid, 0)\nprint(usage.ru_maxrss)\nsys.exit(os.waitstatus_to_exitcode(status))")
+    child = subprocess.run([sys.executable, "-c", measure], capture_output=True, text=True, timeout=120)
+    err = child.stderr
+    peak_kib = int(child.stdout.split()[-1])
     assert child.returncode == 2 and len(err.strip().splitlines()) == 1 and "crafted" in err, err
-    assert usage.ru_maxrss < 400 * 1024  # KiB: far below the 1 GB inside
+    assert peak_kib < 400 * 1024  # KiB: far below the 1 GB inside

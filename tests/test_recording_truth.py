@@ -42,7 +42,8 @@ def test_truth_summary_schema_declares_every_summary_field():
     from sitl.truth_log import _SUMMARY_SCHEMA
 
     summary = Emulator(EmulatorConfig()).summary()
-    summary.update(wall_s=0.0, cpu_s=0.0, messages_sent=0, link={}, rejected={})  # added by companion-sitl's loop
+    summary.update(wall_s=0.0, cpu_s=0.0, messages_sent=0, link={}, rejected={},  # added by companion-sitl's loop
+                   truth_log="truth.mcap", sonar={})  # its log's path; the sonar's counters with --sonar
     props = _SUMMARY_SCHEMA["properties"]
     assert set(summary) == set(props)
     for key in ("final_pose", "battery"):
