@@ -78,3 +78,9 @@ def test_everything_the_image_copies_from_the_checkout_exists():
               if line.startswith("COPY ")]
     sources = [s for group in copies for s in group]
     assert sources and all((REPO / s).exists() for s in sources), sources
+
+
+def test_the_image_config_opens_no_port_beyond_the_vehicle_unsigned():
+    values = load_config_file(str(BLUEOS / "companion.toml"))
+    opened = [c for c in values.get("gcs_listen", []) if not re.fullmatch(r"udpin:127\.\d+\.\d+\.\d+:\d+", c)]
+    assert not opened or values.get("signing_key"), opened
