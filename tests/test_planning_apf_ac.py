@@ -175,6 +175,26 @@ def test_l_jg_straight_tail_ablation_cuts_through_the_pocket_wall():
     assert np.array_equal(field[0], TRAP_L[0])
 
 
+def test_l_jg_euclidean_ablation_is_the_straight_distance_to_the_goal():
+    field = goal_distance_field(_trap(), TRAP_GOAL, ApfAcParams(goal_distance="euclidean"))
+    assert field[2, 0] == 4.0 and field[0, 4] == 2.0 and field[0, 0] == pytest.approx(math.hypot(2, 4))
+    assert field[4, 3] == pytest.approx(math.hypot(2, 1)) and math.isinf(field[1, 1])  # blocked: inf
+
+
+def test_step8_punishes_the_worst_ant_only_when_it_is_worse_than_the_best():
+    graph = build_graph(_open(2, 3), (0, 0), (0, 2))
+    # two ants on the same 2-cell length (east-east, and south-east then north-east is longer: not used)
+    same = walks_from_moves(graph, np.array([[E, E], [E, E]], dtype=np.int8))
+    record = ColonyRecord(graph, "apf-ac")
+    record.add(1, same)
+    params = ApfAcParams(psi=2.0, punish=0.5, elite="iteration")
+    amounts = [a for _, a in elite_edges(same, record, params)]
+    assert amounts == [pytest.approx(2.0 / 2.0)]  # the best ant's reward, no punishment of an equal ant
+    worse = walks_from_moves(graph, np.array([[E, E], [SE, 1]], dtype=np.int8))
+    record.add(2, worse)
+    assert [a for _, a in elite_edges(worse, record, params)] == [pytest.approx(1.0), pytest.approx(-0.5 / (2 * R2))]
+
+
 def test_eq1_first_move_frequencies_match_the_hand_computed_probabilities():
     grid = _open(3, 3)
     params = ApfAcParams(kappa=1.0, angle_floor=1.0, detour_scale=1.0)
