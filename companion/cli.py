@@ -46,10 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     # Commands of other installed packages (the lab's bench and demo, which start the emulator): the
     # vehicle package imports none of them, they register themselves in pyproject.toml.
     for entry in entry_points(group=COMMAND_GROUP):
-        registers.setdefault(entry.name, entry)
+        if entry.name not in registers:
+            registers[entry.name] = entry.load()
     for name in sorted(registers):
-        register = registers[name]
-        (register.load() if hasattr(register, "load") else register)(sub)
+        registers[name](sub)
     return parser
 
 
